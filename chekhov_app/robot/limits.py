@@ -5,7 +5,13 @@ position  - Barrett WAM User Manual (official joint ranges); J7 pulled in to +-2
 velocity  - OpenRAVE wam7 ``maxvel`` (pi/2, pi/3, 2pi/3, 2pi/3, 4pi/3, 4pi/3, pi/3) rad/s
 torque    - TU Darmstadt IAS / SimuRLacra MAX_TORQUE, used as the simulated actuator ctrlrange
 accel     - no public source; planning values sized below the torque-derived bound
-            (see ``Robot.torque_acceleration_bound``) so the tube controller keeps feedback headroom
+            (see ``Robot.torque_acceleration_bound``) so the tube controller keeps feedback headroom.
+            Evidence (``planning_scale`` over 20000 random states with gravity, Coriolis, damping and
+            friction at speeds up to the velocity limits): on our model, which carries no hand mass,
+            this box uses ~1/18 of the torque-feasible acceleration. With a 1.2 kg point mass at the
+            tool (a BarrettHand-sized load) and speeds up to half the velocity limits it uses ~1/1.9;
+            at full speed on every joint at once the 5 N m wrist joints then run out of torque in
+            some states whatever the acceleration (a velocity, not an acceleration, limit).
 jerk      - no public source; 10x the acceleration, a common smoothness choice
 
 Units: rad, rad/s, rad/s^2, rad/s^3, N m.

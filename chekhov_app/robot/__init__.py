@@ -1,0 +1,27 @@
+"""The Barrett WAM: one MJCF (assets/wam/wam.xml) -> pinocchio model, limits, IK, collision geometry.
+
+Public surface: ``load_robot``, ``Robot``, ``IKResult``, ``Limits``, ``TorqueAccelerationBound``,
+``HOME_Q``, ``JOINT_NAMES``, ``DEFAULT_MJCF_PATH``.
+"""
+
+from __future__ import annotations
+
+from .dynamics import TorqueAccelerationBound
+from .ik import POSITION_TOLERANCE_M, ROTATION_TOLERANCE_RAD, IKResult
+from .limits import Limits
+from .mjcf import DEFAULT_MJCF_PATH, JOINT_NAMES
+from .model import HOME_Q, LINK_BODIES, Robot, load_robot
+
+__all__ = [
+    "DEFAULT_MJCF_PATH",
+    "HOME_Q",
+    "IKResult",
+    "JOINT_NAMES",
+    "LINK_BODIES",
+    "Limits",
+    "POSITION_TOLERANCE_M",
+    "ROTATION_TOLERANCE_RAD",
+    "Robot",
+    "TorqueAccelerationBound",
+    "load_robot",
+]

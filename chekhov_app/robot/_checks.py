@@ -1,0 +1,54 @@
+"""Input checks shared by the robot modules: one-line ValueErrors that name the argument."""
+
+from __future__ import annotations
+
+import numpy as np
+
+NDOF = 7
+
+
+def joint_vector(value: object, name: str) -> np.ndarray:
+    """A finite float vector of length 7 (a fresh array; the caller may keep it)."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected {NDOF} numbers, got {value!r}") from None
+    if arr.shape != (NDOF,):
+        raise ValueError(f"{name}: expected shape ({NDOF},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: values must be finite, got {arr.tolist()}")
+    return arr
+
+
+def joint_matrix(value: object, name: str) -> np.ndarray:
+    """A finite (N, 7) float array."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected an (N, {NDOF}) array of numbers") from None
+    if arr.ndim != 2 or arr.shape[1] != NDOF:
+        raise ValueError(f"{name}: expected shape (N, {NDOF}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: values must be finite")
+    return arr
+
+
+def pose_matrix(value: object, name: str) -> np.ndarray:
+    """A homogeneous 4x4 transform with a proper rotation (pinocchio SE3 accepted too)."""
+    homogeneous = getattr(value, "homogeneous", None)
+    if homogeneous is not None and not callable(homogeneous):
+        value = homogeneous
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a 4x4 homogeneous transform, got {value!r}") from None
+    if arr.shape != (4, 4):
+        raise ValueError(f"{name}: expected shape (4, 4), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: values must be finite")
+    rot = arr[:3, :3]
+    if not np.allclose(arr[3], (0.0, 0.0, 0.0, 1.0), atol=1e-9):
+        raise ValueError(f"{name}: last row must be (0, 0, 0, 1), got {arr[3].tolist()}")
+    if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
+        raise ValueError(f"{name}: the 3x3 block is not a rotation matrix")
+    return arr
