@@ -1,0 +1,124 @@
+"""Ruckig as the tube's reference generator, and the bridge from its profiles to ``profiles.py``.
+
+One ``ReferenceGenerator`` owns the Ruckig objects for one set of limits, so hot loops set only
+the start state per call (setting the limits costs as much as the solve). Sampling a trajectory
+with ``Trajectory.at_time`` is one Python call per instant; the certificate needs thousands of
+instants per edge, so ``profile_segments`` reads Ruckig's piecewise-constant-jerk profiles once and
+the compiled kernels of ``profiles.py`` evaluate them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Ruckig, RuckigError, Synchronization, Trajectory
+
+from chekhov_app.errors import PlanningError
+from chekhov_app.robot.limits import NDOF, Limits
+from chekhov_app.tubes.profiles import N_SEGMENTS, Segments, segments_from_profiles
+
+_NUDGE_RAD = 1e-9
+"""Ruckig 0.19.4 can throw in step 1 exactly on a boundary between profile types (seen: a 0.06 rad
+rest-to-rest move with a=3, j=30, where 2a³/j² = 0.06). Minimum time is continuous in the start
+position, so retrying from 1 nrad away gives the same answer to ~1e-9 s."""
+
+
+class ReferenceGenerator:
+    """Ruckig bound to one set of velocity / acceleration / jerk limits (rest-to-rest targets)."""
+
+    def __init__(self, limits: Limits):
+        self.limits = limits
+        self._otg = Ruckig(NDOF)
+        self._traj = Trajectory(NDOF)
+        self._sync = self._input(Synchronization.Time)
+        self._free = self._input(Synchronization.No)
+
+    def _input(self, sync) -> InputParameter:
+        inp = InputParameter(NDOF)
+        inp.max_velocity = self.limits.velocity
+        inp.max_acceleration = self.limits.acceleration
+        inp.max_jerk = self.limits.jerk
+        inp.current_acceleration = [0.0] * NDOF
+        inp.target_velocity = [0.0] * NDOF
+        inp.target_acceleration = [0.0] * NDOF
+        inp.synchronization = sync
+        return inp
+
+    def _solve(self, inp: InputParameter, q0, v0, traj: Trajectory) -> None:
+        q0 = np.asarray(q0, dtype=float).tolist()  # pybind converts Python floats faster than numpy scalars
+        inp.current_position = q0
+        inp.current_velocity = np.asarray(v0, dtype=float).tolist()
+        try:
+            self._otg.calculate(inp, traj)
+        except RuckigError:
+            inp.current_position = [x + _NUDGE_RAD for x in q0]
+            try:
+                self._otg.calculate(inp, traj)
+            except RuckigError as err:
+                first = str(err).strip().splitlines()[0] if str(err).strip() else "no message"
+                raise PlanningError(f"ruckig failed from q0={q0}: {first}", reason="reference_failed") from None
+
+    def independent_min_durations(self, q0, v0, q_target) -> np.ndarray:
+        """Each joint's own minimum time to rest at ``q_target`` (s), from one unsynchronised solve."""
+        self._free.target_position = np.asarray(q_target, dtype=float).tolist()
+        self._solve(self._free, q0, v0, self._traj)
+        return np.array(self._traj.independent_min_durations)
+
+    def trajectory(self, q0, v0, q_target, duration_s: float | None = None, a0=None,
+                   out: Trajectory | None = None) -> Trajectory:
+        """Time-synchronised jerk-limited motion to rest at ``q_target``.
+
+        With ``duration_s`` Ruckig returns exactly that duration when it is feasible and its own
+        minimum otherwise, so ``traj.duration > duration_s`` is the "cannot make it" signal.
+        ``a0`` defaults to zero (tubes start from rest references; the executive re-seeds with the
+        reference acceleration). Pass ``out`` to reuse a Trajectory in hot loops.
+        """
+        inp = self._sync
+        inp.target_position = np.asarray(q_target, dtype=float).tolist()
+        inp.minimum_duration = None if duration_s is None else float(duration_s)
+        if a0 is not None:
+            inp.current_acceleration = np.asarray(a0, dtype=float).tolist()
+        traj = Trajectory(NDOF) if out is None else out
+        try:
+            self._solve(inp, q0, v0, traj)
+        finally:
+            if a0 is not None:
+                inp.current_acceleration = [0.0] * NDOF
+        return traj
+
+
+def _profile_rows(traj: Trajectory) -> list[list[float]]:
+    """One row per joint: the 9 segment lengths, then the 9 jerks (brake segments zero unless present)."""
+    rows = []
+    duration = traj.duration
+    z2 = [0.0, 0.0]
+    for prof in traj.profiles[0]:
+        t = prof.t
+        if abs(sum(t) - duration) <= 1e-12 * max(1.0, duration):
+            rows.append(z2 + t + z2 + prof.j)
+            continue
+        b = prof.brake
+        if abs(b.duration + sum(t) - duration) > 1e-9 * max(1.0, duration):
+            raise PlanningError("ruckig profile has a post-segment this evaluator does not model",
+                                reason="unsupported_profile")
+        rows.append(b.t + t + b.j + prof.j)
+    return rows
+
+
+def profile_segments(trajs: list[Trajectory], q0=None, v0=None, a0=None) -> Segments:
+    """Segments of Ruckig trajectories; only lengths and jerks are read, start states are integrated.
+
+    Reading Ruckig's per-phase states costs 3× more, and integrating from the start state makes the
+    end state an independent check that Ruckig's profile really lands on the target. ``q0``/``v0``/
+    ``a0`` are (k, 7) start states; by default they are read from each trajectory at t = 0 (v0 and
+    a0 default to 0 when only q0 is given).
+    """
+    k = len(trajs)
+    arr = np.array([row for traj in trajs for row in _profile_rows(traj)], dtype=float)
+    arr = arr.reshape(k, NDOF, 2, N_SEGMENTS)
+    if q0 is None:
+        starts = np.array([traj.at_time(0.0) for traj in trajs], dtype=float).reshape(k, 3, NDOF)
+        q0, v0, a0 = starts[:, 0], starts[:, 1], starts[:, 2]
+    v0 = 0.0 if v0 is None else v0
+    a0 = 0.0 if a0 is None else a0
+    duration = np.array([traj.duration for traj in trajs], dtype=float)
+    return segments_from_profiles(arr[:, :, 0, :], arr[:, :, 1, :], q0, v0, a0, duration)

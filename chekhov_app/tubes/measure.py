@@ -1,0 +1,153 @@
+"""Measurements behind docs/tubes.md: build cost, worst-case falsification, corridor coverage.
+
+Run ``python -m chekhov_app.tubes.measure [--edges N] [--seed S]``; it prints one JSON object.
+Timings are wall and CPU per edge on whatever machine runs it (ours: 2 shared cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from chekhov_app.robot.limits import NDOF, Limits
+from chekhov_app.tubes.build import build_tube, build_tubes
+from chekhov_app.tubes.certificate import worst_start
+from chekhov_app.tubes.generator import ReferenceGenerator, profile_segments
+from chekhov_app.tubes.profiles import corridor_ratio
+from chekhov_app.tubes.spec import TubeSpec
+from chekhov_app.tubes.tube import FlowTube
+
+
+def random_edges(limits: Limits, n: int, rng: np.random.Generator,
+                 margin_rad: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` edges (q_a, q_b) inside the joint limits, lengths spread like roadmap edges (≈0.05–3 rad)."""
+    lo, hi = limits.position_lower + margin_rad, limits.position_upper - margin_rad
+    q_a = rng.uniform(lo, hi, size=(n, NDOF))
+    direction = rng.normal(size=(n, NDOF))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    length = np.exp(rng.uniform(np.log(0.05), np.log(3.0), size=(n, 1)))
+    q_b = np.clip(q_a + length * direction, lo, hi)
+    return q_a, q_b
+
+
+def synchronized_min_time(gen: ReferenceGenerator, x0, q_target) -> float:
+    """Full 7-DOF time-synchronised Ruckig minimum duration from x0 (14,) to rest at q_target."""
+    return float(gen.trajectory(x0[:NDOF], x0[NDOF:], q_target).duration)
+
+
+def falsify_worst_case(tube: FlowTube, limits: Limits, rng: np.random.Generator, *,
+                       n_random: int = 200, n_ascent: int = 3, ascent_iters: int = 60) -> dict[str, float]:
+    """Try to beat the corner maximum of T_min over R_i with full synchronised solves.
+
+    Random interior points and random vertices, then coordinate ascent (per coordinate, try both
+    bounds and a golden-section interior probe) from the best few. Returns the corner max and the
+    best found by each; "beaten" if any exceeds the corner max by more than 1e-9 s.
+    """
+    gen = ReferenceGenerator(limits)
+    region = tube.start_region
+    corner = worst_start(gen, region, tube.q_b).t_min_s
+    samples = np.vstack([region.sample(rng, n_random // 2), region.sample_vertices(rng, n_random - n_random // 2)])
+    times = np.array([synchronized_min_time(gen, x, tube.q_b) for x in samples])
+    best_random = float(times.max())
+    best_ascent = -np.inf
+    for x in samples[np.argsort(times)[-n_ascent:]]:
+        x = x.copy()
+        f = synchronized_min_time(gen, x, tube.q_b)
+        for _ in range(ascent_iters // len(x) + 1):
+            improved = False
+            for i in rng.permutation(len(x)):
+                for value in (region.lo[i], region.hi[i], region.lo[i] + 0.618 * (region.hi[i] - region.lo[i]),
+                              region.lo[i] + 0.382 * (region.hi[i] - region.lo[i])):
+                    y = x.copy()
+                    y[i] = value
+                    fy = synchronized_min_time(gen, y, tube.q_b)
+                    if fy > f + 1e-12:
+                        x, f, improved = y, fy, True
+            if not improved:
+                break
+        best_ascent = max(best_ascent, f)
+    return {"corner_max_s": corner, "random_max_s": best_random, "ascent_max_s": float(best_ascent),
+            "beaten": bool(max(best_random, best_ascent) > corner + 1e-9),
+            "t_lo_s": tube.duration_bounds[0]}
+
+
+def corridor_coverage(tube: FlowTube, limits: Limits, rng: np.random.Generator, n: int = 200,
+                      n_times: int = 256) -> dict[str, float]:
+    """Largest corridor ratio λ over fresh random (x0, T) pairs: C(λ·corridor_radius) just holds every
+    sampled point, so <= 1 means the certified corridor covers them."""
+    gen = ReferenceGenerator(limits)
+    region = tube.start_region
+    t_lo, t_hi = tube.duration_bounds
+    x0 = np.vstack([region.sample(rng, n // 2), region.sample_vertices(rng, n - n // 2)])
+    trajs = [gen.trajectory(x[:NDOF], x[NDOF:], tube.q_b, rng.uniform(t_lo, t_hi)) for x in x0]
+    seg = profile_segments(trajs, x0[:, :NDOF], x0[:, NDOF:])
+    ratio, _ = corridor_ratio(seg, tube.q_a, tube.q_b, tube.corridor_radius, n_times)
+    return {"max_ratio": float(ratio.max()), "max_corridor_rad": float(tube.corridor_radius.max())}
+
+
+def measure(n_edges: int = 400, seed: int = 0, n_falsify: int = 20, pool_workers: int = 0) -> dict[str, object]:
+    """Build cost (in-process, one core; and with a process pool if ``pool_workers``), certificate
+    figures, falsifier and corridor checks."""
+    limits = Limits()
+    rng = np.random.default_rng(seed)
+    q_a, q_b = random_edges(limits, n_edges, rng)
+    build_tube(q_a[0], q_b[0], limits)  # warm the compiled kernels
+    Q = np.vstack([q_a, q_b])
+    edges = np.stack([np.arange(n_edges), np.arange(n_edges) + n_edges], axis=1)
+    wall, cpu = time.perf_counter(), time.process_time()
+    table = build_tubes(Q, edges, limits, TubeSpec(), seed=seed)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    pooled = {}
+    if pool_workers:
+        from concurrent.futures import ProcessPoolExecutor
+
+        wall_pool = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=pool_workers) as pool:
+            build_tubes(Q, edges, limits, TubeSpec(), seed=seed, executor=pool, chunk_size=256)
+        wall_pool = time.perf_counter() - wall_pool
+        pooled = {"pool_workers": pool_workers, "pool_wall_s": wall_pool,
+                  "pool_per_edge_wall_ms": 1e3 * wall_pool / n_edges}
+    bounds = table.duration_bounds
+    t_min_c = table.column("t_min_centre_s")
+    fals = [falsify_worst_case(table[e], limits, rng) for e in range(min(n_falsify, n_edges))]
+    cover = [corridor_coverage(table[e], limits, rng) for e in range(min(n_falsify, n_edges))]
+    corridor = table.column("corridor_radius")
+    return {
+        "edges": n_edges,
+        "per_edge_wall_ms": 1e3 * wall / n_edges,
+        "per_edge_cpu_ms": 1e3 * cpu / n_edges,
+        "valid_fraction": float(table.valid.mean()),
+        "reasons": sorted({r for r in table.column("reason").tolist() if r})[:5],
+        "cert_samples_total": int(table.column("cert_n_kin").sum()),
+        "cert_failures_total": int(table.column("cert_fail_kin").sum()),
+        "pooled_failure_bound": table.pooled_failure_bound(),
+        "max_end_error": float(table.column("cert_max_end_error").max()),
+        "max_duration_error_s": float(table.column("cert_max_duration_error_s").max()),
+        "t_lo_over_t_min_centre_median": float(np.median(bounds[:, 0] / t_min_c)),
+        "t_lo_over_t_min_centre_max": float(np.max(bounds[:, 0] / t_min_c)),
+        "corridor_rad_median": float(np.median(corridor.max(axis=1))),
+        "corridor_rad_max": float(corridor.max()),
+        "falsifier_edges": len(fals),
+        "falsifier_beaten": int(sum(f["beaten"] for f in fals)),
+        "falsifier_max_gap_s": float(max(max(f["random_max_s"], f["ascent_max_s"]) - f["corner_max_s"]
+                                         for f in fals)),
+        "corridor_coverage_max_ratio": float(max(c["max_ratio"] for c in cover)),
+        **pooled,
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m chekhov_app.tubes.measure", description=__doc__)
+    parser.add_argument("--edges", type=int, default=400)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--falsify", type=int, default=20, help="edges to run the falsifier and corridor check on")
+    parser.add_argument("--pool", type=int, default=0, help="also time a process pool with this many workers")
+    args = parser.parse_args(argv)
+    print(json.dumps(measure(args.edges, args.seed, args.falsify, args.pool), indent=2))
+
+
+if __name__ == "__main__":
+    main()
