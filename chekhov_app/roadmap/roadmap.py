@@ -212,7 +212,8 @@ class Roadmap:
                   **{f"tube_{k}": v for k, v in tube_cols.items()}}
         meta = {"key": cls.cache_key(scene, robot, spec), "scene": scene.name, "node_names": {n: i for i, n in enumerate(names)},
                 "margin_m": rp.margin_m, "edge_resolution_rad": rp.edge_resolution_rad, "objective": rp.objective,
-                "stats": stats.to_dict(), "allowed_self_pairs": checker.allowed_self_pairs, "tube_spec": spec.to_dict()}
+                "stats": stats.to_dict(), "allowed_self_pairs": checker.allowed_self_pairs, "tube_spec": spec.to_dict(),
+                "robot": {"mjcf_xml": robot.mjcf_xml, "limits": robot.limits.as_dict()}}
         return cls(arrays, meta)
 
     # ------------------------------------------------------------------------------------ persistence
@@ -286,8 +287,15 @@ class Roadmap:
         return np.sort(pe[pe >= 0])
 
     def robot(self):
+        """The robot the roadmap was compiled for, rebuilt from the MJCF text stored in the cache."""
         if self._robot is None:
-            raise CompileError("this roadmap has no robot attached: pass robot= or call attach_robot(robot)")
+            from ..robot import Robot
+            from ..robot.limits import Limits
+
+            rec = self.meta.get("robot")
+            if not rec:
+                raise CompileError("this roadmap has no robot attached: pass robot= or call attach_robot(robot)")
+            self._robot = Robot(rec["mjcf_xml"], Limits(**rec["limits"]))
         return self._robot
 
     def attach_robot(self, robot) -> "Roadmap":

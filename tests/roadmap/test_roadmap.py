@@ -61,6 +61,15 @@ def test_cache_round_trip_stale_and_corrupt(tmp_path, roadmap, scene, robot):
     again = Roadmap.load(stem, roadmap.key)
     assert np.array_equal(again.nodes, roadmap.nodes) and np.array_equal(again.edges, roadmap.edges)
     assert np.array_equal(again.weights, roadmap.weights)
+    tube = again.tubes[0]
+    assert len(tube.start_region.lo) == 14 and len(tube.goal_region.hi) == 14
+    lo, hi = tube.duration_bounds
+    assert 0 < lo < hi
+    from chekhov_app.scene import Box
+
+    box = Box("probe", (0.3, 0.3, 0.3), tuple(roadmap.robot().fk(roadmap.nodes[0], "tool")[:3, 3]))
+    assert np.array_equal(again.blocked_by(box), roadmap.blocked_by(box))  # robot rebuilt from the cache
+    assert len(again.blocked_by(box)) > 0
     with pytest.raises(CompileError, match="stale"):
         Roadmap.load(stem, "0" * 64)
     blob = bytearray(_p(stem, ".npz").read_bytes())
@@ -109,3 +118,12 @@ def test_process_pool_and_dask_give_identical_roadmaps(robot, make_scene):
             assert np.array_equal(getattr(other, name), getattr(ref, name)), name
         for k, v in ref.tubes.to_arrays().items():
             assert np.array_equal(other.tubes.to_arrays()[k], v, equal_nan=v.dtype.kind == "f"), k
+
+
+def test_unconnected_poses_are_reported_by_name():
+    from chekhov_app.roadmap.roadmap import _unconnected
+
+    # poses 0, 1, 2; node 1 and 2 linked through samples 3-4, pose 0 alone with sample 5
+    pairs = np.array([[1, 3], [3, 4], [4, 2], [0, 5]])
+    assert _unconnected(6, pairs, ["a", "b", "c"]) == ["a"]
+    assert _unconnected(6, np.zeros((0, 2), np.int64), ["a"]) == []
