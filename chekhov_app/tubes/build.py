@@ -1,6 +1,6 @@
 """Build the flow tube of each directed roadmap edge.
 
-Per edge (≈1 ms, see docs/tubes.md): regions from the node rule, the exact worst-case minimum
+Per edge (≈1.5 ms, see docs/tubes.md): regions from the node rule, the exact worst-case minimum
 time over R_i from 4 Ruckig solves (certificate.py), D and the nominal duration from the policy,
 the certificate (40 solves), the corridor and the weights. ``build_tubes`` splits edges
 into chunks for an executor; the chunk worker is a top-level function of plain arrays and dicts so
@@ -13,18 +13,20 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from chekhov_app.errors import PlanningError
 from chekhov_app.robot.limits import NDOF, Limits
 from chekhov_app.tubes.certificate import certify, worst_start
 from chekhov_app.tubes.generator import ReferenceGenerator, profile_segments
 from chekhov_app.tubes.profiles import evaluate_segments
 from chekhov_app.tubes.spec import TubeSpec
-from chekhov_app.tubes.tube import COLUMNS, FlowTube, TubeTable, Weights
+from chekhov_app.tubes.tube import COLUMNS, Certificate, FlowTube, TubeTable, Weights
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """``tau = inverse_dynamics(q, v, a)`` for one state, (7,) arrays in rad, rad/s, rad/s² -> N·m."""
 
 ENERGY_MIN_PIECES = 16
 """The energy quadrature splits the motion at every profile switch and into at least this many pieces."""
+
 
 class _Executor(Protocol):
     def submit(self, fn, *args): ...
@@ -90,27 +92,36 @@ def _build(gen: ReferenceGenerator, q_a: np.ndarray, q_b: np.ndarray, limits: Li
            rng: np.random.Generator, inverse_dynamics: InverseDynamics | None) -> FlowTube:
     start = spec.regions.start_region(q_a, limits)
     goal = spec.regions.goal_region(q_b, limits)
-    worst = worst_start(gen, start, q_b)
-    t_centre = float(gen.independent_min_durations(q_a, np.zeros(NDOF), q_b).max())
-    t_lo, t_hi, nominal = duration_bounds(worst.t_min_s, t_centre, spec)
-    res = certify(q_a, q_b, start, goal, (t_lo, t_hi), limits, spec.certificate, rng, gen=gen)
-    energy = float("nan")
-    if inverse_dynamics is not None:
-        energy = motion_energy(gen, q_a, q_b, nominal, inverse_dynamics)
     kp, kd = spec.controller.gains(NDOF)
+    common = dict(q_a=q_a, q_b=q_b, start_region=start, goal_region=goal, max_velocity=limits.velocity,
+                  max_acceleration=limits.acceleration, max_jerk=limits.jerk, kp=kp, kd=kd,
+                  reseed_threshold_rad=spec.controller.reseed_threshold_rad)
+    path_length = float(np.linalg.norm(q_b - q_a))
+    try:
+        worst = worst_start(gen, start, q_b)
+        t_centre = float(gen.independent_min_durations(q_a, np.zeros(NDOF), q_b).max())
+        t_lo, t_hi, nominal = duration_bounds(worst.t_min_s, t_centre, spec)
+        energy = float("nan")
+        if inverse_dynamics is not None:
+            energy = motion_energy(gen, q_a, q_b, nominal, inverse_dynamics)
+    except PlanningError as err:  # Ruckig could not even solve the edge's extreme cases: no tube
+        inf, nan = float("inf"), float("nan")
+        nothing = Certificate(n_kin=0, fail_kin=0, n_vertex_dur=0, fail_vertex=0, failure_bound=1.0,
+                              max_end_error=nan, max_duration_error_s=nan, max_deviation_rad=np.full(NDOF, nan))
+        tube = FlowTube(**common, duration_bounds=(inf, inf), nominal_duration_s=inf, t_min_centre_s=nan,
+                        corridor_radius=np.full(NDOF, inf), certificate=nothing,
+                        weights=Weights(inf, path_length, nan), valid=False, reason=f"no reference: {err}")
+        return FlowTube.from_row(tube.row())
+    res = certify(q_a, q_b, start, goal, (t_lo, t_hi), limits, spec.certificate, rng, gen=gen)
     valid = not res.failures
     reason = ""
     if not valid:
         counts = ", ".join(f"{k} {v}" for k, v in sorted(res.failures.items()))
         reason = f"certificate failed ({counts}); first: {res.first_failure}"
     tube = FlowTube(
-        q_a=q_a, q_b=q_b, start_region=start, goal_region=goal, duration_bounds=(t_lo, t_hi),
-        nominal_duration_s=nominal, t_min_centre_s=t_centre,
-        max_velocity=limits.velocity, max_acceleration=limits.acceleration, max_jerk=limits.jerk,
-        kp=kp, kd=kd, reseed_threshold_rad=spec.controller.reseed_threshold_rad,
+        **common, duration_bounds=(t_lo, t_hi), nominal_duration_s=nominal, t_min_centre_s=t_centre,
         corridor_radius=res.corridor_radius, certificate=res.certificate,
-        weights=Weights(nominal, float(np.linalg.norm(q_b - q_a)), energy),
-        valid=valid, reason=reason,
+        weights=Weights(nominal, path_length, energy), valid=valid, reason=reason,
     )
     return FlowTube.from_row(tube.row())  # validated, read-only arrays
 

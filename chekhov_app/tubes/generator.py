@@ -9,8 +9,10 @@ the compiled kernels of ``profiles.py`` evaluate them.
 
 from __future__ import annotations
 
+from itertools import chain
+
 import numpy as np
-from ruckig import InputParameter, Ruckig, RuckigError, Synchronization, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
 from chekhov_app.errors import PlanningError
 from chekhov_app.robot.limits import NDOF, Limits
@@ -48,14 +50,19 @@ class ReferenceGenerator:
         inp.current_position = q0
         inp.current_velocity = np.asarray(v0, dtype=float).tolist()
         try:
-            self._otg.calculate(inp, traj)
-        except RuckigError:
-            inp.current_position = [x + _NUDGE_RAD for x in q0]
             try:
-                self._otg.calculate(inp, traj)
-            except RuckigError as err:
-                first = str(err).strip().splitlines()[0] if str(err).strip() else "no message"
-                raise PlanningError(f"ruckig failed from q0={q0}: {first}", reason="reference_failed") from None
+                result = self._otg.calculate(inp, traj)
+            except RuckigError:
+                inp.current_position = [x + _NUDGE_RAD for x in q0]
+                result = self._otg.calculate(inp, traj)
+        except RuckigError as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else "no message"
+            raise PlanningError(f"ruckig failed from q0={q0}: {first}", reason="reference_failed") from None
+        except ValueError as err:
+            # the 0.19.4 binding cannot name some error codes (e.g. -101, a duration over Ruckig's cap)
+            raise PlanningError(f"ruckig failed from q0={q0}: {err}", reason="reference_failed") from None
+        if result != Result.Working:
+            raise PlanningError(f"ruckig returned {result} from q0={q0}", reason="reference_failed")
 
     def independent_min_durations(self, q0, v0, q_target) -> np.ndarray:
         """Each joint's own minimum time to rest at ``q_target`` (s), from one unsynchronised solve."""
@@ -113,8 +120,9 @@ def profile_segments(trajs: list[Trajectory], q0=None, v0=None, a0=None) -> Segm
     a0 default to 0 when only q0 is given).
     """
     k = len(trajs)
-    arr = np.array([row for traj in trajs for row in _profile_rows(traj)], dtype=float)
-    arr = arr.reshape(k, NDOF, 2, N_SEGMENTS)
+    width = NDOF * 2 * N_SEGMENTS
+    rows = chain.from_iterable(row for traj in trajs for row in _profile_rows(traj))
+    arr = np.fromiter(rows, dtype=float, count=k * width).reshape(k, NDOF, 2, N_SEGMENTS)
     if q0 is None:
         starts = np.array([traj.at_time(0.0) for traj in trajs], dtype=float).reshape(k, 3, NDOF)
         q0, v0, a0 = starts[:, 0], starts[:, 1], starts[:, 2]

@@ -43,7 +43,7 @@ def falsify_worst_case(tube: FlowTube, limits: Limits, rng: np.random.Generator,
     """Try to beat the corner maximum of T_min over R_i with full synchronised solves.
 
     Random interior points and random vertices, then coordinate ascent (per coordinate, try both
-    bounds and a golden-section interior probe) from the best few. Returns the corner max and the
+    bounds and two interior points) from the best few. Returns the corner max and the
     best found by each; "beaten" if any exceeds the corner max by more than 1e-9 s.
     """
     gen = ReferenceGenerator(limits)

@@ -254,7 +254,9 @@ def _envelope(t0, p, v, a, j, duration, n_group, step_s, q_a, q_b, ndof, r_out, 
         r_out[i] = 0.0
     h_max = 0.0
     for g in range(n_groups):
-        big_t = duration[g * n_group]
+        big_t = 0.0
+        for c in range(n_group):
+            big_t = max(big_t, duration[g * n_group + c])
         n_inst = int(np.ceil(big_t / step_s)) + 1
         h = big_t / (n_inst - 1)
         h_max = max(h_max, h)
@@ -267,11 +269,12 @@ def _envelope(t0, p, v, a, j, duration, n_group, step_s, q_a, q_b, ndof, r_out, 
                 hi[i] = -np.inf
                 for c in range(n_group):
                     r = (g * n_group + c) * ndof + i
+                    tc = min(t, duration[g * n_group + c])  # a member may (wrongly) be shorter: hold its end
                     s = seg[c, i]
-                    while s < last and t0[r, s + 1] <= t:
+                    while s < last and t0[r, s + 1] <= tc:
                         s += 1
                     seg[c, i] = s
-                    tau = t - t0[r, s]
+                    tau = tc - t0[r, s]
                     q = p[r, s] + tau * (v[r, s] + tau * (a[r, s] / 2 + tau * j[r, s] / 6))
                     lo[i] = min(lo[i], q)
                     hi[i] = max(hi[i], q)

@@ -95,7 +95,7 @@ class CertificateSpec:
     ``n_durations`` durations evenly over D (ends included) at which all 2^14 vertices are checked
     exactly by 4 Ruckig solves each; ``n_random`` random (x0, T) pairs for the rule-of-three bound
     (3/16 per edge, 3/(16·edges) pooled over a roadmap, ``TubeTable.pooled_failure_bound``). 6 × 4 +
-    16 = 40 solves keep an edge near 1 ms. Corridor instants are at most ``corridor_step_s`` apart
+    16 = 40 solves keep an edge near 1.5 ms. Corridor instants are at most ``corridor_step_s`` apart
     (the slack between them is added exactly from the peak speed); ``corridor_safety`` covers the
     durations between the swept ones. ``corridor_cap_rad`` (optional) makes a wider corridor a
     certificate failure, for a caller that knows the clearance it can afford.

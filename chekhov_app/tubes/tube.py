@@ -101,6 +101,8 @@ class FlowTube:
     The control policy: a Ruckig reference (time-synchronised, to rest at q_b, limits
     ``max_velocity/acceleration/jerk``, ``minimum_duration`` = the scheduled t_f ∈ D) tracked by
     computed torque with gains ``kp``/``kd``, re-seeded when the error exceeds ``reseed_threshold_rad``.
+    Every certified motion stays in the corridor C(r) = {q_a + s(q_b − q_a) + δ : s ∈ [0, 1], |δ_i| <= r_i}
+    with r = ``corridor_radius`` (rad per joint): the set the collision layer must keep clear.
     """
 
     q_a: np.ndarray

@@ -173,3 +173,29 @@ def test_spec_errors():
     spec = TubeSpec(certificate=CertificateSpec(corridor_cap_rad=0.3))
     assert TubeSpec.from_dict(spec.to_dict()) == spec
     assert dataclasses.replace(spec) == spec
+
+
+def test_wam_model_energy_and_torque_headroom():
+    """On the project's WAM (chekhov_app.robot): energy via its RNEA, and references well inside torque limits."""
+    from chekhov_app.robot import load_robot
+    from chekhov_app.tubes import sample_reference
+    from chekhov_app.tubes.measure import random_edges
+
+    robot = load_robot()
+    lim = robot.limits
+    gen = ReferenceGenerator(lim)
+    q_a, q_b = random_edges(lim, 4, np.random.default_rng(2), margin_rad=0.12)
+    for e in range(4):
+        t = build_tube(q_a[e], q_b[e], lim, rng=e, inverse_dynamics=robot.inverse_dynamics)
+        assert t.valid, t.reason
+        traj = gen.trajectory(q_a[e], np.zeros(7), q_b[e], t.nominal_duration_s)
+        times = np.linspace(0, traj.duration, 4001)
+        q, qd, qdd = sample_reference(traj, times)
+        tau = np.array([robot.inverse_dynamics(q[i], qd[i], qdd[i]) for i in range(len(times))])
+        assert t.weight("energy") == pytest.approx(np.trapezoid(np.sum(tau**2, axis=1), times), rel=1e-5)
+        # the fastest certified reference from the worst vertex still leaves most of the torque for feedback
+        x0 = t.start_region.lo
+        fast = gen.trajectory(x0[:7], x0[7:], q_b[e], t.duration_bounds[0])
+        q, qd, qdd = sample_reference(fast, np.linspace(0, fast.duration, 400))
+        tau = np.array([robot.inverse_dynamics(q[i], qd[i], qdd[i]) for i in range(len(q))])
+        assert np.all(np.abs(tau) < 0.6 * lim.torque)

@@ -116,3 +116,12 @@ def test_certificate_counts(limits, edges):
     assert c.failure_bound == pytest.approx(3 / 16)
     assert c.max_duration_error_s <= 1e-6 and c.max_end_error <= 1e-6
     assert np.all(tube.corridor_radius >= c.max_deviation_rad)
+
+
+@pytest.mark.parametrize("acc, jerk", [(1e-12, 1e3), (1e-9, 1e-9)])
+def test_edge_ruckig_cannot_solve_is_invalid_not_a_crash(acc, jerk):
+    """Absurd limits: Ruckig throws (step 1) or returns a code its binding cannot name (-101)."""
+    slow = Limits(acceleration=[acc] * 7, jerk=[jerk] * 7)
+    tube = build_tube(np.zeros(7), np.full(7, 0.5), slow, rng=0)
+    assert not tube.valid and tube.reason.startswith("no reference: reference_failed")
+    assert tube.weight("duration") == np.inf and tube.duration_bounds == (np.inf, np.inf)
