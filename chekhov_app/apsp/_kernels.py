@@ -31,6 +31,7 @@ from ._store import (
     LH,
     LN,
     LP,
+    MARK,
     NCAP,
     NFREE,
     NHIST,
@@ -48,6 +49,8 @@ from ._store import (
     W,
     X,
     Y,
+    ZHEAD,
+    ZTAIL,
 )
 
 DONE = 0
@@ -103,10 +106,11 @@ def _less(w1, h1, w2, h2):
 
 @njit(cache=True)
 def _heap_push(hp, st, w, h, p):
+    """4-ary min-heap on (w, h): half the depth of a binary heap, and the children share cache lines."""
     i = st[HEAPN]
     st[HEAPN] = i + 1
     while i > 0:
-        par = (i - 1) >> 1
+        par = (i - 1) >> 2
         if _less(w, h, hp[par, HW], hp[par, HH]):
             hp[i, HW] = hp[par, HW]
             hp[i, HH] = hp[par, HH]
@@ -132,11 +136,13 @@ def _heap_pop(hp, st):
     p = hp[n, HID]
     i = 0
     while True:
-        c = 2 * i + 1
+        c = 4 * i + 1
         if c >= n:
             break
-        if c + 1 < n and _less(hp[c + 1, HW], hp[c + 1, HH], hp[c, HW], hp[c, HH]):
-            c += 1
+        end = min(c + 4, n)
+        for j in range(c + 1, end):
+            if _less(hp[j, HW], hp[j, HH], hp[c, HW], hp[c, HH]):
+                c = j
         if _less(hp[c, HW], hp[c, HH], w, h):
             hp[i, HW] = hp[c, HW]
             hp[i, HH] = hp[c, HH]
@@ -247,18 +253,21 @@ def run_heap(s, max_ext):
     """Fixup phase 3: settle pairs in key order, extending every path that newly becomes historical.
 
     Returns NEED_ROOM (heap state kept) when fewer than ``max_ext`` arena or heap slots are left, since one pop
-    creates at most in-degree + out-degree paths.
+    creates at most in-degree + out-degree paths, or when the zombie log is full. A replaced shortest path that
+    stays historical becomes a zombie and is logged.
     """
     P = s.p32
     Q = s.p64
     pairs = s.pairs
     hp = s.heap
     st = s.st
+    zlog = s.zlog
     ncap = st[NCAP]
     cap = len(P)
     hcap = len(hp)
+    zcap = len(zlog)
     while st[HEAPN] > 0:
-        if cap - st[TOP] + st[NFREE] < max_ext or hcap - st[HEAPN] < max_ext:
+        if cap - st[TOP] + st[NFREE] < max_ext or hcap - st[HEAPN] < max_ext or st[ZTAIL] >= zcap:
             return NEED_ROOM
         p, w, h = _heap_pop(hp, st)
         x = P[p, X]
@@ -268,6 +277,8 @@ def run_heap(s, max_ext):
         if q >= 0:
             if not _less(w, h, Q[q, W], Q[q, H]):
                 continue
+            zlog[st[ZTAIL]] = q
+            st[ZTAIL] += 1
         else:
             st[NSP] += 1
         pairs[pair, SP] = p
@@ -319,42 +330,47 @@ def run_heap(s, max_ext):
 def cleanup(s, starts):
     """Delete every stored path that contains one of the start paths, all at once (the batch cleanup).
 
-    Returns (affected pairs whose shortest path was deleted, paths deleted, zombies deleted).
+    Returns (affected pairs whose shortest path was deleted, paths deleted, zombies deleted, paths deleted per
+    start: each deleted path is counted for the first start whose closure reaches it).
     """
     P = s.p32
     st = s.st
     pairs = s.pairs
     queue = np.empty(max(64, 4 * len(starts)), np.int32)
+    per_start = np.zeros(len(starts), np.int64)
     qn = 0
-    for i in range(len(starts)):
-        p = starts[i]
-        if not P[p, FL] & DEAD:
-            P[p, FL] |= DEAD
-            if qn == len(queue):
-                queue = _grow(queue, qn + 1)
-            queue[qn] = p
-            qn += 1
     i = 0
-    while i < qn:
-        p = queue[i]
-        i += 1
-        for side in range(2):
-            head = LH if side == 0 else RH
-            nx = LN if side == 0 else RN
-            q0 = P[p, head]
-            if q0 < 0:
-                continue
-            q = q0
-            while True:
-                if not P[q, FL] & DEAD:
-                    P[q, FL] |= DEAD
-                    if qn == len(queue):
-                        queue = _grow(queue, qn + 1)
-                    queue[qn] = q
-                    qn += 1
-                q = P[q, nx]
-                if q == q0:
-                    break
+    for j in range(len(starts)):
+        p = starts[j]
+        if P[p, FL] & DEAD:
+            continue
+        q_before = qn
+        P[p, FL] |= DEAD
+        if qn == len(queue):
+            queue = _grow(queue, qn + 1)
+        queue[qn] = p
+        qn += 1
+        while i < qn:
+            p = queue[i]
+            i += 1
+            for side in range(2):
+                head = LH if side == 0 else RH
+                nx = LN if side == 0 else RN
+                q0 = P[p, head]
+                if q0 < 0:
+                    continue
+                q = q0
+                while True:
+                    if not P[q, FL] & DEAD:
+                        P[q, FL] |= DEAD
+                        if qn == len(queue):
+                            queue = _grow(queue, qn + 1)
+                        queue[qn] = q
+                        qn += 1
+                    q = P[q, nx]
+                    if q == q0:
+                        break
+        per_start[j] = qn - q_before
     ncap = st[NCAP]
     affected = np.empty(max(16, qn // 2), np.int64)
     na = 0
@@ -374,6 +390,8 @@ def cleanup(s, starts):
         else:
             while P[q, PN] != p:
                 q = P[q, PN]
+                if q < 0:
+                    raise AssertionError("path store corrupted: a deleted path is missing from its pair list")
             P[q, PN] = P[p, PN]
         if P[p, FL] & HIST:
             st[NHIST] -= 1
@@ -395,12 +413,12 @@ def cleanup(s, starts):
     st[FREE] = free
     st[NFREE] += qn
     st[NPATHS] -= qn
-    return affected[:na], qn, nz
+    return affected[:na], qn, nz, per_start
 
 
 @njit(cache=True)
 def find_zombies(s):
-    """Historical paths that are no longer the shortest path of their pair."""
+    """Historical paths that are no longer the shortest path of their pair (a full scan of the arena)."""
     P = s.p32
     ncap = s.st[NCAP]
     out = np.empty(1024, np.int32)
@@ -412,6 +430,48 @@ def find_zombies(s):
             out[k] = p
             k += 1
     return out[:k]
+
+
+@njit(cache=True)
+def oldest_zombies(s, k):
+    """Up to k current zombies from the head of the zombie log, consuming it (stale entries are skipped)."""
+    P = s.p32
+    st = s.st
+    ncap = st[NCAP]
+    out = np.empty(max(k, 1), np.int32)
+    j = 0
+    i = st[ZHEAD]
+    tail = st[ZTAIL]
+    while i < tail and j < k:
+        p = s.zlog[i]
+        i += 1
+        if P[p, FL] & HIST and not P[p, FL] & MARK and s.pairs[P[p, X] * ncap + P[p, Y], SP] != p:
+            P[p, FL] |= MARK
+            out[j] = p
+            j += 1
+    for t in range(j):
+        P[out[t], FL] &= ~MARK
+    st[ZHEAD] = i
+    return out[:j]
+
+
+@njit(cache=True)
+def compact_zlog(s):
+    """Keep only the log entries that are still zombies (once each), in order, at the front of the log."""
+    P = s.p32
+    st = s.st
+    ncap = st[NCAP]
+    j = 0
+    for i in range(st[ZHEAD], st[ZTAIL]):
+        p = s.zlog[i]
+        if P[p, FL] & HIST and not P[p, FL] & MARK and s.pairs[P[p, X] * ncap + P[p, Y], SP] != p:
+            P[p, FL] |= MARK
+            s.zlog[j] = p
+            j += 1
+    for i in range(j):
+        P[s.zlog[i], FL] &= ~MARK
+    st[ZHEAD] = 0
+    st[ZTAIL] = j
 
 
 @njit(cache=True)
@@ -466,6 +526,7 @@ def demote(s, paths):
 def reset(s):
     """Empty the store in place (a rebuild reuses the arena instead of allocating a second one)."""
     st = s.st
+    top = st[TOP]
     st[TOP] = 0
     st[FREE] = -1
     st[NFREE] = 0
@@ -473,9 +534,11 @@ def reset(s):
     st[NHIST] = 0
     st[NSP] = 0
     st[HEAPN] = 0
+    st[ZHEAD] = 0
+    st[ZTAIL] = 0
     s.pairs[:] = -1
     s.epath[:] = -1
-    s.p32[:, FL] = 0
+    s.p32[:top, FL] = 0  # the arena above the high-water mark is untouched (and not resident)
 
 
 # ---------------------------------------------------------------- queries

@@ -8,6 +8,10 @@ free list hands out scattered slots), see docs/apsp.md.
 
 All arrays live in one ``Store`` NamedTuple so a numba kernel takes a single argument. Growing an array replaces it,
 so growth returns a new tuple.
+
+The arena and the heap are reserved generously with ``np.zeros``, whose pages the OS commits only when first
+touched: resident memory follows the slots actually used, and the arena rarely has to be copied to grow (a copy
+would briefly hold two arenas).
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ HID = 2
 STORED = 1
 HIST = 2
 DEAD = 4
+MARK = 8  # scratch bit of one kernel call
 
 # slots of the int64 state vector ``st``
 TOP = 0  # first never-used arena slot
@@ -59,7 +64,9 @@ NSP = 5  # pairs with a shortest path (finite distance), the diagonal included
 HEAPN = 6  # entries in the heap scratch
 NCAP = 7  # row stride of the pair table (vertex capacity)
 CREATED = 8  # paths created since the counter was last cleared
-N_STATE = 9
+ZHEAD = 9  # first unread entry of the zombie log
+ZTAIL = 10  # entries written to the zombie log
+N_STATE = 11
 
 BYTES_PER_PATH = RECORD_BYTES
 BYTES_PER_PAIR = 8
@@ -75,6 +82,7 @@ class Store(NamedTuple):
     eh: np.ndarray  # per-edge tie-break
     epath: np.ndarray  # the edge's single-edge path, -1 when the edge is absent
     heap: np.ndarray  # (capacity, 3) int64: weight, tie-break, path
+    zlog: np.ndarray  # paths that became zombies, oldest first (entries may be stale; checked when read)
     st: np.ndarray
 
 
@@ -86,7 +94,7 @@ def _records(cap: int) -> tuple[np.ndarray, np.ndarray]:
     return p64.view(np.int32).reshape(cap, 16), p64
 
 
-def allocate(path_cap: int, ncap: int, edge_cap: int, heap_cap: int) -> Store:
+def allocate(path_cap: int, ncap: int, edge_cap: int, heap_cap: int, zlog_cap: int = 1024) -> Store:
     p32, p64 = _records(path_cap)
     st = np.zeros(N_STATE, np.int64)
     st[FREE] = -1
@@ -100,7 +108,8 @@ def allocate(path_cap: int, ncap: int, edge_cap: int, heap_cap: int) -> Store:
         ew=np.empty(edge_cap, np.int64),
         eh=np.empty(edge_cap, np.int64),
         epath=np.empty(edge_cap, np.int32),
-        heap=np.empty((heap_cap, 3), np.int64),
+        heap=np.zeros((heap_cap, 3), np.int64),
+        zlog=np.empty(zlog_cap, np.int32),
         st=st,
     )
 
@@ -113,13 +122,18 @@ def path_room(s: Store) -> int:
     return int(len(s.p32) - s.st[TOP] + s.st[NFREE])
 
 
+def used_path_bytes(s: Store) -> int:
+    """Bytes of the arena below its high-water mark (the part that is resident)."""
+    return int(s.st[TOP]) * RECORD_BYTES
+
+
 def grow_paths(s: Store, need: int) -> Store:
-    """Make room for ``need`` more paths, growing by at least 25 % so growth is amortized."""
+    """Make room for ``need`` more paths; the reserve grows by half, and only its used part is copied."""
     room = path_room(s)
     if room >= need:
         return s
     cap = len(s.p32)
-    new_cap = max(int(cap * 1.25) + 1024, cap + need - room + 1024)
+    new_cap = max(cap + cap // 2 + 1024, cap + need - room + 1024)
     used = int(s.st[TOP])
     p32, p64 = _records(new_cap)
     p64[:used] = s.p64[:used]
@@ -131,9 +145,23 @@ def grow_heap(s: Store, need: int) -> Store:
     cap = len(s.heap)
     if cap - n >= need:
         return s
-    heap = np.empty((max(int(cap * 1.5) + 1024, n + need + 1024), 3), np.int64)
+    heap = np.zeros((max(2 * cap + 1024, n + need + 1024), 3), np.int64)
     heap[:n] = s.heap[:n]
     return s._replace(heap=heap)
+
+
+def zlog_room(s: Store) -> int:
+    return int(len(s.zlog) - s.st[ZTAIL])
+
+
+def grow_zlog(s: Store, need: int) -> Store:
+    """Grow the zombie log (the caller compacts it first, so this runs only when the zombies need the room)."""
+    if zlog_room(s) >= need:
+        return s
+    live = int(s.st[ZTAIL])
+    zlog = np.empty(max(2 * len(s.zlog), live + need + 1024), np.int32)
+    zlog[:live] = s.zlog[:live]
+    return s._replace(zlog=zlog)
 
 
 def shrink_heap(s: Store, cap: int) -> Store:
@@ -168,5 +196,5 @@ def relayout_pairs(s: Store, n: int, new_ncap: int) -> Store:
 
 
 def nbytes(s: Store) -> int:
-    """Allocated bytes (the int64 view shares the int32 records' buffer)."""
-    return int(sum(a.nbytes for name, a in zip(s._fields, s) if name != "p64"))
+    """Resident bytes: the used part of the arena plus every other array (the int64 view shares the arena)."""
+    return used_path_bytes(s) + int(sum(a.nbytes for name, a in zip(s._fields, s) if name not in ("p32", "p64")))

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from . import _kernels as K
 from .dynamic import DynamicAPSP
 
 
@@ -25,5 +26,6 @@ def warm_up() -> float:
     g.distance(v, 3)
     g.distances()
     g.remove_vertex(v)
+    K.compact_zlog(g._s)  # otherwise reached only when the zombie log fills up
     g.purge_zombies()
     return time.perf_counter() - t0

@@ -17,9 +17,9 @@ Edge ids are stable: ``add_vertex`` appends its out-edges, then its in-edges, in
 vertex's edges to inf and marks it dead (it stays an isolated vertex; its edges can no longer be given a finite
 weight).
 
-Memory. Zombies (old shortest paths kept as historical) are purged together with the paths built on them once
-they exceed ``zombie_limit`` per pair; a purge needs no fixup, since no shortest path depends on a zombie. See
-docs/apsp.md for the measured figures.
+Memory. Zombies (old shortest paths kept historical) beyond ``zombie_limit`` per pair are demoted after each update,
+oldest first: the paths built on them are deleted and they stay stored as plain locally historical paths. No
+shortest path contains a zombie, so a purge needs no fixup. See docs/apsp.md for the measured figures.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import numpy as np
 
 from . import _kernels as K
 from . import _store
-from ._store import CREATED, NCAP, NHIST, NPATHS, NSP, SP, W, R, X
+from ._store import CREATED, NCAP, NHIST, NPATHS, NSP, R, SP, TOP, W, X, ZHEAD, ZTAIL
 from .static import build, settle
 
 DEFAULT_SCALE = 1_000_000
@@ -41,11 +41,19 @@ MAX_VERTICES = 1 << 16
 # A finite fixed-point weight stays below 2**46 so a path of up to MAX_VERTICES edges sums below 2**62.
 MAX_FIXED_WEIGHT = 1 << 46
 _TIE_BITS = 40
-# Measured crossover (docs/apsp.md): a batch that changes more than this fraction of the edges costs more as an
-# incremental update than a rebuild, so ``update`` rebuilds.
-DEFAULT_REBUILD_FRACTION = 0.25
-DEFAULT_ZOMBIE_LIMIT = 0.5
-_PAIR_RESERVE = 16
+# Measured crossover (docs/apsp.md): an update predicted to delete and re-create more than this fraction of the
+# stored paths costs more than a rebuild, so ``update`` rebuilds; a batch changing more than the edge fraction
+# rebuilds without predicting.
+DEFAULT_REBUILD_THRESHOLD = 0.5
+DEFAULT_REBUILD_FRACTION = 0.5
+_DELETE_DISCOUNT = 1.25
+DEFAULT_ZOMBIE_LIMIT = 0.1
+_PAIR_RESERVE = 16  # vertices that add_vertex can append before the pair table is laid out again
+# Initial sizes: the arena and the build heap are reserved lazily (pages are committed when touched), so generous
+# is cheap; tests shrink these to exercise growth.
+_RESERVE_PER_PAIR = 4.0
+_HEAP_PER_PAIR = 0.5
+_SLACK = 4096
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,7 @@ class UpdateStats:
     paths_created: int
     paths_deleted: int
     affected_pairs: int
+    predicted_paths: int
     stored_paths: int
     paths_per_pair: float
     zombies: int
@@ -93,10 +102,7 @@ def _int_array(name: str, value: object, length: int | None = None) -> np.ndarra
     if a.ndim != 1:
         raise ValueError(f"{name}: expected a 1-D array, got shape {a.shape}")
     if a.size and a.dtype.kind not in "iu":
-        if a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
-            a = a.astype(np.int64)
-        else:
-            raise ValueError(f"{name}: expected integers, got dtype {a.dtype}")
+        raise ValueError(f"{name}: expected integers, got dtype {a.dtype}")
     if length is not None and len(a) != length:
         raise ValueError(f"{name}: expected length {length}, got {len(a)}")
     return a.astype(np.int64)
@@ -120,6 +126,7 @@ class DynamicAPSP:
         seed: int = 0,
         scale: int = DEFAULT_SCALE,
         rebuild_fraction: float = DEFAULT_REBUILD_FRACTION,
+        rebuild_threshold: float = DEFAULT_REBUILD_THRESHOLD,
         zombie_limit: float = DEFAULT_ZOMBIE_LIMIT,
     ) -> None:
         t0 = time.perf_counter()
@@ -137,11 +144,14 @@ class DynamicAPSP:
             raise ValueError(f"scale: must be >= 1, got {scale}")
         if not (isinstance(rebuild_fraction, (int, float)) and 0.0 < rebuild_fraction):
             raise ValueError(f"rebuild_fraction: must be a number > 0, got {rebuild_fraction!r}")
+        if not (isinstance(rebuild_threshold, (int, float)) and 0.0 < rebuild_threshold):
+            raise ValueError(f"rebuild_threshold: must be a number > 0, got {rebuild_threshold!r}")
         if not (isinstance(zombie_limit, (int, float)) and 0.0 <= zombie_limit):
             raise ValueError(f"zombie_limit: must be a number >= 0, got {zombie_limit!r}")
         self._scale = scale
         self._seed = int(seed)
         self._rebuild_fraction = float(rebuild_fraction)
+        self._rebuild_threshold = float(rebuild_threshold)
         self._zombie_limit = float(zombie_limit)
         t = _int_array("tails", tails)
         m = len(t)
@@ -166,22 +176,26 @@ class DynamicAPSP:
         self._m = m
         self._alive = np.ones(n, bool)
         self._wfloat = w.copy()
+        self._load = np.full(m, -1, np.int64)  # paths each edge carried when last deleted (-1: never measured)
+        self._mean_load = -1.0
         self._pair_edge = np.full(ncap * ncap, -1, np.int32)
         self._pair_edge[keys] = np.arange(m, dtype=np.int32)
         self._outdeg = np.bincount(t, minlength=n).astype(np.int64)
         self._indeg = np.bincount(h, minlength=n).astype(np.int64)
         finite = np.flatnonzero(fixed >= 0)
-        est = int(min(m * n + n, 1.3 * n * n)) + n + m + 1024
-        s = _store.allocate(est, ncap, max(m, 16), max(4 * n + 1024, len(finite) + 1024))
+        # Reserve (not commit) room for 4 paths per pair; 2-D roadmaps use 1.1-1.6, 7-D ones 2-3 (docs/apsp.md).
+        reserve = int(min(m * n + n, _RESERVE_PER_PAIR * n * n)) + n + m + _SLACK
+        heap = max(4 * n + _SLACK, len(finite) + _SLACK, int(_HEAP_PER_PAIR * n * n))
+        s = _store.allocate(reserve, ncap, max(m, 16), heap, zlog_cap=max(16, _SLACK // 4))
         s.etail[:m] = t
         s.ehead[:m] = h
         s.ew[:m] = fixed
         s.eh[:m] = tie_breaks(self._seed, np.arange(m))
         s.epath[:m] = -1
         self._s = build(s, n, finite, self._max_ext())
-        self._s = _store.shrink_heap(self._s, 4 * n + 1024)
+        self._s = _store.shrink_heap(self._s, 4 * n + _SLACK)
         self._build_s = time.perf_counter() - t0
-        self._last = self._stats(0, int(self._s.st[CREATED]), 0, 0, 0, False, 0.0, self._build_s, 0.0, t0)
+        self._last = self._stats(0, int(self._s.st[CREATED]), 0, 0, 0, 0, True, 0.0, self._build_s, 0.0, t0)
         self._s.st[CREATED] = 0
 
     # ------------------------------------------------------------------ queries
@@ -282,18 +296,20 @@ class DynamicAPSP:
         return out
 
     def memory_bytes(self) -> int:
-        """Bytes held by the engine's arrays (allocated capacity, not only the used part)."""
-        return _store.nbytes(self._s) + self._pair_edge.nbytes + self._wfloat.nbytes + 3 * self._alive.nbytes * 8
+        """Resident bytes of the engine's arrays (the arena counted up to its high-water mark)."""
+        extra = (self._pair_edge, self._wfloat, self._load, self._outdeg, self._indeg, self._alive)
+        return _store.nbytes(self._s) + sum(a.nbytes for a in extra)
 
     def counts(self) -> dict[str, int]:
-        """Stored paths, historical paths, finite pairs, zombies and the arena capacity."""
+        """Stored paths, historical paths, finite pairs, zombies, arena slots used and reserved."""
         st = self._s.st
         return {
             "stored_paths": int(st[NPATHS]),
             "historical": int(st[NHIST]),
             "finite_pairs": int(st[NSP]),
             "zombies": int(st[NHIST] - st[NSP]),
-            "capacity": _store.path_capacity(self._s),
+            "arena_used": int(st[TOP]),
+            "arena_reserved": _store.path_capacity(self._s),
         }
 
     # ------------------------------------------------------------------ updates
@@ -302,14 +318,16 @@ class DynamicAPSP:
         """Set the weights of a batch of edges (inf blocks, finite restores or changes), as one cleanup + fixup.
 
         ``new_weights`` may be a scalar applied to every edge of the batch. Edges whose weight does not change are
-        skipped. A batch changing more than ``rebuild_fraction`` of the edges rebuilds the store instead.
+        skipped. The update rebuilds the store instead when the batch changes more than ``rebuild_fraction`` of the
+        finite edges, or when it is predicted to cost more than a rebuild: deleted paths / 1.25 + the paths the
+        new edges carried when last deleted > ``rebuild_threshold`` x stored paths (measured, docs/apsp.md).
         """
         ids = _int_array("edge_ids", edge_ids)
         bad = np.flatnonzero((ids < 0) | (ids >= self._m))
         if bad.size:
             raise ValueError(f"edge_ids: edge id {ids[bad[0]]} out of range [0, {self._m})")
-        if np.ndim(new_weights) == 0:
-            new_weights = np.full(len(ids), new_weights, dtype=float) if _is_real(new_weights) else new_weights
+        if np.ndim(new_weights) == 0 and _is_real(new_weights):
+            new_weights = np.full(len(ids), float(new_weights))  # type: ignore[arg-type]
         w, fixed = self._weights_checked("new_weights", new_weights, len(ids))
         if len(np.unique(ids)) != len(ids):
             u, c = np.unique(ids, return_counts=True)
@@ -346,9 +364,9 @@ class DynamicAPSP:
             k = len(ends) - len(items)
             if len(set(ends[k:])) != len(items):
                 raise ValueError(f"{name}: duplicate vertex (parallel edges)")
-        w, fixed = self._weights_checked(
-            "out_edges/in_edges weights", np.array([it[1] for it in outs + ins], dtype=object), len(outs) + len(ins)
-        )
+        w_out, f_out = self._weights_checked("out_edges weights", np.array([it[1] for it in outs], object), len(outs))
+        w_in, f_in = self._weights_checked("in_edges weights", np.array([it[1] for it in ins], object), len(ins))
+        w, fixed = np.concatenate([w_out, w_in]), np.concatenate([f_out, f_in])
         v = self._n
         n_new = v + 1
         s = self._s
@@ -381,6 +399,7 @@ class DynamicAPSP:
         self._indeg = np.append(self._indeg, 0)
         np.add.at(self._outdeg, tails, 1)
         np.add.at(self._indeg, heads, 1)
+        self._load = np.append(self._load, np.full(k, -1, np.int64))
         wf = np.full(self._m, np.inf)
         wf[:m0] = self._wfloat[:m0]
         self._wfloat = wf
@@ -404,20 +423,13 @@ class DynamicAPSP:
         t0 = time.perf_counter()
         self._rebuild()
         t1 = time.perf_counter()
-        return self._finish(0, 0, 0, True, 0.0, t1 - t0, 0.0, t0)
+        return self._finish(0, 0, 0, 0, True, 0.0, t1 - t0, 0.0, t0)
 
     def purge_zombies(self) -> int:
-        """Turn every zombie back into a plain stored path; returns how many zombies there were.
-
-        A zombie stays stored while its l and r are historical (it is still locally historical); every path built
-        on a zombie is deleted with its own extensions. No shortest path depends on a zombie, so no fixup follows.
-        """
+        """Turn every zombie back into a plain stored path now (e.g. while idle); returns how many there were."""
         zombies = K.find_zombies(self._s)
-        if len(zombies) == 0:
-            return 0
-        affected, _, nz = K.cleanup(self._s, K.extensions_of(self._s, zombies))
-        assert len(affected) == 0, "a purge never deletes a shortest path"
-        return int(nz) + int(K.demote(self._s, zombies))
+        self._s.st[ZHEAD] = self._s.st[ZTAIL] = 0
+        return self._purge(zombies)
 
     # ------------------------------------------------------------------ internals
 
@@ -455,20 +467,26 @@ class DynamicAPSP:
         fixed = fixed[changed]
         k = len(ids)
         if k == 0:
-            return self._finish(0, 0, 0, False, 0.0, 0.0, 0.0, t0)
-        alive_edges = max(1, int(np.count_nonzero(s.ew[: self._m] >= 0)))
-        if k > self._rebuild_fraction * alive_edges:
-            s.ew[ids] = fixed
-            self._rebuild()
-            t1 = time.perf_counter()
-            return self._finish(k, 0, 0, True, 0.0, t1 - t0, 0.0, t0)
-        starts = s.epath[ids]
-        starts = starts[starts >= 0].astype(np.int32)
+            return self._finish(0, 0, 0, 0, False, 0.0, 0.0, 0.0, t0)
+        stored = int(s.st[NPATHS])
+        finite_edges = max(1, int(np.count_nonzero(s.ew[: self._m] >= 0)))
+        was_finite = s.ew[ids] >= 0
+        starts = s.epath[ids[was_finite]].astype(np.int32)
         s.ew[ids] = fixed
         s.epath[ids] = -1
-        affected, ndel, _ = K.cleanup(s, starts)
-        t1 = time.perf_counter()
+        if k > self._rebuild_fraction * finite_edges:
+            self._rebuild()
+            return self._finish(k, 0, 0, 0, True, 0.0, time.perf_counter() - t0, 0.0, t0)
+        affected, ndel, _, per_start = K.cleanup(s, starts)
+        self._load[ids[was_finite]] = per_start
         new_edges = ids[fixed >= 0]
+        inserted = self._predicted_load(new_edges)
+        predicted = int(ndel) + inserted
+        t1 = time.perf_counter()
+        # Deleted paths are cheaper than inserted ones (a block re-creates only part of what it deleted).
+        if ndel / _DELETE_DISCOUNT + inserted > self._rebuild_threshold * stored:
+            self._rebuild()
+            return self._finish(k, int(ndel), len(affected), predicted, True, t1 - t0, time.perf_counter() - t1, 0.0, t0)
         s = _store.grow_paths(s, len(new_edges))
         s = _store.grow_heap(s, len(new_edges) + len(affected))
         K.insert_edges(s, new_edges)
@@ -477,26 +495,84 @@ class DynamicAPSP:
         self._s = s
         t2 = time.perf_counter()
         purged = 0
-        if s.st[NHIST] - s.st[NSP] > self._zombie_limit * max(1, self._n) ** 2:
-            purged = self.purge_zombies()
+        excess = int(s.st[NHIST] - s.st[NSP]) - int(self._zombie_limit * self._n**2)
+        if excess > 0:
+            purged = self._purge(K.oldest_zombies(s, excess))
         t3 = time.perf_counter()
-        return self._finish(k, int(ndel), len(affected), False, t1 - t0, t2 - t1, t3 - t2, t0, purged)
+        return self._finish(k, int(ndel), len(affected), predicted, False, t1 - t0, t2 - t1, t3 - t2, t0, purged)
+
+    def _predicted_load(self, edges: np.ndarray) -> int:
+        """Paths the (re)inserted edges are expected to carry: what each carried when last deleted, else the mean
+        load of an edge (stored paths x mean hops / finite edges)."""
+        if len(edges) == 0:
+            return 0
+        load = self._load[edges]
+        unknown = load < 0
+        if unknown.any():
+            if self._mean_load < 0:
+                self._mean_load = self._estimate_mean_load()
+            load = np.where(unknown, self._mean_load, load)
+        return int(load.sum())
+
+    def _estimate_mean_load(self) -> float:
+        s = self._s
+        n = self._n
+        finite = max(1, int(np.count_nonzero(s.ew[: self._m] >= 0)))
+        if n < 2:
+            return 0.0
+        rng = np.random.default_rng(self._seed)
+        ncap = int(s.st[NCAP])
+        hops = [len(K.path_vertices(s, int(x) * ncap + int(y))) - 1 for x, y in rng.integers(0, n, (64, 2))]
+        reach = [h for h in hops if h > 0]
+        mean_hops = float(np.mean(reach)) if reach else 1.0
+        return float(s.st[NPATHS]) * mean_hops / finite
+
+    def _purge(self, zombies: np.ndarray) -> int:
+        """Demote ``zombies``: each stays stored while its l and r are historical (it is still locally historical),
+        and every path built on one is deleted with its own extensions. No shortest path contains a zombie, so no
+        fixup follows."""
+        if len(zombies) == 0:
+            return 0
+        affected, _, nz, _ = K.cleanup(self._s, K.extensions_of(self._s, zombies))
+        assert len(affected) == 0, "a purge never deletes a shortest path"
+        return int(nz) + int(K.demote(self._s, zombies))
 
     def _rebuild(self) -> None:
         s = self._s
         finite = np.flatnonzero(s.ew[: self._m] >= 0)
-        self._s = build(s, self._n, finite, self._max_ext())
+        self._s = _store.shrink_heap(build(s, self._n, finite, self._max_ext()), 4 * self._n + _SLACK)
+        self._mean_load = -1.0
 
     def _finish(
-        self, k: int, ndel: int, naff: int, rebuilt: bool, c_s: float, f_s: float, p_s: float, t0: float, purged: int = 0
+        self,
+        k: int,
+        ndel: int,
+        naff: int,
+        predicted: int,
+        rebuilt: bool,
+        c_s: float,
+        f_s: float,
+        p_s: float,
+        t0: float,
+        purged: int = 0,
     ) -> UpdateStats:
         created = int(self._s.st[CREATED])
         self._s.st[CREATED] = 0
-        self._last = self._stats(k, created, ndel, naff, purged, rebuilt, c_s, f_s, p_s, t0)
+        self._last = self._stats(k, created, ndel, naff, predicted, purged, rebuilt, c_s, f_s, p_s, t0)
         return self._last
 
     def _stats(
-        self, k: int, created: int, ndel: int, naff: int, purged: int, rebuilt: bool, c_s: float, f_s: float, p_s: float,
+        self,
+        k: int,
+        created: int,
+        ndel: int,
+        naff: int,
+        predicted: int,
+        purged: int,
+        rebuilt: bool,
+        c_s: float,
+        f_s: float,
+        p_s: float,
         t0: float,
     ) -> UpdateStats:
         st = self._s.st
@@ -506,6 +582,7 @@ class DynamicAPSP:
             paths_created=created,
             paths_deleted=ndel,
             affected_pairs=naff,
+            predicted_paths=predicted,
             stored_paths=npaths,
             paths_per_pair=npaths / max(1, self._n) ** 2,
             zombies=int(st[NHIST] - st[NSP]),
@@ -519,6 +596,8 @@ class DynamicAPSP:
 
 
 def _is_real(x: object) -> bool:
+    if isinstance(x, np.ndarray):
+        return x.dtype.kind in "iuf"
     return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _kernels as K
-from ._store import NPATHS, Store, grow_heap, grow_paths
+from ._store import NPATHS, Store, grow_heap, grow_paths, grow_zlog, zlog_room
 
 
 def settle(s: Store, max_ext: int) -> Store:
@@ -19,6 +19,9 @@ def settle(s: Store, max_ext: int) -> Store:
     while K.run_heap(s, max_ext) == K.NEED_ROOM:
         s = grow_paths(s, max_ext)
         s = grow_heap(s, max_ext)
+        if zlog_room(s) == 0:
+            K.compact_zlog(s)
+            s = grow_zlog(s, max(1024, len(s.zlog) // 4))
     return s
 
 
