@@ -145,7 +145,7 @@ class CollisionChecker:
     def _rebuild(self) -> None:
         gm = pin.GeometryModel()
         for g in self._arm.geometryObjects:
-            gm.addGeometryObject(g.copy() if hasattr(g, "copy") else g)
+            gm.addGeometryObject(g.copy())
         env_ids = [gm.addGeometryObject(o) for o in self._static_objs]
         mov_ids: dict[str, int] = {}
         for name, box in self._movable.items():

@@ -14,6 +14,8 @@ def main(args: argparse.Namespace) -> int:
     from .executor import dask_client, local_pool
     from .roadmap import Roadmap, cache_stem
 
+    if args.workers is not None and args.workers < 1:
+        raise CompileError(f"--workers: must be at least 1 (got {args.workers})")
     scene = load_scene(args.scene)
     robot = load_robot(scene)
     if args.dask:

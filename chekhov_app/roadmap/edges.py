@@ -45,3 +45,12 @@ def edge_sample_table(Q: np.ndarray, pairs: np.ndarray, resolution_rad: float) -
     for p, (a, b) in enumerate(pairs):
         samples[offsets[p]:offsets[p + 1]] = segment_samples(Q[a], Q[b], resolution_rad)
     return samples, offsets
+
+
+def select_pairs(samples: np.ndarray, offsets: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sample table restricted to the pairs where ``keep`` is true (same layout as ``edge_sample_table``)."""
+    counts = np.diff(offsets)[keep]
+    rows = np.repeat(keep, np.diff(offsets))
+    new_offsets = np.zeros(len(counts) + 1, dtype=np.int64)
+    np.cumsum(counts, out=new_offsets[1:])
+    return samples[rows], new_offsets

@@ -20,7 +20,7 @@ from .. import __version__
 from ..errors import CompileError
 from . import cache
 from .cache import _p
-from .edges import edge_sample_table, knn_pairs
+from .edges import edge_sample_table, knn_pairs, select_pairs
 from .executor import Executor, SerialExecutor, local_pool, run_all
 from .index import SweptIndex, box_world_aabb
 from .sampling import sample_nodes
@@ -165,9 +165,10 @@ class Roadmap:
             chunks = [{"recipe": recipe, "Q": samples[s:s + CHUNK_CONFIGS]} for s in range(0, len(samples), CHUNK_CONFIGS)]
             with _progress(progress, len(chunks), "edge checks") as bar:
                 ok = np.concatenate(run_all(executor, check_chunk, chunks, bar)) if chunks else np.zeros(0, bool)
-            pair_ok = np.array([ok[offsets[p]:offsets[p + 1]].all() for p in range(len(pairs))], dtype=bool)
+            pair_ok = np.logical_and.reduceat(ok, offsets[:-1]) if len(pairs) else np.zeros(0, bool)
             stats.pairs_considered = len(pairs)
             pairs = pairs[pair_ok]
+            samples, offsets = select_pairs(samples, offsets, pair_ok)
             stats.pairs_valid = len(pairs)
             stats.seconds["edge_checks"] = time.perf_counter() - t
 
@@ -181,10 +182,7 @@ class Roadmap:
             weights = tubes.weights(rp.objective)
             weights = np.where(valid, weights, np.inf)
             # a pair stays only if both directions have a certified tube
-            keep_pair = np.zeros(len(pairs), bool)
-            keep_pair[edge_pair[valid]] = True
-            both = np.bincount(edge_pair[valid], minlength=len(pairs)) == 2
-            keep_pair &= both
+            keep_pair = np.bincount(edge_pair[valid], minlength=len(pairs)) == 2
             new_id = np.cumsum(keep_pair) - 1
             keep_edge = keep_pair[edge_pair]
             directed, edge_pair, weights = directed[keep_edge], new_id[edge_pair[keep_edge]], weights[keep_edge]
@@ -194,7 +192,7 @@ class Roadmap:
             stats.seconds["tubes"] = time.perf_counter() - t
 
             t = time.perf_counter()
-            samples, offsets = edge_sample_table(Q, pairs, rp.edge_resolution_rad)
+            samples, offsets = select_pairs(samples, offsets, keep_pair)
             chunks = [{"recipe": recipe, "Q": samples[s:s + CHUNK_CONFIGS]} for s in range(0, len(samples), CHUNK_CONFIGS)]
             with _progress(progress, len(chunks), "swept index") as bar:
                 aabbs = np.concatenate(run_all(executor, capsule_chunk, chunks, bar)) if chunks else np.zeros((0, 1, 7))

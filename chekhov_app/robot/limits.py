@@ -34,14 +34,19 @@ _JERK = tuple(10.0 * a for a in _ACC)
 _TORQUE = (150.0, 125.0, 40.0, 60.0, 5.0, 5.0, 2.0)
 
 
-def _vec(values, name: str) -> np.ndarray:
+def finite_vector(values, name: str, length: int = NDOF, what: str = "values") -> np.ndarray:
+    """Read-only float array of exactly ``length`` finite entries, or a ValueError naming ``name``."""
     arr = np.array(values, dtype=float).reshape(-1)
-    if arr.shape != (NDOF,):
-        raise ValueError(f"limits.{name}: expected {NDOF} values, got {arr.size}")
+    if arr.shape != (length,):
+        raise ValueError(f"{name}: expected {length} {what}, got {arr.size}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"limits.{name}: values must be finite ({arr.tolist()})")
+        raise ValueError(f"{name}: values must be finite ({arr.tolist()})")
     arr.setflags(write=False)
     return arr
+
+
+def _vec(values, name: str) -> np.ndarray:
+    return finite_vector(values, f"limits.{name}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,19 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from chekhov_app.robot.limits import NDOF, Limits
+from chekhov_app.robot.limits import NDOF, Limits, finite_vector
 
 STATE_DIM = 2 * NDOF
 
 
 def _state_vector(values, name: str) -> np.ndarray:
-    arr = np.array(values, dtype=float).reshape(-1)
-    if arr.shape != (STATE_DIM,):
-        raise ValueError(f"{name}: expected {STATE_DIM} values (q then q̇), got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: values must be finite ({arr.tolist()})")
-    arr.setflags(write=False)
-    return arr
+    return finite_vector(values, name, STATE_DIM, "values (q then q̇)")
 
 
 @dataclass(frozen=True, eq=False)

@@ -96,7 +96,7 @@ def test_deep_overlap_after_a_far_query_collides(robot):
     checker.move_obstacle("drop", centre)
     assert not checker.is_valid(q)
     probe = ObstacleProbe(robot, Box("drop", (0.08, 0.08, 0.08), tuple(centre)), 0.0)
-    assert probe.collides(np.array([np.zeros(7) + 2.0 * 0, q]))[1]
+    assert probe.collides(np.array([np.zeros(7), q]))[1]
 
 
 def test_margin_is_respected(robot):
