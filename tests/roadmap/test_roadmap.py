@@ -111,7 +111,7 @@ def test_process_pool_and_dask_give_identical_roadmaps(robot, make_scene):
     sc = make_scene(samples=15, seed=9)
     ref = Roadmap.compile(sc, robot, executor="serial")
     pooled = Roadmap.compile(sc, robot)  # default: local process pool
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, Client(cluster) as client:
         dasked = Roadmap.compile(sc, robot, executor=client)
     for other in (pooled, dasked):
         for name in ("nodes", "edges", "weights", "sample_q"):
