@@ -1,0 +1,151 @@
+"""The reactive graph: roadmap edges with live blocking counts, the dynamic APSP, and the anytime answer.
+
+Obstacles change which edges are blocked; each edge counts the obstacles blocking it, so an obstacle that moves
+changes only the edges entering or leaving its own blocked set. After such a delta the active goal's exact path
+comes first from a single-pair Dijkstra on the current weights; the all-pairs structure is restored in one
+cleanup + fixup batch, immediately or later (``restore``). Both answers are exact: they have the same cost.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..apsp import DynamicAPSP
+from .search import CSRGraph, SinglePair
+
+
+@dataclass(frozen=True)
+class Delta:
+    """Edges whose blocked state changed: ``blocked`` went 0 -> blocked, ``freed`` went blocked -> 0."""
+
+    blocked: np.ndarray
+    freed: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.blocked.size + self.freed.size)
+
+
+class ReactiveGraph:
+    """Directed graph over ``n`` vertices with base weights (inf = never usable, e.g. an invalid tube)."""
+
+    def __init__(self, n: int, edges: np.ndarray, base_weights: np.ndarray, *, seed: int = 0):
+        self.edges = np.asarray(edges, np.int64).reshape(-1, 2)
+        self.base = np.asarray(base_weights, float).copy()
+        self.count = np.zeros(len(self.edges), np.int32)
+        self.alive = np.ones(n, bool)
+        self._w = self.base.copy()
+        self.apsp = DynamicAPSP(n, self.edges[:, 0], self.edges[:, 1], self.base, seed=seed)
+        self._pending: set[int] = set()
+        self._csr_dirty = True
+        self._search: SinglePair | None = None
+
+    # ------------------------------------------------------------------------------------- state
+
+    @property
+    def n(self) -> int:
+        return int(self.alive.size)
+
+    @property
+    def pending(self) -> bool:
+        """True while the APSP lags the current weights (a deferred restore)."""
+        return bool(self._pending)
+
+    def weights(self) -> np.ndarray:
+        """Current weights: base, or inf where blocked or the edge touches a removed vertex (read-only view)."""
+        v = self._w.view()
+        v.flags.writeable = False
+        return v
+
+    def blocked(self) -> np.ndarray:
+        return np.flatnonzero(self.count > 0)
+
+    # ------------------------------------------------------------------------------------- events
+
+    def change(self, entering: np.ndarray, leaving: np.ndarray) -> Delta:
+        """One obstacle's blocked set gained ``entering`` and lost ``leaving`` (edge ids, unique each)."""
+        entering = np.asarray(entering, np.int64)
+        leaving = np.asarray(leaving, np.int64)
+        before_e = self.count[entering] == 0
+        self.count[entering] += 1
+        self.count[leaving] -= 1
+        after_l = self.count[leaving] == 0
+        newly_blocked = entering[before_e]
+        newly_freed = leaving[after_l]
+        self._w[newly_blocked] = np.inf
+        self._w[newly_freed] = self.base[newly_freed]
+        dead = ~(self.alive[self.edges[newly_freed, 0]] & self.alive[self.edges[newly_freed, 1]])
+        self._w[newly_freed[dead]] = np.inf
+        self._pending.update(newly_blocked.tolist())
+        self._pending.update(newly_freed.tolist())
+        return Delta(np.sort(newly_blocked), np.sort(newly_freed))
+
+    def restore(self) -> float:
+        """Bring the APSP up to the current weights (one batch); returns the seconds it took."""
+        if not self._pending:
+            return 0.0
+        t0 = time.perf_counter()
+        ids = np.fromiter(self._pending, np.int64, len(self._pending))
+        w = self._w[ids]
+        self.apsp.update(ids, w)
+        self._pending.clear()
+        return time.perf_counter() - t0
+
+    # ------------------------------------------------------------------------------------ queries
+
+    def shortest(self, source: int, target: int) -> tuple[float, list[int]]:
+        """(cost, edge ids) on the current weights: APSP lookup when restored, else single-pair Dijkstra."""
+        if not self._pending:
+            d = self.apsp.distance(source, target)
+            if not np.isfinite(d):
+                return np.inf, []
+            return d, self.apsp.path_edges(source, target)
+        return self.single_pair(source, target)
+
+    def single_pair(self, source: int, target: int, weights: np.ndarray | None = None) -> tuple[float, list[int]]:
+        if self._csr_dirty or self._search is None:
+            self._search = SinglePair(CSRGraph.from_edges(self.n, self.edges))
+            self._csr_dirty = False
+        w = self._w if weights is None else weights
+        return self._search.search(w, self.edges[:, 0], source, target)
+
+    def distance(self, source: int, target: int) -> float:
+        if self._pending:
+            self.restore()
+        return self.apsp.distance(source, target)
+
+    def reachable_ignoring_obstacles(self, source: int, target: int) -> bool:
+        w = np.where(self.alive[self.edges[:, 0]] & self.alive[self.edges[:, 1]], self.base, np.inf)
+        return bool(np.isfinite(self.single_pair(source, target, w)[0]))
+
+    # ---------------------------------------------------------------------------------- structure
+
+    def add_vertex(self, out_edges: list[tuple[int, float, int]], in_edges: list[tuple[int, float, int]]) -> tuple[int, np.ndarray]:
+        """Append a vertex; edges as (other vertex, base weight, obstacles blocking it now). Returns (id, edge ids)."""
+        if self._pending:
+            self.restore()
+        cur_out = [(u, np.inf if c else w) for u, w, c in out_edges]
+        cur_in = [(u, np.inf if c else w) for u, w, c in in_edges]
+        v = self.apsp.add_vertex(cur_out, cur_in)
+        m0 = len(self.edges)
+        new = np.array([[v, u] for u, _, _ in out_edges] + [[u, v] for u, _, _ in in_edges], np.int64).reshape(-1, 2)
+        base = np.array([w for _, w, _ in out_edges] + [w for _, w, _ in in_edges], float)
+        counts = np.array([c for _, _, c in out_edges] + [c for _, _, c in in_edges], np.int32)
+        self.edges = np.vstack([self.edges, new])
+        self.base = np.concatenate([self.base, base])
+        self.count = np.concatenate([self.count, counts])
+        self._w = np.concatenate([self._w, np.where(counts > 0, np.inf, base)])
+        self.alive = np.append(self.alive, True)
+        self._csr_dirty = True
+        return v, np.arange(m0, m0 + len(new))
+
+    def remove_vertex(self, v: int) -> None:
+        if self._pending:
+            self.restore()
+        self.apsp.remove_vertex(v)
+        self.alive[v] = False
+        touch = (self.edges[:, 0] == v) | (self.edges[:, 1] == v)
+        self._w[touch] = np.inf

@@ -1,0 +1,548 @@
+"""The Workbench facade: one object the browser UI, the headless runner and the benchmarks all drive.
+
+Data flows one way: scene -> compiled roadmap (cached) -> reactive graph (blocking counts + dynamic APSP) ->
+plans. Movable obstacles live here; every add / move / remove turns into the delta of edges entering or
+leaving that obstacle's blocked set, then the active goal's exact path, then (now or deferred) the all-pairs
+restore, each timed in the returned ``UpdateReport``. Off-graph starts and goals (a configuration, a tool pose,
+the robot's current state) are joined to the graph by checked local tubes.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import PlanningError
+from .planner import Plan, ReactiveGraph, make_plan
+from .robot.limits import NDOF
+
+Goal = str | int | np.ndarray | Any
+
+
+@dataclass(frozen=True, eq=False)
+class UpdateReport:
+    """What one obstacle event did, with the seconds of each stage (``restore_s`` None when deferred)."""
+
+    seq: int
+    event: str
+    name: str
+    blocked: np.ndarray
+    freed: np.ndarray
+    detection_s: float
+    active_path_s: float
+    restore_s: float | None
+    active_path: list[int] | None = None
+    active_cost: float | None = None
+    candidates: int = 0
+
+    @property
+    def edges_changed(self) -> int:
+        return int(self.blocked.size + self.freed.size)
+
+    @property
+    def total_s(self) -> float:
+        return self.detection_s + self.active_path_s + (self.restore_s or 0.0)
+
+    def summary(self) -> str:
+        """``replan 12: 143 edges, 2.1 ms`` (event to active-goal path; what the UI's status line shows)."""
+        ms = (self.detection_s + self.active_path_s) * 1e3
+        return f"replan {self.seq}: {self.edges_changed} edges, {ms:.1f} ms"
+
+
+@dataclass(frozen=True)
+class PoseReport:
+    """A pre-grasp pose inserted into the live graph without a recompile."""
+
+    name: str
+    node: int
+    edges: np.ndarray
+    neighbours: tuple[int, ...]
+    seconds: float
+
+
+@dataclass
+class _Extra:
+    """Edges added after compile (authored poses): their check configurations and tubes."""
+
+    samples: dict[int, np.ndarray] = field(default_factory=dict)
+    tubes: dict[int, Any] = field(default_factory=dict)
+
+
+class Workbench:
+    """Live planning state over one scene. Thread-safe: every public method holds one re-entrant lock."""
+
+    def __init__(self, scene, *, robot=None, roadmap=None, cache_dir: Path | None = None, executor=None,
+                 progress: bool = False, defer_restore: bool = False, skip_invalid: bool = False):
+        from .collision import CollisionChecker
+        from .robot import load_robot
+        from .roadmap import Roadmap
+
+        self._lock = threading.RLock()
+        self._base_scene = scene
+        self.robot = robot or load_robot(scene)
+        if roadmap is None:
+            roadmap, self.roadmap_source = Roadmap.load_or_compile(scene, self.robot, cache_dir=cache_dir, executor=executor,
+                                                                   progress=progress, skip_invalid=skip_invalid)
+        else:
+            self.roadmap_source = "given"
+        self.roadmap = roadmap.attach_robot(self.robot)
+        self.margin_m = float(roadmap.margin_m)
+        self.resolution_rad = float(roadmap.resolution_rad)
+        self.objective = roadmap.objective
+        self.defer_restore = bool(defer_restore)
+        self._nodes = np.array(roadmap.nodes, float)
+        self._names: dict[str, int] = dict(roadmap.node_names)
+        self._poses: dict[str, Any] = {p.name: p for p in scene.poses}
+        self.graph = ReactiveGraph(len(self._nodes), roadmap.edges, roadmap.weights, seed=scene.roadmap.seed)
+        self._m_compiled = len(roadmap.edges)
+        self._extra = _Extra()
+        self._static = CollisionChecker(self.robot, scene.static, (), margin_m=self.margin_m,
+                                        base_dir=scene.path.parent if scene.path else None,
+                                        allowed_self_pairs=roadmap.meta.get("allowed_self_pairs"))
+        self._checker = CollisionChecker(self.robot, scene.static, (), margin_m=self.margin_m,
+                                         base_dir=scene.path.parent if scene.path else None,
+                                         allowed_self_pairs=roadmap.meta.get("allowed_self_pairs"))
+        self._obstacles: dict[str, Any] = {}
+        self._blocked_by: dict[str, np.ndarray] = {}
+        self._seq = 0
+        self._active: tuple[int, int] | None = None
+        home = self._names.get("home", 0)
+        self.current_q = self._nodes[home].copy()
+        self.last_report: UpdateReport | None = None
+        for box in scene.movable:
+            self.add_obstacle(box)
+
+    @classmethod
+    def from_scene(cls, path: str | Path, **kw) -> "Workbench":
+        from .scene import load_scene
+
+        return cls(load_scene(path), **kw)
+
+    # -------------------------------------------------------------------------------- read access
+
+    @property
+    def scene(self):
+        """The current scene: authored poses and the movable obstacles where they are now."""
+        with self._lock:
+            return replace(self._base_scene, poses=tuple(self._poses.values()),
+                           movable=tuple(self._obstacles.values()), solved=self._solved())
+
+    def _solved(self):
+        solved = dict(self._base_scene.solved)
+        for name, p in self._poses.items():
+            if p.q is None and name in self._names:
+                solved[(p, self._base_scene.robot)] = tuple(self._nodes[self._names[name]])
+        return solved
+
+    @property
+    def nodes(self) -> np.ndarray:
+        return self._nodes
+
+    @property
+    def edges(self) -> np.ndarray:
+        return self.graph.edges
+
+    @property
+    def node_names(self) -> dict[str, int]:
+        return dict(self._names)
+
+    @property
+    def obstacles(self) -> dict[str, Any]:
+        return dict(self._obstacles)
+
+    def edge_weights(self) -> np.ndarray:
+        """Current edge weights (inf where blocked, invalid, or touching a removed pose)."""
+        with self._lock:
+            return np.array(self.graph.weights())
+
+    def blocked_edges(self) -> np.ndarray:
+        with self._lock:
+            return self.graph.blocked()
+
+    def tube(self, e: int):
+        e = int(e)
+        if e < self._m_compiled:
+            return self.roadmap.tubes[e]
+        return self._extra.tubes[e]
+
+    def tool_positions(self, Q: np.ndarray | None = None) -> np.ndarray:
+        """(N, 3) world tool positions of the nodes (or of Q): how the UI draws the roadmap."""
+        Q = self._nodes if Q is None else Q
+        return self.robot.fk_batch(Q, "tool")[:, :3, 3]
+
+    def is_valid(self, q) -> bool:
+        """Collision-free with the margin against the static scene and the current obstacles."""
+        with self._lock:
+            return bool(self._checker.is_valid(q))
+
+    def clearance(self, q) -> float:
+        with self._lock:
+            return float(self._checker.clearance(q))
+
+    def mujoco_model(self):
+        """MjModel of robot, scene and the current obstacles (movable ones as mocap bodies)."""
+        from .sim.world import build_world
+
+        with self._lock:
+            return build_world(self.robot, self._base_scene, list(self._obstacles.values()))
+
+    # -------------------------------------------------------------------------------- obstacles
+
+    def add_obstacle(self, box) -> UpdateReport:
+        with self._lock:
+            if box.name in self._obstacles:
+                raise ValueError(f"name: a movable obstacle {box.name!r} already exists")
+            return self._place(box, "add")
+
+    def move_obstacle(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0)) -> UpdateReport:
+        with self._lock:
+            old = self._get(name)
+            return self._place(replace(old, position=tuple(position), wxyz=tuple(wxyz)), "move")
+
+    def remove_obstacle(self, name: str) -> UpdateReport:
+        with self._lock:
+            self._get(name)
+            t0 = time.perf_counter()
+            before = self._blocked_by.pop(name)
+            del self._obstacles[name]
+            self._checker.remove_obstacle(name)
+            delta = self.graph.change(np.zeros(0, np.int64), before)
+            return self._after(t0, "remove", name, delta, 0)
+
+    def _get(self, name: str):
+        if name not in self._obstacles:
+            have = ", ".join(sorted(self._obstacles)) or "none"
+            raise ValueError(f"name: no movable obstacle {name!r} (have: {have})")
+        return self._obstacles[name]
+
+    def _place(self, box, event: str) -> UpdateReport:
+        t0 = time.perf_counter()
+        now = self._detect(box)
+        before = self._blocked_by.get(box.name, np.zeros(0, np.int64))
+        entering = np.setdiff1d(now, before, assume_unique=True)
+        leaving = np.setdiff1d(before, now, assume_unique=True)
+        self._blocked_by[box.name] = now
+        if event == "add":
+            self._checker.add_obstacle(box)
+        else:
+            self._checker.move_obstacle(box.name, box.position, box.wxyz)
+        self._obstacles[box.name] = box
+        delta = self.graph.change(entering, leaving)
+        return self._after(t0, event, box.name, delta, len(now))
+
+    def _detect(self, box) -> np.ndarray:
+        """Directed edge ids ``box`` blocks: the swept-volume index for compiled edges, coal for added ones."""
+        ids = self.roadmap.blocked_by(box, self.robot)
+        if self._extra.samples:
+            from .collision import ObstacleProbe
+
+            probe = ObstacleProbe(self.robot, box, self.margin_m)
+            extra = [e for e, S in self._extra.samples.items() if probe.collides(S).any()]
+            if extra:
+                ids = np.union1d(ids, np.array(extra, np.int64))
+        return np.asarray(ids, np.int64)
+
+    def _after(self, t0: float, event: str, name: str, delta, candidates: int) -> UpdateReport:
+        t1 = time.perf_counter()
+        path = cost = None
+        if self._active is not None:
+            cost, edges = self.graph.shortest(*self._active)
+            path = self._edge_path_nodes(self._active[0], edges) if math.isfinite(cost) else []
+        t2 = time.perf_counter()
+        restore = None
+        if not self.defer_restore:
+            restore = self.graph.restore()
+        self._seq += 1
+        self.last_report = UpdateReport(self._seq, event, name, delta.blocked, delta.freed, t1 - t0, t2 - t1, restore,
+                                        path, cost, candidates)
+        return self.last_report
+
+    def _edge_path_nodes(self, source: int, edges: list[int]) -> list[int]:
+        return [int(source)] + [int(self.graph.edges[e, 1]) for e in edges]
+
+    def set_active(self, start, goal) -> None:
+        """The start/goal pair whose exact path every obstacle event recomputes first (None clears it)."""
+        with self._lock:
+            if goal is None:
+                self._active = None
+                return
+            self._active = (self._node_id(start, "start"), self._node_id(goal, "goal"))
+
+    def restore_all_pairs(self) -> float:
+        """Finish a deferred all-pairs restore; returns its seconds (0 when nothing was pending)."""
+        with self._lock:
+            return self.graph.restore()
+
+    # -------------------------------------------------------------------------------- planning
+
+    def _node_id(self, ref, field_name: str) -> int:
+        if isinstance(ref, str):
+            if ref not in self._names:
+                raise PlanningError(f"{field_name}: no pose named {ref!r} (have: {', '.join(sorted(self._names))})",
+                                    reason="unknown_pose")
+            return self._names[ref]
+        if isinstance(ref, (int, np.integer)) and not isinstance(ref, bool):
+            v = int(ref)
+            if not (0 <= v < self.graph.n and self.graph.alive[v]):
+                raise PlanningError(f"{field_name}: node {v} is not in the roadmap", reason="unknown_pose")
+            return v
+        raise PlanningError(f"{field_name}: expected a pose name or node id, got {type(ref).__name__}", reason="bad_input")
+
+    def path(self, start, goal) -> tuple[float, list[int]]:
+        """(cost, node ids) between two graph nodes on the current weights: the lookup query."""
+        with self._lock:
+            s, g = self._node_id(start, "start"), self._node_id(goal, "goal")
+            cost, edges = self.graph.shortest(s, g)
+            return cost, (self._edge_path_nodes(s, edges) if math.isfinite(cost) else [])
+
+    def plan(self, goal: Goal, start: Goal | None = None, duration=None, windows: Mapping | None = None, *,
+             start_s: float = 0.0) -> Plan:
+        """The QCP from ``start`` (default: ``current_q``) to ``goal``; PlanningError(reason=...) if infeasible.
+
+        ``goal`` / ``start``: a pose name, a node id, a (7,) configuration, or a 4x4 world tool pose (IK).
+        ``duration``: d_max seconds or (d_min, d_max). ``windows``: {pose name or event index: (lo, hi)} seconds
+        after ``start_s``.
+        """
+        with self._lock:
+            if self.graph.pending:
+                self.graph.restore()
+            s_node, s_q = self._endpoint(self.current_q if start is None else start, "start")
+            g_node, g_q = self._endpoint(goal, "goal")
+            cost, nodes, wps, tubes, eids = self._connect(s_node, s_q, g_node, g_q)
+            names = [self._name_of(v) for v in nodes]
+            goal_name = goal if isinstance(goal, str) else (names[-1] or "")
+            return make_plan(nodes, wps, tubes, eids, cost, objective=self.objective, goal=goal_name, names=names,
+                             duration=duration, windows=windows, start_s=start_s)
+
+    def _name_of(self, v: int) -> str:
+        for k, i in self._names.items():
+            if i == v:
+                return k
+        return ""
+
+    def _endpoint(self, ref, field_name: str) -> tuple[int, np.ndarray]:
+        """(node id, configuration); node id -1 for an off-graph configuration."""
+        if isinstance(ref, (str, int, np.integer)) and not isinstance(ref, bool):
+            v = self._node_id(ref, field_name)
+            return v, self._nodes[v]
+        arr = np.asarray(ref, float)
+        if arr.shape == (4, 4):
+            res = self.robot.ik(arr, self.current_q, check=self._checker.is_valid)
+            if not res.success:
+                raise PlanningError(f"{field_name}: tool pose has no valid IK solution ({res.reason})", reason=f"ik_{res.reason}")
+            arr = np.asarray(res.q, float)
+        if arr.shape != (NDOF,) or not np.all(np.isfinite(arr)):
+            raise PlanningError(f"{field_name}: expected a pose name, node id, 7 joint angles or a 4x4 tool pose "
+                                f"(got shape {arr.shape})", reason="bad_input")
+        lim = self.robot.limits
+        if np.any(arr < lim.position_lower) or np.any(arr > lim.position_upper):
+            j = int(np.flatnonzero((arr < lim.position_lower) | (arr > lim.position_upper))[0])
+            raise PlanningError(f"{field_name}: joint {j + 1} = {arr[j]:.4f} rad is outside its limits", reason="limits")
+        d = np.abs(self._nodes - arr).max(axis=1)
+        d[~self.graph.alive] = np.inf
+        near = int(np.argmin(d))
+        if d[near] <= 1e-9:
+            return near, self._nodes[near]
+        if not self._checker.is_valid(arr):
+            raise PlanningError(f"{field_name}: configuration is in collision (or within the {self.margin_m} m margin)",
+                                reason="collision")
+        return -1, arr
+
+    def _local_tubes(self, q: np.ndarray, outgoing: bool, k: int) -> list[tuple[int, float, Any]]:
+        """Checked local tubes between off-graph q and its k nearest nodes: (node, weight, tube)."""
+        from .roadmap.edges import segment_samples
+        from .tubes import build_tube
+
+        d = np.linalg.norm(self._nodes - q, axis=1)
+        d[~self.graph.alive] = np.inf
+        out = []
+        for v in np.argsort(d)[:k]:
+            if not np.isfinite(d[v]):
+                break
+            qa, qb = (q, self._nodes[v]) if outgoing else (self._nodes[v], q)
+            if not self._checker.is_valid_batch(segment_samples(qa, qb, self.resolution_rad)).all():
+                continue
+            tube = build_tube(qa, qb, self.robot.limits, self._tube_spec())
+            if tube.valid:
+                out.append((int(v), tube.weight(self.objective), tube))
+        return out
+
+    def _tube_spec(self):
+        from .tubes import TubeSpec
+
+        d = self.roadmap.meta.get("tube_spec")
+        return TubeSpec.from_dict(d) if d else TubeSpec()
+
+    def _connect(self, s_node, s_q, g_node, g_q):
+        k = 2 * self._base_scene.roadmap.neighbors
+        starts = [(s_node, 0.0, None)] if s_node >= 0 else self._local_tubes(s_q, True, k)
+        goals = [(g_node, 0.0, None)] if g_node >= 0 else self._local_tubes(g_q, False, k)
+        best = (math.inf, None, None)
+        for a, wa, _ in starts:
+            for b, wb, _ in goals:
+                c = wa + wb + (0.0 if a == b else self.graph.distance(a, b))
+                if c < best[0]:
+                    best = (c, a, b)
+        direct = None
+        if s_node < 0 or g_node < 0:
+            direct = self._direct(s_q, g_q)
+            if direct is not None and direct[0] < best[0]:
+                best = (direct[0], None, None)
+        if not math.isfinite(best[0]):
+            self._raise_unreachable(s_node, g_node, starts, goals)
+        cost, a, b = best
+        if a is None:
+            tube = direct[1]
+            return cost, [s_node, g_node], np.array([s_q, g_q]), [tube], [-1]
+        edges = [] if a == b else self.graph.apsp.path_edges(a, b)
+        nodes = [a] + [int(self.graph.edges[e, 1]) for e in edges]
+        tubes = [self.tube(e) for e in edges]
+        eids = list(edges)
+        if s_node < 0:
+            t = next(t for v, _, t in starts if v == a)
+            nodes, tubes, eids = [-1] + nodes, [t] + tubes, [-1] + eids
+        if g_node < 0:
+            t = next(t for v, _, t in goals if v == b)
+            nodes, tubes, eids = nodes + [-1], tubes + [t], eids + [-1]
+        wps = np.array([s_q if v < 0 and i == 0 else g_q if v < 0 else self._nodes[v] for i, v in enumerate(nodes)])
+        return cost, nodes, wps, tubes, eids
+
+    def _direct(self, qa, qb):
+        from .roadmap.edges import segment_samples
+        from .tubes import build_tube
+
+        if np.abs(qa - qb).max() <= 1e-9:
+            return None
+        if np.abs(qa - qb).max() > 4 * self._base_scene.roadmap.edge_resolution_rad * 10:
+            return None
+        if not self._checker.is_valid_batch(segment_samples(qa, qb, self.resolution_rad)).all():
+            return None
+        tube = build_tube(qa, qb, self.robot.limits, self._tube_spec())
+        return (tube.weight(self.objective), tube) if tube.valid else None
+
+    def _raise_unreachable(self, s_node, g_node, starts, goals):
+        if not starts:
+            raise PlanningError("start: no collision-free local tube joins the start to the roadmap", reason="disconnected")
+        if not goals:
+            raise PlanningError("goal: no collision-free local tube joins the goal to the roadmap", reason="disconnected")
+        free = any(self.graph.reachable_ignoring_obstacles(a, b) or a == b for a, _, _ in starts for b, _, _ in goals)
+        if free and self._obstacles:
+            blockers = sorted(self._obstacles)
+            raise PlanningError(f"goal: every path is blocked by movable obstacles ({', '.join(blockers)})", reason="blocked")
+        raise PlanningError("goal: not connected to the start in the roadmap", reason="disconnected")
+
+    # ----------------------------------------------------------------------------------- poses
+
+    def ik(self, position, wxyz=None, seed_q=None):
+        """IK for the tool at a world position (and orientation), rejecting collisions with the margin."""
+        from .robot.ik import IKResult  # noqa: F401  (the return type)
+
+        T = np.eye(4)
+        T[:3, 3] = np.asarray(position, float).reshape(3)
+        if wxyz is not None:
+            import pinocchio as pin
+
+            w, x, y, z = (float(v) for v in wxyz)
+            T[:3, :3] = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+        else:
+            T[:3, :3] = self.robot.fk(self.current_q if seed_q is None else seed_q)[:3, :3]
+        with self._lock:
+            return self.robot.ik(T, self.current_q if seed_q is None else seed_q, check=self._checker.is_valid, restarts=5)
+
+    def add_pose(self, name: str, q) -> PoseReport:
+        """Insert a named pre-grasp pose as a node with checked edges and tubes to its nearest nodes."""
+        from .roadmap.edges import segment_samples
+        from .scene import Pose
+        from .tubes import build_tube
+
+        with self._lock:
+            t0 = time.perf_counter()
+            pose = Pose(name=name, q=tuple(float(v) for v in np.asarray(q, float).reshape(-1)))
+            if name in self._names or name in self._poses:
+                raise ValueError(f"name: a pose named {name!r} already exists")
+            qv = np.asarray(pose.q, float)
+            if not self._static.is_valid(qv):
+                raise PlanningError(f"{name}: the pose is in collision with the static scene", reason="collision")
+            k = self._base_scene.roadmap.neighbors
+            d = np.linalg.norm(self._nodes - qv, axis=1)
+            d[~self.graph.alive] = np.inf
+            outs, ins, samples, tubes, neigh = [], [], [], [], []
+            spec = self._tube_spec()
+            for v in np.argsort(d)[: 2 * k]:
+                if len(neigh) >= k or not np.isfinite(d[v]):
+                    break
+                S = segment_samples(qv, self._nodes[v], self.resolution_rad)
+                if not self._static.is_valid_batch(S).all():
+                    continue
+                t_out = build_tube(qv, self._nodes[v], self.robot.limits, spec)
+                t_in = build_tube(self._nodes[v], qv, self.robot.limits, spec)
+                blockers = sum(self._probe(b).collides(S).any() for b in self._obstacles.values())
+                outs.append((int(v), t_out.weight(self.objective), blockers))
+                ins.append((int(v), t_in.weight(self.objective), blockers))
+                samples.append(S)
+                tubes.append((t_out, t_in))
+                neigh.append(int(v))
+            if not neigh:
+                raise PlanningError(f"{name}: no collision-free edge joins the pose to the roadmap", reason="disconnected")
+            v, ids = self.graph.add_vertex(outs, ins)
+            n_out = len(outs)
+            for i, e in enumerate(ids):
+                j = i if i < n_out else i - n_out
+                self._extra.samples[int(e)] = samples[j]
+                self._extra.tubes[int(e)] = tubes[j][0 if i < n_out else 1]
+            for bname, box in self._obstacles.items():
+                hit = [int(e) for e in ids if self._probe(box).collides(self._extra.samples[int(e)]).any()]
+                if hit:
+                    self._blocked_by[bname] = np.union1d(self._blocked_by[bname], hit)
+            self._nodes = np.vstack([self._nodes, qv])
+            self._names[name] = v
+            self._poses[name] = pose
+            return PoseReport(name, v, ids, tuple(neigh), time.perf_counter() - t0)
+
+    def _probe(self, box):
+        from .collision import ObstacleProbe
+
+        return ObstacleProbe(self.robot, box, self.margin_m)
+
+    def remove_pose(self, name: str) -> None:
+        with self._lock:
+            if name not in self._poses:
+                raise ValueError(f"name: no pose named {name!r}")
+            self.scene.without_pose(name)  # raises SceneError while a task or scenario still uses it
+            v = self._names.pop(name, None)
+            del self._poses[name]
+            if v is not None:
+                self.graph.remove_vertex(v)
+                if self._active is not None and v in self._active:
+                    self._active = None
+
+    def rename_pose(self, old: str, new: str) -> None:
+        with self._lock:
+            if old not in self._poses:
+                raise ValueError(f"name: no pose named {old!r}")
+            if new in self._poses:
+                raise ValueError(f"name: a pose named {new!r} already exists")
+            scene = self.scene.rename_pose(old, new)
+            self._poses = {p.name: p for p in scene.poses}
+            if old in self._names:
+                self._names[new] = self._names.pop(old)
+            self._base_scene = replace(self._base_scene, tasks=scene.tasks, scenarios=scene.scenarios)
+
+    def save_scene(self, path: str | Path | None = None):
+        """Write the current scene atomically (poses, obstacles where they are now); returns the saved Scene."""
+        from .scene import save_scene
+
+        with self._lock:
+            target = path or self._base_scene.path
+            if target is None:
+                raise ValueError("path: the scene has no file yet; pass path=")
+            saved = save_scene(self.scene, target)
+            self._base_scene = replace(self._base_scene, path=saved.path)
+            return saved

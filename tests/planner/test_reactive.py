@@ -1,0 +1,74 @@
+"""ReactiveGraph: blocking counts, deferred and immediate restores, vertex changes, all against scipy."""
+
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from chekhov_app.planner import ReactiveGraph
+
+
+def _oracle(n, edges, w):
+    f = np.isfinite(w)
+    return dijkstra(csr_matrix((w[f], (edges[f, 0], edges[f, 1])), shape=(n, n)), directed=True)
+
+
+def _graph(seed=0, n=30):
+    rng = np.random.default_rng(seed)
+    pts = rng.random((n, 2))
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    edges = []
+    for i in range(n):
+        for j in np.argsort(d[i])[1:5]:
+            edges += [(i, int(j)), (int(j), i)]
+    edges = np.array(sorted(set(edges)), np.int64)
+    w = d[edges[:, 0], edges[:, 1]]
+    return rng, n, edges, w
+
+
+@pytest.mark.parametrize("defer", [False, True])
+def test_random_obstacle_sequences_stay_exact(defer):
+    rng, n, edges, w = _graph(1)
+    g = ReactiveGraph(n, edges, w)
+    sets = {k: np.zeros(0, np.int64) for k in range(3)}
+    for step in range(60):
+        k = int(rng.integers(3))
+        now = np.unique(rng.choice(len(edges), int(rng.integers(0, 25)), replace=False))
+        before = sets[k]
+        delta = g.change(np.setdiff1d(now, before), np.setdiff1d(before, now))
+        sets[k] = now
+        union = np.unique(np.concatenate(list(sets.values())))
+        assert np.array_equal(g.blocked(), union)
+        expect_w = w.copy()
+        expect_w[union] = np.inf
+        assert np.array_equal(g.weights(), expect_w)
+        assert set(delta.blocked) <= set(union) and not set(delta.freed) & set(union)
+        ref = _oracle(n, edges, expect_w)
+        s, t = (int(x) for x in rng.integers(0, n, 2))
+        cost, path = g.shortest(s, t)  # single-pair while pending, APSP otherwise
+        assert cost == pytest.approx(ref[s, t], abs=1e-5) or cost == ref[s, t]
+        if np.isfinite(cost):
+            assert sum(expect_w[e] for e in path) == pytest.approx(cost, abs=1e-5)
+        if not defer or step % 7 == 0:
+            g.restore()
+            assert not g.pending
+            D = g.apsp.distances()
+            np.testing.assert_allclose(D, ref, atol=1e-5)
+
+
+def test_vertex_add_and_remove():
+    rng, n, edges, w = _graph(2, 20)
+    g = ReactiveGraph(n, edges, w)
+    g.change(np.array([0, 1]), np.zeros(0, np.int64))
+    v, ids = g.add_vertex([(3, 0.5, 0), (4, 0.2, 1)], [(3, 0.5, 0), (4, 0.2, 1)])
+    assert v == n and len(ids) == 4
+    cur = np.array(g.weights())
+    assert np.isinf(cur[ids[1]]) and cur[ids[0]] == 0.5
+    np.testing.assert_allclose(g.apsp.distances(), _oracle(n + 1, g.edges, cur), atol=1e-5)
+    g.remove_vertex(3)
+    cur = np.array(g.weights())
+    assert np.all(np.isinf(cur[(g.edges[:, 0] == 3) | (g.edges[:, 1] == 3)]))
+    D = g.apsp.distances()
+    ref = _oracle(n + 1, g.edges, cur)
+    alive = np.flatnonzero(g.alive)
+    np.testing.assert_allclose(D[np.ix_(alive, alive)], ref[np.ix_(alive, alive)], atol=1e-5)
