@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("run", help="run a scene's task with scripted disturbances")
     rp.add_argument("scene", type=Path, nargs="?", default=DEFAULT_SCENE)
-    rp.add_argument("--scenario", default="nominal")
+    rp.add_argument("--scenario", default=None, help="scenario name (default: 'nominal' if the scene has one)")
     rp.add_argument("--headless", action="store_true")
     rp.add_argument("--report", type=Path)
     rp.add_argument("--plot", type=Path, metavar="DIR")

@@ -310,16 +310,42 @@ class Workbench:
         ``duration``: d_max seconds or (d_min, d_max). ``windows``: {pose name or event index: (lo, hi)} seconds
         after ``start_s``.
         """
+        return self.plan_route([goal], start, duration, windows, start_s=start_s, windows_by="event")
+
+    def plan_route(self, goals, start: Goal | None = None, duration=None, windows: Mapping | None = None, *,
+                   start_s: float = 0.0, windows_by: str = "goal") -> Plan:
+        """One QCP visiting ``goals`` in order (a task), scheduled as one chain.
+
+        ``windows`` maps a goal's index in ``goals`` (``windows_by="goal"``) or an event index / waypoint name
+        (``"event"``) to (earliest, latest) seconds after ``start_s``. ``Plan.goal_events[i]`` is goal i's event.
+        """
+        goals = list(goals)
+        if not goals:
+            raise PlanningError("goals: a route needs at least one goal", reason="bad_input")
         with self._lock:
-            if self.graph.pending:
-                self.graph.restore()
-            s_node, s_q = self._endpoint(self.current_q if start is None else start, "start")
-            g_node, g_q = self._endpoint(goal, "goal")
-            cost, nodes, wps, tubes, eids = self._connect(s_node, s_q, g_node, g_q)
+            cur_node, cur_q = self._endpoint(self.current_q if start is None else start, "start", is_start=True)
+            cost, nodes, wps, tubes, eids, goal_events = 0.0, [cur_node], [cur_q], [], [], []
+            for i, goal in enumerate(goals):
+                g_node, g_q = self._endpoint(goal, f"goals[{i}]" if len(goals) > 1 else "goal")
+                if g_node >= 0 and g_node == cur_node or (g_node < 0 and np.abs(g_q - cur_q).max() <= 1e-9):
+                    goal_events.append(len(nodes) - 1)
+                    continue
+                c, n_i, w_i, t_i, e_i = self._connect(cur_node, cur_q, g_node, g_q)
+                cost += c
+                nodes += n_i[1:]
+                wps += list(w_i[1:])
+                tubes += t_i
+                eids += e_i
+                goal_events.append(len(nodes) - 1)
+                cur_node, cur_q = g_node, g_q
             names = [self._name_of(v) for v in nodes]
-            goal_name = goal if isinstance(goal, str) else (names[-1] or "")
-            return make_plan(nodes, wps, tubes, eids, cost, objective=self.objective, goal=goal_name, names=names,
-                             duration=duration, windows=windows, start_s=start_s)
+            if windows and windows_by == "goal":
+                windows = {goal_events[int(k)] if not isinstance(k, str) else k: v for k, v in windows.items()}
+            last = goals[-1]
+            goal_name = last if isinstance(last, str) else (names[-1] or "")
+            plan = make_plan(nodes, np.array(wps), tubes, eids, cost, objective=self.objective, goal=goal_name,
+                             names=names, duration=duration, windows=windows, start_s=start_s)
+            return replace(plan, goal_events=tuple(goal_events))
 
     def _name_of(self, v: int) -> str:
         for k, i in self._names.items():
@@ -327,8 +353,12 @@ class Workbench:
                 return k
         return ""
 
-    def _endpoint(self, ref, field_name: str) -> tuple[int, np.ndarray]:
-        """(node id, configuration); node id -1 for an off-graph configuration."""
+    def _endpoint(self, ref, field_name: str, is_start: bool = False) -> tuple[int, np.ndarray]:
+        """(node id, configuration); node id -1 for an off-graph configuration.
+
+        A start may lie inside the margin (the robot is where it is, e.g. after a push) as long as it touches
+        nothing; its local tube must then leave the margin band monotonically (``_segment_ok``).
+        """
         if isinstance(ref, (str, int, np.integer)) and not isinstance(ref, bool):
             v = self._node_id(ref, field_name)
             return v, self._nodes[v]
@@ -350,7 +380,7 @@ class Workbench:
         near = int(np.argmin(d))
         if d[near] <= 1e-9:
             return near, self._nodes[near]
-        if not self._checker.is_valid(arr):
+        if not self._checker.is_valid(arr) and not (is_start and self._checker.clearance(arr) > 0.0):
             raise PlanningError(f"{field_name}: configuration is in collision (or within the {self.margin_m} m margin)",
                                 reason="collision")
         return -1, arr
@@ -367,12 +397,26 @@ class Workbench:
             if not np.isfinite(d[v]):
                 break
             qa, qb = (q, self._nodes[v]) if outgoing else (self._nodes[v], q)
-            if not self._checker.is_valid_batch(segment_samples(qa, qb, self.resolution_rad)).all():
+            if not self._segment_ok(segment_samples(qa, qb, self.resolution_rad), relax_start=outgoing):
                 continue
             tube = build_tube(qa, qb, self.robot.limits, self._tube_spec())
             if tube.valid:
                 out.append((int(v), tube.weight(self.objective), tube))
         return out
+
+    def _segment_ok(self, S: np.ndarray, relax_start: bool = False) -> bool:
+        """All check configurations valid with the margin; with ``relax_start`` a leading run inside the margin
+        band is accepted while its clearance is positive and does not shrink (the motion backs out of the band)."""
+        ok = self._checker.is_valid_batch(S)
+        if ok.all():
+            return True
+        if not relax_start or ok[0]:
+            return False
+        lead = int(np.argmax(ok)) if ok.any() else len(ok)
+        if not ok[lead:].all():
+            return False
+        c = self._checker.clearance_batch(S[:lead])
+        return bool(np.all(c > 0.0) and np.all(np.diff(c) >= -1e-6))
 
     def _tube_spec(self):
         from .tubes import TubeSpec
@@ -385,9 +429,13 @@ class Workbench:
         starts = [(s_node, 0.0, None)] if s_node >= 0 else self._local_tubes(s_q, True, k)
         goals = [(g_node, 0.0, None)] if g_node >= 0 else self._local_tubes(g_q, False, k)
         best = (math.inf, None, None)
+        if len(starts) == 1 and len(goals) == 1:  # node to node: no restore needed (single-pair when pending)
+            dist = lambda a, b: self.graph.shortest(a, b)[0]  # noqa: E731
+        else:
+            dist = self.graph.distance
         for a, wa, _ in starts:
             for b, wb, _ in goals:
-                c = wa + wb + (0.0 if a == b else self.graph.distance(a, b))
+                c = wa + wb + (0.0 if a == b else dist(a, b))
                 if c < best[0]:
                     best = (c, a, b)
         direct = None
@@ -401,7 +449,8 @@ class Workbench:
         if a is None:
             tube = direct[1]
             return cost, [s_node, g_node], np.array([s_q, g_q]), [tube], [-1]
-        edges = [] if a == b else self.graph.apsp.path_edges(a, b)
+        edges = [] if a == b else (self.graph.shortest(a, b)[1] if len(starts) == 1 and len(goals) == 1
+                                   else self.graph.apsp.path_edges(a, b))
         nodes = [a] + [int(self.graph.edges[e, 1]) for e in edges]
         tubes = [self.tube(e) for e in edges]
         eids = list(edges)
@@ -422,7 +471,7 @@ class Workbench:
             return None
         if np.abs(qa - qb).max() > 4 * self._base_scene.roadmap.edge_resolution_rad * 10:
             return None
-        if not self._checker.is_valid_batch(segment_samples(qa, qb, self.resolution_rad)).all():
+        if not self._segment_ok(segment_samples(qa, qb, self.resolution_rad), relax_start=True):
             return None
         tube = build_tube(qa, qb, self.robot.limits, self._tube_spec())
         return (tube.weight(self.objective), tube) if tube.valid else None

@@ -34,6 +34,7 @@ class Plan:
     cost: float
     objective: str = "duration"
     goal: str = ""
+    goal_events: tuple[int, ...] = ()
     _refs: list = field(default_factory=list, repr=False, compare=False)
 
     @property

@@ -1,0 +1,190 @@
+"""Paper Table 1: one random cube appears in the workspace; how many edges change and how long the update takes.
+
+Protocol (Hofmann et al. 2015, Table 1 and Figs. 5-6): for each cube edge length, 300 trials each add one
+axis-aligned cube at a uniformly random point of the workspace box and then remove it. Each event is split into
+detection (swept-volume index + confirmation), the active goal's exact path (single-pair search on the current
+weights) and the all-pairs restore (dynamic APSP cleanup + fixup). The baseline, in the same run, is a scipy
+all-pairs Dijkstra recompute on the same weights (every ``--baseline-every``-th trial). Lookup queries (no change in
+the world) are timed too. Results: docs/benchmarks/table1.{csv,json,md,png}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from ._common import DEFAULT_OUT
+
+PAPER = {  # Table 1 of the paper: avg/min/max updated edges, avg/min/max run time [s]
+    0.2: (217, 0, 1056, 0.977, 0.000, 9.54),
+    0.3: (372, 5, 1040, 1.37, 0.020, 7.56),
+    0.4: (450, 81, 931, 1.976, 0.170, 8.06),
+    0.5: (498, 198, 1031, 1.497, 0.340, 9.3),
+    0.6: (742, 448, 947, 2.57, 1.200, 5.21),
+}
+
+
+def _pct(a, q):
+    return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
+
+
+def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, active=("home", "above_bin"), progress=True):
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from ..scene import Box
+    from ..workbench import Workbench
+
+    t0 = time.perf_counter()
+    wb = Workbench(scene, cache_dir=cache_dir, progress=progress)
+    setup_s = time.perf_counter() - t0
+    for name in list(wb.obstacles):
+        wb.remove_obstacle(name)
+    wb.restore_all_pairs()
+    wb.set_active(*active)
+    lo = np.asarray(scene.roadmap.workspace_lo, float)
+    hi = np.asarray(scene.roadmap.workspace_hi, float)
+    rng = np.random.default_rng(seed)
+    n, m = len(wb.nodes), len(wb.edges)
+    rows = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(sizes) * trials, desc="table1", unit="trial")
+    for size in sizes:
+        for k in range(trials):
+            c = rng.uniform(lo, hi)
+            add = wb.add_obstacle(Box("cube", (size, size, size), tuple(c)))
+            base_s = float("nan")
+            if baseline_every and k % baseline_every == 0:
+                w = wb.edge_weights()
+                f = np.isfinite(w)
+                t = time.perf_counter()
+                dijkstra(csr_matrix((w[f], (wb.edges[f, 0], wb.edges[f, 1])), shape=(n, n)))
+                base_s = time.perf_counter() - t
+            rem = wb.remove_obstacle("cube")
+            rows.append({"size_m": size, "trial": k, "x": c[0], "y": c[1], "z": c[2], "candidates": add.candidates,
+                         "edges_updated": add.edges_changed, "detection_s": add.detection_s,
+                         "active_path_s": add.active_path_s, "restore_s": add.restore_s,
+                         "event_to_path_s": add.detection_s + add.active_path_s, "update_s": add.total_s,
+                         "remove_update_s": rem.total_s, "scipy_recompute_s": base_s})
+            if bar:
+                bar.update()
+    if bar:
+        bar.close()
+    names = list(wb.node_names)
+    ids = rng.integers(0, n, (2000, 2))
+    lookups = []
+    for a, b in ids:
+        t = time.perf_counter()
+        wb.path(int(a), int(b))
+        lookups.append(time.perf_counter() - t)
+    info = {"nodes": n, "edges": m, "setup_s": setup_s, "roadmap": wb.roadmap_source, "active": list(active),
+            "lookup_p50_us": _pct(lookups, 50) * 1e6, "lookup_p99_us": _pct(lookups, 99) * 1e6, "named_nodes": names}
+    return rows, info
+
+
+def summarize(rows, sizes):
+    out = []
+    for size in sizes:
+        r = [x for x in rows if x["size_m"] == size]
+        e = np.array([x["edges_updated"] for x in r])
+        col = {k: np.array([x[k] for x in r], float) for k in ("detection_s", "active_path_s", "restore_s",
+                                                               "event_to_path_s", "update_s", "scipy_recompute_s")}
+        base = col["scipy_recompute_s"][np.isfinite(col["scipy_recompute_s"])]
+        out.append({"size_m": size, "trials": len(r), "edges_mean": e.mean(), "edges_min": int(e.min()), "edges_max": int(e.max()),
+                    **{f"{k}_{s}": f(v) for k, v in col.items() if k != "scipy_recompute_s"
+                       for s, f in (("mean", np.mean), ("min", np.min), ("max", np.max),
+                                    ("p50", lambda a: _pct(a, 50)), ("p99", lambda a: _pct(a, 99)))},
+                    "scipy_p50_s": _pct(base, 50),
+                    "restore_speedup_p50": _pct(base, 50) / max(_pct(col["restore_s"], 50), 1e-12)})
+    return out
+
+
+def plot(rows, sizes, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, len(sizes), figsize=(3.2 * len(sizes), 6), squeeze=False)
+    for i, size in enumerate(sizes):
+        r = [x for x in rows if x["size_m"] == size]
+        ax[0, i].hist([x["edges_updated"] for x in r], bins=30, color="#4c72b0")
+        ax[0, i].set_title(f"cube {size} m")
+        ax[0, i].set_xlabel("edges updated")
+        ax[1, i].hist([x["update_s"] * 1e3 for x in r], bins=30, color="#dd8452", label="total")
+        ax[1, i].hist([x["event_to_path_s"] * 1e3 for x in r], bins=30, color="#55a868", alpha=0.7, label="to active path")
+        ax[1, i].set_xlabel("update time [ms]")
+    ax[1, 0].legend(fontsize=7)
+    fig.suptitle("Table 1 protocol: edges updated (top, cf. paper Fig. 5) and update time (bottom, cf. Fig. 6)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write(rows, info, summary, out: Path, scene_name: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "table1.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    (out / "table1.json").write_text(json.dumps({"info": info, "summary": summary, "rows": rows}, indent=1, default=float))
+    plot(rows, [s["size_m"] for s in summary], out / "table1.png")
+    allp = [x["event_to_path_s"] for x in rows]
+    lines = [f"# Table 1 protocol ({scene_name}: {info['nodes']} nodes, {info['edges']} directed edges)", "",
+             "Rerun: `chekhov bench table1` (defaults: samples=1000, 300 trials per size). One axis-aligned cube at a random",
+             "point of the roadmap workspace box per trial, added then removed. Times in ms, wall clock, this machine.",
+             f"Active goal {info['active'][0]} -> {info['active'][1]}.", "",
+             "| cube m | edges mean | min | max | detection p50 / p99 / max | active path p50 / p99 | restore mean / p50 / max | "
+             "event->path p50 / p99 | scipy APSP p50 | restore speed-up | paper edges avg/min/max | paper time avg/min/max s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for s in summary:
+        p = PAPER.get(round(s["size_m"], 2))
+        paper = (f"{p[0]} / {p[1]} / {p[2]} | {p[3]} / {p[4]} / {p[5]}" if p else "- | -")
+        lines.append(
+            f"| {s['size_m']} | {s['edges_mean']:.0f} | {s['edges_min']} | {s['edges_max']} | "
+            f"{s['detection_s_p50'] * 1e3:.2f} / {s['detection_s_p99'] * 1e3:.2f} / {s['detection_s_max'] * 1e3:.1f} | "
+            f"{s['active_path_s_p50'] * 1e3:.3f} / {s['active_path_s_p99'] * 1e3:.3f} | "
+            f"{s['restore_s_mean'] * 1e3:.1f} / {s['restore_s_p50'] * 1e3:.1f} / {s['restore_s_max'] * 1e3:.0f} | "
+            f"{s['event_to_path_s_p50'] * 1e3:.2f} / {s['event_to_path_s_p99'] * 1e3:.2f} | {s['scipy_p50_s'] * 1e3:.0f} | "
+            f"{s['restore_speedup_p50']:.1f}x | {paper} |")
+    lines += ["", f"All sizes, obstacle event to the active goal's exact path: p50 {_pct(allp, 50) * 1e3:.2f} ms, "
+                  f"p99 {_pct(allp, 99) * 1e3:.2f} ms (target p50 <= 1 ms, p99 <= 5 ms).",
+              f"Lookup query (no change in the world, APSP path of a random pair): p50 {info['lookup_p50_us']:.1f} us, "
+              f"p99 {info['lookup_p99_us']:.1f} us (target p50 <= 20 us).",
+              "The paper's roadmap size is not published; its times are for the whole update on a 2015 laptop."]
+    (out / "table1.md").write_text("\n".join(lines) + "\n")
+
+
+def main(argv: list[str]) -> int:
+    from ..cli import DEFAULT_SCENE
+    from ..scene import load_scene
+
+    ap = argparse.ArgumentParser(prog="chekhov bench table1", description=__doc__)
+    ap.add_argument("scene", nargs="?", type=Path, default=DEFAULT_SCENE)
+    ap.add_argument("--samples", type=int, default=1000, help="sampled roadmap nodes (paper-scale default 1000)")
+    ap.add_argument("--trials", type=int, default=300)
+    ap.add_argument("--sizes", default="0.2,0.3,0.4,0.5,0.6")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--baseline-every", type=int, default=10)
+    ap.add_argument("--cache-dir", type=Path, default=None)
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--quick", action="store_true", help="small roadmap, 10 trials per size (smoke run)")
+    a = ap.parse_args(argv)
+    scene = load_scene(a.scene)
+    samples, trials = (80, 10) if a.quick else (a.samples, a.trials)
+    scene = replace(scene, roadmap=replace(scene.roadmap, samples=samples))
+    sizes = [float(s) for s in a.sizes.split(",")]
+    rows, info = run(scene, sizes=sizes, trials=trials, seed=a.seed, cache_dir=a.cache_dir, baseline_every=a.baseline_every)
+    summary = summarize(rows, sizes)
+    write(rows, info, summary, a.out, a.scene.name)
+    print((a.out / "table1.md").read_text())
+    return 0

@@ -1,0 +1,455 @@
+"""The motion executive (paper §4): dispatch the QCP's tubes, track, monitor, and climb the disturbance ladder.
+
+Every 1 ms cycle: state estimate -> reference of the active tube at the scheduled time -> computed-torque command ->
+plant step. The monitor compares the estimate with the reference; when the error leaves the tube's re-seed
+threshold it escalates, with hysteresis:
+
+1. **absorb**: re-seed the tube's reference from the current state to the *same* target time; accepted when Ruckig
+   reaches the goal region by then and a forward simulation of the controller on the robot model (pinocchio) lands
+   inside R_g.
+2. **reschedule**: keep the path, move the remaining targets (chain STN, elapsed events fixed) so that the current
+   segment gets at least its minimum time from the current state; accepted when all windows and the task duration
+   still hold.
+3. **replan**: a new QCP from the current state through the planner (also at once when an obstacle blocks an edge
+   of the remaining plan, or the goal changes). When no plan exists the arm stops within its limits and the
+   executive retries until one does.
+
+The executive owns no world model of its own: obstacles and plans come from the Workbench, physics from the Plant.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import PlanningError
+from ..planner import reschedule
+from ..robot.limits import NDOF
+from ..tubes import reference, sample_reference
+
+CONTROL_DT_S = 0.001
+MONITOR_HOLDOFF_S = 0.05  # hysteresis: at most one escalation per 50 ms
+RETRY_S = 0.25  # retry period while stopped without a plan
+CONTACT_EVERY = 10  # cycles between MuJoCo contact / clearance samples
+OBSTACLE_EVERY = 20  # cycles between obstacle pose syncs while an obstacle moves
+ARRIVAL_TOL_S = 1e-6
+
+
+@dataclass
+class Escalation:
+    t_s: float
+    level: str  # absorb | reschedule | replan | stop | resume
+    reason: str
+    latency_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t_s": round(self.t_s, 4), "level": self.level, "reason": self.reason, "latency_s": self.latency_s}
+
+
+@dataclass
+class GoalRecord:
+    name: str
+    window: tuple[float, float] | None
+    reached: bool = False
+    arrival_s: float | None = None
+
+    @property
+    def met(self) -> bool:
+        if not self.reached:
+            return False
+        if self.window is None:
+            return True
+        return self.window[0] - 1e-3 <= self.arrival_s <= self.window[1] + 1e-3
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "reached": self.reached, "arrival_s": self.arrival_s,
+                "window": list(self.window) if self.window else None, "met": self.met}
+
+
+@dataclass
+class RunLog:
+    """Everything the headless report and the UI's live figures need, collected during a run."""
+
+    goals: list[GoalRecord] = field(default_factory=list)
+    escalations: list[Escalation] = field(default_factory=list)
+    contacts: list[dict[str, Any]] = field(default_factory=list)
+    min_clearance_m: float = math.inf
+    max_tracking_error_rad: float = 0.0
+    saturated_cycles: int = 0
+    cycles: int = 0
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+    events: list[dict[str, Any]] = field(default_factory=list)
+    trace_t: list[float] = field(default_factory=list)
+    trace_q: list[np.ndarray] = field(default_factory=list)
+    trace_ref: list[np.ndarray] = field(default_factory=list)
+    plans: list[dict[str, Any]] = field(default_factory=list)
+    outcome: str = ""
+
+    def counts(self) -> dict[str, int]:
+        c = {"absorb": 0, "reschedule": 0, "replan": 0, "stop": 0}
+        for e in self.escalations:
+            if e.level in c:
+                c[e.level] += 1
+        return c
+
+
+class Executive:
+    """Flies a task's plan on a plant. ``workbench`` plans and tracks obstacles; ``plant`` is the MuJoCo WAM."""
+
+    def __init__(self, workbench, plant, *, controller=None, estimator=None, trace_every: int = 10,
+                 predict: bool = True):
+        from .controller import TubeController
+        from .estimator import StateEstimator
+
+        self.wb = workbench
+        self.plant = plant
+        self.robot = workbench.robot
+        self.controller = controller or TubeController(self.robot)
+        self.estimator = estimator or StateEstimator(self.robot)
+        self.trace_every = int(trace_every)
+        self.predict = predict
+        self.log = RunLog()
+        self.plan = None
+        self._goals: list = []
+        self._windows: dict[int, tuple[float, float]] = {}
+        self._duration = None
+        self._next_goal = 0
+        self._seg = 0
+        self._ref = None
+        self._ref_t0 = 0.0
+        self._ref_q = self._ref_qd = self._ref_qdd = None
+        self._executed: list[float] = []
+        self._holdoff_until = -math.inf
+        self._stopped = False
+        self._retry_at = math.inf
+        self._dispatch_hold_until = -math.inf
+        self._pending_delay = 0.0
+        self._done = False
+        self._t_start = 0.0
+
+    # ------------------------------------------------------------------------------------ setup
+
+    def start(self, goals, *, start=None, duration=None, windows: dict[int, tuple[float, float]] | None = None,
+              goal_names: list[str] | None = None) -> None:
+        """Plan the task (goals in order, windows keyed by goal index, seconds from now) and dispatch it."""
+        self._goals = list(goals)
+        self._windows = dict(windows or {})
+        self._duration = duration
+        self._t_start = self.plant.t
+        names = goal_names or [g if isinstance(g, str) else f"goal{i}" for i, g in enumerate(self._goals)]
+        self.log.goals = [GoalRecord(n, self._windows.get(i)) for i, n in enumerate(names)]
+        self.wb.current_q = self.plant.q.copy()
+        self.estimator.reset(self.plant.t - self.plant.dt_s, self.plant.q, self.plant.qd)
+        t0 = time.perf_counter()
+        plan = self.wb.plan_route(self._goals, start=start, duration=duration, windows=self._windows,
+                                  start_s=self._t_start)
+        self.log.events.append({"t_s": self.plant.t, "event": "plan", "latency_s": time.perf_counter() - t0})
+        self._adopt(plan, self.plant.t)
+
+    def _adopt(self, plan, now: float) -> None:
+        self.plan = plan
+        self._seg = 0
+        self._executed = [float(plan.schedule.times_s[0])]
+        self.log.plans.append({"t_s": now, "nodes": list(plan.nodes), "times_s": plan.schedule.times_s.tolist(),
+                               "goal_events": list(plan.goal_events)})
+        if plan.n_segments == 0:
+            self._arrive_all(now)
+            return
+        self._seed_segment(now)
+
+    def _target(self, j: int) -> float:
+        return float(self.plan.schedule.times_s[j + 1])
+
+    def _seed_segment(self, now: float, x0=None, a0=None) -> None:
+        """(Re)build the active segment's reference from ``x0`` (default: rest at its waypoint) to its target time."""
+        j = self._seg
+        tube = self.plan.tubes[j]
+        if x0 is None:
+            x0 = np.concatenate([self.plan.waypoints[j], np.zeros(NDOF)])
+        remaining = max(self._target(j) - now, 0.0)
+        self.controller.use_tube(tube)
+        self._ref = reference(tube, x0, remaining, a0=a0)
+        self._ref_t0 = now
+        self._sample_ref()
+
+    def _sample_ref(self) -> None:
+        n = int(math.ceil(self._ref.duration / CONTROL_DT_S)) + 2
+        t = np.arange(n) * CONTROL_DT_S
+        self._ref_q, self._ref_qd, self._ref_qdd = sample_reference(self._ref, t)
+
+    def _ref_at(self, now: float):
+        k = int(round((now - self._ref_t0) / CONTROL_DT_S))
+        k = min(max(k, 0), len(self._ref_q) - 1)
+        return self._ref_q[k], self._ref_qd[k], self._ref_qdd[k]
+
+    # ------------------------------------------------------------------------------------ loop
+
+    def step(self) -> None:
+        """One control cycle."""
+        p = self.plant
+        now = p.t
+        est = self.estimator.update(now, p.encoders(), p.applied_tau)
+        if self._stopped or self._done or self.plan is None or now < self._dispatch_hold_until:
+            ref = (self._ref_at(now) if self._ref_q is not None else (est.q, np.zeros(NDOF), np.zeros(NDOF)))
+            if self._stopped and now >= self._retry_at:
+                self._try_resume(now, est)
+        else:
+            ref = self._ref_at(now)
+            err = float(np.max(np.abs(est.q - ref[0])))
+            self.log.max_tracking_error_rad = max(self.log.max_tracking_error_rad, float(np.max(np.abs(p.q - ref[0]))))
+            tube = self.plan.tubes[self._seg]
+            if err > tube.reseed_threshold_rad and now >= self._holdoff_until:
+                self._escalate(now, est, ref, f"tracking error {err:.3f} rad > {tube.reseed_threshold_rad:.3f}")
+                ref = self._ref_at(now)
+            elif now >= self._ref_t0 + self._ref.duration - 1e-9:
+                self._segment_end(now, est)
+                ref = self._ref_at(now)
+        cmd = self.controller.command(est, *ref)
+        if cmd.any_saturated:
+            self.log.saturated_cycles += 1
+        p.step(cmd.tau)
+        self.log.cycles += 1
+        if self.log.cycles % CONTACT_EVERY == 0:
+            self._sample_safety()
+        if self.trace_every and self.log.cycles % self.trace_every == 0:
+            self.log.trace_t.append(now)
+            self.log.trace_q.append(p.q.copy())
+            self.log.trace_ref.append(np.array(ref[0]))
+
+    def _sample_safety(self) -> None:
+        p = self.plant
+        for c in p.robot_obstacle_contacts():
+            self.log.contacts.append({"t_s": p.t, "robot": c[0], "obstacle": c[1], "distance_m": float(c[2])})
+        self.log.min_clearance_m = min(self.log.min_clearance_m, float(p.min_clearance_m(0.1)))
+
+    @property
+    def done(self) -> bool:
+        return self._done
+
+    # ------------------------------------------------------------------------------------ events
+
+    def _segment_end(self, now: float, est) -> None:
+        """The reference reached its target time: record arrival, dispatch the next segment."""
+        j = self._seg
+        self._executed.append(now)
+        self.wb.current_q = self.plan.waypoints[j + 1].copy()
+        k = j + 1
+        for idx, ev in enumerate(self.plan.goal_events):
+            g = self._next_goal + idx
+            if ev == k and g < len(self.log.goals) and not self.log.goals[g].reached:
+                self.log.goals[g].reached = True
+                self.log.goals[g].arrival_s = now - self._t_start
+        if k >= self.plan.n_segments:
+            self._done = True
+            self.log.outcome = "completed"
+            return
+        self._seg = k
+        if self._pending_delay > 0:
+            self._dispatch_hold_until = now + self._pending_delay
+            self.log.events.append({"t_s": now, "event": "dispatch_withheld", "duration_s": self._pending_delay})
+            self._pending_delay = 0.0
+            start = self._dispatch_hold_until
+            if not self._reschedule_from(start, "dispatch delayed", fixed_now=start, remaining_min=None):
+                self._replan(now, est, "dispatch delayed; reschedule infeasible", start_s=start)
+            return
+        self._seed_segment(now)
+
+    def _arrive_all(self, now: float) -> None:
+        for g in self.log.goals:
+            g.reached, g.arrival_s = True, now - self._t_start
+        self._done = True
+        self.log.outcome = "completed"
+
+    def _escalate(self, now: float, est, ref, reason: str) -> None:
+        self._holdoff_until = now + MONITOR_HOLDOFF_S
+        x = np.concatenate([est.q, est.qd])
+        tube = self.plan.tubes[self._seg]
+        t0 = time.perf_counter()
+        remaining = self._target(self._seg) - now
+        if remaining > 0:
+            traj = reference(tube, x, remaining, a0=ref[2])
+            if traj.duration <= remaining + 1e-6 and self._predict_ok(tube, x, traj):
+                self._ref, self._ref_t0 = traj, now
+                self._sample_ref()
+                self.log.escalations.append(Escalation(now, "absorb", reason, time.perf_counter() - t0))
+                return
+        t_min = reference(tube, x, 0.0, a0=ref[2]).duration
+        if self._reschedule_from(now, reason, x=x, a0=ref[2], remaining_min=t_min, t0=t0):
+            return
+        self._replan(now, est, reason + "; reschedule infeasible")
+
+    def _predict_ok(self, tube, x, traj) -> bool:
+        """Forward-simulate the controller on the robot model (no disturbance) and test the end state against R_g."""
+        if not self.predict:
+            return True
+        from .predict import rollout_end_state
+
+        end = rollout_end_state(self.robot, self.controller, x, traj, dt_s=0.004)
+        return tube.goal_region.contains(end)
+
+    def _reschedule_from(self, now: float, reason: str, *, x=None, a0=None, remaining_min=None, fixed_now=None,
+                         t0=None) -> bool:
+        t0 = time.perf_counter() if t0 is None else t0
+        plan = self.plan
+        j = self._seg
+        lo = np.array([t.duration_bounds[0] for t in plan.tubes])
+        hi = np.array([t.duration_bounds[1] for t in plan.tubes])
+        from ..planner import SegmentBounds, Windows
+
+        windows = None
+        if self._windows:
+            w = {plan.goal_events[i - self._next_goal]: (self._t_start + a, self._t_start + b)
+                 for i, (a, b) in self._windows.items()
+                 if 0 <= i - self._next_goal < len(plan.goal_events)}
+            windows = Windows.from_mapping(plan.n_segments + 1, w) if w else None
+        total = None
+        if self._duration is not None:
+            d = self._duration if not isinstance(self._duration, (int, float)) else (0.0, float(self._duration))
+            total = (float(d[0]) - (plan.start_s - self._t_start), float(d[1]) - (plan.start_s - self._t_start))
+        executed = self._executed[: j + 1]
+        rem_min = float(lo[j]) if remaining_min is None else float(remaining_min)
+        try:
+            sched = reschedule(SegmentBounds(lo, hi), executed, now, rem_min, windows=windows, total_s=total,
+                               remaining_max_s=max(rem_min, float(hi[j])))
+        except PlanningError as err:
+            self.log.events.append({"t_s": now, "event": "reschedule_failed", "reason": str(err)})
+            return False
+        from dataclasses import replace
+
+        self.plan = replace(plan, schedule=sched, _refs=[])
+        if x is not None:
+            self._ref = reference(plan.tubes[j], x, self._target(j) - now, a0=a0)
+            self._ref_t0 = now
+            self._sample_ref()
+        else:
+            self._ref = reference(plan.tubes[j], np.concatenate([plan.waypoints[j], np.zeros(NDOF)]),
+                                  self._target(j) - (fixed_now or now))
+            self._ref_t0 = fixed_now or now
+            self._sample_ref()
+        self.log.escalations.append(Escalation(now, "reschedule", reason, time.perf_counter() - t0))
+        return True
+
+    def _replan(self, now: float, est, reason: str, start_s: float | None = None) -> bool:
+        t0 = time.perf_counter()
+        start_s = now if start_s is None else start_s
+        x = np.concatenate([est.q, est.qd])
+        self.wb.current_q = est.q.copy()
+        remaining = self._remaining_goals()
+        windows = {i - self._next_goal: w for i, w in self._windows.items() if i >= self._next_goal}
+        windows = {k: (a - (now - self._t_start), b - (now - self._t_start)) for k, (a, b) in windows.items()}
+        duration = None
+        if self._duration is not None:
+            d = self._duration if not isinstance(self._duration, (int, float)) else (0.0, float(self._duration))
+            el = now - self._t_start
+            duration = (max(0.0, d[0] - el), d[1] - el)
+            if duration[1] <= 0:
+                duration = None
+        try:
+            plan = self.wb.plan_route(remaining, start=est.q, duration=duration, windows=windows, start_s=start_s)
+        except PlanningError as err:
+            if err.reason.startswith("deadline") or err.reason.startswith("window"):
+                try:
+                    plan = self.wb.plan_route(remaining, start=est.q, start_s=start_s)
+                    self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(err)})
+                except PlanningError as err2:
+                    return self._stop(now, est, f"{reason}; no plan: {err2}")
+            else:
+                return self._stop(now, est, f"{reason}; no plan: {err}")
+        self.log.escalations.append(Escalation(now, "replan", reason, time.perf_counter() - t0))
+        self._stopped = False
+        self.plan = plan
+        self._seg = 0
+        self._executed = [start_s]
+        self.log.plans.append({"t_s": now, "nodes": list(plan.nodes), "times_s": plan.schedule.times_s.tolist(),
+                               "goal_events": list(plan.goal_events)})
+        if plan.n_segments == 0:
+            self._arrive_all(now)
+            return True
+        if start_s > now:  # dispatch withheld until start_s: the arm waits at rest where it is
+            self._seed_segment(start_s)
+            self._ref_t0 = start_s
+        else:
+            self._seed_segment(now, x)
+        return True
+
+    def _remaining_goals(self) -> list:
+        done = sum(1 for g in self.log.goals if g.reached)
+        self._next_goal = done
+        return self._goals[done:]
+
+    def _stop(self, now: float, est, reason: str) -> bool:
+        """No plan: decelerate to rest within the limits where the arm is, and retry periodically."""
+        from ..tubes import ReferenceGenerator
+
+        gen = ReferenceGenerator(self.robot.limits)
+        v = est.qd
+        a = np.asarray(self.robot.limits.acceleration, float)
+        stop_q = est.q + v * np.abs(v) / (2 * a)
+        self._ref = gen.trajectory(est.q, v, stop_q)
+        self._ref_t0 = now
+        self._sample_ref()
+        if not self._stopped:
+            self.log.escalations.append(Escalation(now, "stop", reason))
+        self._stopped = True
+        self._retry_at = now + RETRY_S
+        return False
+
+    def _try_resume(self, now: float, est) -> None:
+        self._retry_at = now + RETRY_S
+        if self._replan(now, est, "resume after stop"):
+            self.log.escalations.append(Escalation(now, "resume", "a plan exists again"))
+
+    # ------------------------------------------------------------------------------- world events
+
+    def push(self, link: int, force_n, torque_nm=(0.0, 0.0, 0.0), duration_s: float = 0.1) -> None:
+        self.plant.push(int(link), force_n, torque_nm, duration_s)
+        self.log.events.append({"t_s": self.plant.t, "event": "push", "link": int(link), "force_n": list(force_n)})
+
+    def delay(self, duration_s: float) -> None:
+        """Withhold the next dispatch by ``duration_s`` (the paper's late start)."""
+        self._pending_delay += float(duration_s)
+        self.log.events.append({"t_s": self.plant.t, "event": "delay", "duration_s": float(duration_s)})
+
+    def freeze(self, duration_s: float) -> None:
+        self.plant.freeze(duration_s)
+        self.log.events.append({"t_s": self.plant.t, "event": "freeze", "duration_s": float(duration_s)})
+
+    def change_goal(self, index: int, pose: str) -> None:
+        now = self.plant.t
+        self._goals[index] = pose
+        self.log.goals[index].name = pose
+        self.log.events.append({"t_s": now, "event": "goal_change", "goal": index, "pose": pose})
+        if not self.log.goals[index].reached and not self._done:
+            est = self.estimator.estimate
+            self._replan(now, est, f"goal {index} changed to {pose}")
+
+    def obstacle_event(self, report, moved_box_name: str) -> None:
+        """After the Workbench applied an obstacle change: replan at once if the remaining plan is blocked."""
+        if self.plan is None or self._done:
+            return
+        w = self.wb.edge_weights()
+        remaining = [e for e in self.plan.edge_ids[self._seg:] if e >= 0]
+        blocked = [e for e in remaining if not np.isfinite(w[e])]
+        local_blocked = self._local_blocked()
+        now = self.plant.t
+        if blocked or local_blocked:
+            est = self.estimator.estimate
+            what = f"edge {blocked[0]}" if blocked else "a local tube"
+            self._replan(now, est, f"obstacle {moved_box_name} blocks {what} of the plan")
+        elif self._stopped:
+            self._try_resume(now, self.estimator.estimate)
+
+    def _local_blocked(self) -> bool:
+        from ..roadmap.edges import segment_samples
+
+        for j in range(self._seg, self.plan.n_segments):
+            if self.plan.edge_ids[j] < 0:
+                S = segment_samples(self.plan.waypoints[j], self.plan.waypoints[j + 1], self.wb.resolution_rad)
+                if not all(self.wb.is_valid(q) for q in S):
+                    return True
+        return False

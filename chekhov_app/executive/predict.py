@@ -1,0 +1,41 @@
+"""Forward prediction for the execution monitor: roll the controller out on the robot model.
+
+The monitor asks "from this state, with this reference, does the closed loop end inside R_g at t_f?". Ruckig
+answers the kinematic half (the reference reaches the goal in time); this rollout answers the dynamic half with
+the same computed-torque law, torque limits included, on pinocchio's forward dynamics (ABA), semi-implicit Euler.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..robot.limits import NDOF
+from ..tubes import sample_reference
+
+
+class _State(NamedTuple):
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+
+
+def rollout_end_state(robot, controller, x0, traj, *, dt_s: float = 0.004) -> np.ndarray:
+    """(14,) model state at the end of ``traj`` when ``controller`` tracks it from ``x0``."""
+    model = robot.model
+    data = model.createData()
+    damping = np.asarray(model.damping, float)
+    q = np.array(x0[:NDOF], float)
+    v = np.array(x0[NDOF:], float)
+    n = max(1, int(np.ceil(traj.duration / dt_s)))
+    times = np.arange(1, n + 1) * (traj.duration / n)
+    rq, rqd, rqdd = sample_reference(traj, np.concatenate([[0.0], times[:-1]]))
+    h = traj.duration / n
+    for k in range(n):
+        tau = controller.command(_State(k * h, q, v), rq[k], rqd[k], rqdd[k]).tau
+        a = pin.aba(model, data, q, v, tau - damping * v)
+        v = v + h * a
+        q = q + h * v
+    return np.concatenate([q, v])

@@ -1,0 +1,251 @@
+"""Headless runs: a scene's task with a scenario's scripted disturbances, faster than real time, as a report.
+
+The runner is the thin front the tests and benchmarks use (the browser UI is the other): it builds the Workbench
+(planning, obstacles), the MuJoCo Plant (physics) and the Executive, feeds the scenario's events at their times,
+and turns the executive's log into the JSON report described in the README.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import PlanningError
+from ..executive.executive import OBSTACLE_EVERY, Executive
+
+SETTLE_S = 0.5  # simulated after the last arrival, so a late overshoot would still be seen
+TIMEOUT_PAD_S = 20.0
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What to run: a scenario (default: the first, or 'nominal') of the scene, or a task without disturbances."""
+
+    scenario: str | None = None
+    task: str | None = None
+    seed: int = 0
+    trace_every: int = 10
+    max_sim_s: float | None = None
+
+
+def _pick(scene, spec: RunSpec):
+    scenarios = {s.name: s for s in scene.scenarios}
+    if spec.scenario is not None:
+        if spec.scenario not in scenarios:
+            raise PlanningError(f"--scenario: no scenario {spec.scenario!r} in {scene.name} "
+                                f"(have: {', '.join(scenarios) or 'none'})", reason="bad_input")
+        sc = scenarios[spec.scenario]
+        return sc, scene.task(sc.task)
+    if spec.task is not None:
+        return None, scene.task(spec.task)
+    if "nominal" in scenarios:
+        sc = scenarios["nominal"]
+        return sc, scene.task(sc.task)
+    if not scene.tasks:
+        raise PlanningError(f"{scene.name}: the scene defines no task to run", reason="bad_input")
+    return None, scene.tasks[0]
+
+
+def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = False) -> tuple[dict[str, Any], Executive | None]:
+    """Run headless; returns (report dict, executive) — the executive's log holds the traces for plots."""
+    from ..sim import Plant
+    from ..workbench import Workbench
+
+    scenario, task = _pick(scene, spec)
+    disturbances = sorted(scenario.disturbances if scenario else (), key=lambda d: d.at_s)
+    wb = workbench or Workbench(scene)
+    model_error = next((d for d in disturbances if d.kind == "model_error" and d.at_s == 0.0), None)
+    noise = next((d for d in disturbances if d.kind == "noise" and d.at_s == 0.0), None)
+    plant = Plant(wb.robot, wb.scene, seed=spec.seed,
+                  model_error=tuple(model_error.mass_scale) if model_error else None,
+                  noise_rad=noise.q_std_rad if noise else 0.0)
+    q0 = np.asarray(wb.nodes[wb.node_names[task.start]], float)
+    plant.reset(q0)
+    wb.current_q = q0.copy()
+    ex = Executive(wb, plant, trace_every=spec.trace_every)
+    goals = [g.pose for g in task.goals]
+    windows = {i: g.window for i, g in enumerate(task.goals) if g.window is not None}
+    head = {"scene": scene.name, "task": task.name, "scenario": scenario.name if scenario else None,
+            "seed": spec.seed, "roadmap": {"nodes": int(len(wb.nodes)), "edges": int(len(wb.edges))}}
+    t_wall = time.perf_counter()
+    try:
+        ex.start(goals, start=task.start, duration=task.duration, windows=windows, goal_names=goals)
+    except PlanningError as err:
+        report = {**head, "outcome": "infeasible", "reason": err.reason, "message": str(err),
+                  "goals": [{"name": g.pose, "reached": False, "arrival_s": None, "window": list(g.window) if g.window else None,
+                             "met": False} for g in task.goals],
+                  "escalations": {"absorb": 0, "reschedule": 0, "replan": 0, "stop": 0, "events": []},
+                  "contacts": [], "min_clearance_m": None, "max_tracking_error_rad": 0.0, "torque_saturation_s": 0.0,
+                  "replan_latency_s": {"count": 0, "mean": None, "max": None}, "real_time_factor": None,
+                  "sim_s": 0.0, "wall_s": time.perf_counter() - t_wall}
+        return report, None
+    plan_end = ex.plan.end_s
+    limit = spec.max_sim_s if spec.max_sim_s is not None else plan_end + TIMEOUT_PAD_S + sum(
+        getattr(d, "duration_s", 0.0) or 0.0 for d in disturbances)
+    pending = list(disturbances)
+    moving: dict[str, float] = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(plan_end, 1), desc="sim", unit="s")
+    last_bar = 0.0
+    settle_until = math.inf
+    while plant.t < limit:
+        now = plant.t
+        while pending and pending[0].at_s <= now + 1e-9:
+            _apply(pending.pop(0), ex, wb, plant, moving)
+        if moving and ex.log.cycles % OBSTACLE_EVERY == 0:
+            _sync_moving(ex, wb, plant, moving)
+        ex.step()
+        if ex.done and settle_until == math.inf:
+            settle_until = plant.t + SETTLE_S
+        if plant.t >= settle_until and not pending and not moving:
+            break
+        if bar and plant.t - last_bar >= 0.1:
+            bar.update(round(min(plant.t, bar.total) - last_bar, 1))
+            last_bar = min(plant.t, bar.total)
+    if bar:
+        bar.close()
+    wall = time.perf_counter() - t_wall
+    log = ex.log
+    log.wall_s, log.sim_s = wall, plant.t
+    if not ex.done:
+        log.outcome = "stopped" if ex._stopped else "timeout"
+    replans = [e.latency_s for e in log.escalations if e.level == "replan"]
+    report = {
+        **head, "outcome": log.outcome,
+        "goals": [g.to_dict() for g in log.goals],
+        "escalations": {**log.counts(), "events": [e.to_dict() for e in log.escalations]},
+        "contacts": log.contacts[:100], "contact_count": len(log.contacts),
+        "min_clearance_m": None if math.isinf(log.min_clearance_m) else log.min_clearance_m,
+        "max_tracking_error_rad": log.max_tracking_error_rad,
+        "torque_saturation_s": log.saturated_cycles * plant.dt_s,
+        "replan_latency_s": {"count": len(replans), "mean": float(np.mean(replans)) if replans else None,
+                             "max": float(np.max(replans)) if replans else None},
+        "real_time_factor": plant.t / wall if wall > 0 else None,
+        "sim_s": plant.t, "wall_s": wall, "events": log.events, "plans": log.plans,
+    }
+    return report, ex
+
+
+def _apply(d, ex: Executive, wb, plant, moving: dict[str, float]) -> None:
+    kind = d.kind
+    if kind == "push":
+        ex.push(d.link, d.force_n, d.torque_nm, d.duration_s)
+    elif kind == "delay":
+        ex.delay(d.duration_s)
+    elif kind == "freeze":
+        ex.freeze(d.duration_s)
+    elif kind == "goal_change":
+        ex.change_goal(d.goal, d.pose)
+    elif kind == "obstacle_move":
+        wxyz = d.wxyz if d.wxyz is not None else tuple(wb.obstacles[d.name].wxyz)
+        if d.duration_s > 0:
+            plant.move_obstacle(d.name, d.position, wxyz, duration_s=d.duration_s)
+            moving[d.name] = plant.t + d.duration_s
+        else:
+            plant.move_obstacle(d.name, d.position, wxyz)
+            ex.obstacle_event(wb.move_obstacle(d.name, d.position, wxyz), d.name)
+    elif kind == "obstacle_add":
+        plant.add_obstacle(d.box)
+        ex.obstacle_event(wb.add_obstacle(d.box), d.box.name)
+    elif kind == "obstacle_remove":
+        plant.remove_obstacle(d.name)
+        ex.obstacle_event(wb.remove_obstacle(d.name), d.name)
+    elif kind == "model_error":
+        plant.set_model_error(tuple(d.mass_scale))
+    elif kind == "noise":
+        plant.noise_rad = d.q_std_rad
+    ex.log.events.append({"t_s": plant.t, "event": f"scenario:{kind}"})
+
+
+def _sync_moving(ex: Executive, wb, plant, moving: dict[str, float]) -> None:
+    """Obstacles moving in the plant are reported to the planner every OBSTACLE_EVERY cycles (the perception rate)."""
+    for name, until in list(moving.items()):
+        pos, wxyz = plant.obstacle_pose(name)
+        ex.obstacle_event(wb.move_obstacle(name, tuple(pos), tuple(wxyz)), name)
+        if plant.t >= until:
+            del moving[name]
+
+
+def write_report(report: dict[str, Any], path: Path) -> None:
+    """Atomic JSON write (temp file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(report, f, indent=1, default=_json_default)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    raise TypeError(type(o).__name__)
+
+
+def plot_run(ex: Executive, report: dict[str, Any], out_dir: Path) -> list[Path]:
+    """Joint trajectories against the tube references, and scheduled vs actual arrivals (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log = ex.log
+    t = np.array(log.trace_t)
+    q = np.array(log.trace_q)
+    r = np.array(log.trace_ref)
+    files = []
+    fig, axes = plt.subplots(7, 1, figsize=(9, 12), sharex=True)
+    thr = 0.02
+    for j, ax in enumerate(axes):
+        if len(t):
+            ax.fill_between(t, r[:, j] - thr, r[:, j] + thr, color="#c6dbef", label="tube (re-seed band)")
+            ax.plot(t, r[:, j], color="#3182bd", lw=1, label="reference")
+            ax.plot(t, q[:, j], color="#e6550d", lw=1, label="measured")
+        ax.set_ylabel(f"q{j + 1} [rad]")
+        for e in log.escalations:
+            ax.axvline(e.t_s, color={"absorb": "g", "reschedule": "orange", "replan": "r"}.get(e.level, "k"), lw=0.6, alpha=0.6)
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{report['scene']} / {report['scenario'] or report['task']}: joints vs tube")
+    fig.tight_layout()
+    files.append(out_dir / "joints.png")
+    fig.savefig(files[-1], dpi=100)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for k, p in enumerate(log.plans):
+        ts = np.array(p["times_s"])
+        ax.plot(ts, np.full(len(ts), k), "o-", ms=3, label=f"plan {k} @ {p['t_s']:.2f} s")
+    for g in report["goals"]:
+        if g["window"]:
+            ax.axvspan(*g["window"], color="#bbbbbb", alpha=0.3)
+        if g["arrival_s"] is not None:
+            ax.axvline(g["arrival_s"], color="g" if g["met"] else "r", lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("plan #")
+    ax.set_title("scheduled events per plan; goal windows (grey) and actual arrivals (green met / red missed)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    files.append(out_dir / "schedule.png")
+    fig.savefig(files[-1], dpi=100)
+    plt.close(fig)
+    return files
