@@ -182,6 +182,10 @@ class Workbench:
         with self._lock:
             return bool(self._checker.is_valid(q))
 
+    def is_valid_batch(self, Q) -> np.ndarray:
+        with self._lock:
+            return self._checker.is_valid_batch(Q)
+
     def clearance(self, q) -> float:
         with self._lock:
             return float(self._checker.clearance(q))

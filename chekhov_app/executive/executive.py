@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from ..errors import PlanningError
@@ -34,9 +35,23 @@ from ..tubes import reference, sample_reference
 CONTROL_DT_S = 0.001
 MONITOR_HOLDOFF_S = 0.05  # hysteresis: at most one escalation per 50 ms
 RETRY_S = 0.25  # retry period while stopped without a plan
-CONTACT_EVERY = 10  # cycles between MuJoCo contact / clearance samples
+CONTACT_EVERY = 10  # cycles between MuJoCo contact samples (100 Hz)
+CLEARANCE_EVERY = 50  # cycles between clearance samples (20 Hz; a distance query costs ~30-70 us)
 OBSTACLE_EVERY = 20  # cycles between obstacle pose syncs while an obstacle moves
 ARRIVAL_TOL_S = 1e-6
+RESEED_CHECK_S = 1.0  # > the residual's decay time (0.754 s, docs/tubes.md)
+RESEED_CHECK_DT_S = 0.02
+REF_CHUNK = 200  # reference instants sampled per batch (200 ms)
+
+
+@nb.njit(cache=True)
+def _abs_max_diff(a, b):
+    m = 0.0
+    for i in range(a.size):
+        d = abs(a[i] - b[i])
+        if d > m:
+            m = d
+    return m
 
 
 @dataclass
@@ -131,6 +146,9 @@ class Executive:
         self._pending_delay = 0.0
         self._done = False
         self._t_start = 0.0
+        self._last_cmd = None
+        self._held_prev = False
+        self._retreating = False
 
     # ------------------------------------------------------------------------------------ setup
 
@@ -178,14 +196,25 @@ class Executive:
         self._sample_ref()
 
     def _sample_ref(self) -> None:
-        n = int(math.ceil(self._ref.duration / CONTROL_DT_S)) + 2
-        t = np.arange(n) * CONTROL_DT_S
+        """Sample the reference lazily, one REF_CHUNK of 1 ms instants at a time (a re-seed stays cheap)."""
+        self._ref_n = int(math.ceil(self._ref.duration / CONTROL_DT_S)) + 1
+        self._chunk0 = -1
+        self._load_chunk(0)
+
+    def _load_chunk(self, k0: int) -> None:
+        k1 = min(k0 + REF_CHUNK, self._ref_n)
+        t = np.arange(k0, k1) * CONTROL_DT_S
         self._ref_q, self._ref_qd, self._ref_qdd = sample_reference(self._ref, t)
+        self._chunk0 = k0
 
     def _ref_at(self, now: float):
         k = int(round((now - self._ref_t0) / CONTROL_DT_S))
-        k = min(max(k, 0), len(self._ref_q) - 1)
-        return self._ref_q[k], self._ref_qd[k], self._ref_qdd[k]
+        k = min(max(k, 0), self._ref_n - 1)
+        i = k - self._chunk0
+        if not 0 <= i < len(self._ref_q):
+            self._load_chunk(k)
+            i = 0
+        return self._ref_q[i], self._ref_qd[i], self._ref_qdd[i]
 
     # ------------------------------------------------------------------------------------ loop
 
@@ -193,15 +222,24 @@ class Executive:
         """One control cycle."""
         p = self.plant
         now = p.t
-        est = self.estimator.update(now, p.encoders(), p.applied_tau)
+        est = self.estimator.update(now, p.encoders(), p.applied_tau,
+                                    None if self._last_cmd is None else self._last_cmd.friction_tau)
+        if self._held_prev and p.held is None:
+            self.estimator.reset_disturbance()  # the brake held the arm: its reaction is not a disturbance
+        self._held_prev = p.held is not None
         if self._stopped or self._done or self.plan is None or now < self._dispatch_hold_until:
             ref = (self._ref_at(now) if self._ref_q is not None else (est.q, np.zeros(NDOF), np.zeros(NDOF)))
             if self._stopped and now >= self._retry_at:
                 self._try_resume(now, est)
         else:
+            if self._retreating and now >= self._retry_at:
+                self._try_resume(now, est)
             ref = self._ref_at(now)
-            err = float(np.max(np.abs(est.q - ref[0])))
-            self.log.max_tracking_error_rad = max(self.log.max_tracking_error_rad, float(np.max(np.abs(p.q - ref[0]))))
+            err = _abs_max_diff(est.q, ref[0])
+            if self.log.cycles % CONTACT_EVERY == 0:
+                true_err = _abs_max_diff(p.q, ref[0])
+                if true_err > self.log.max_tracking_error_rad:
+                    self.log.max_tracking_error_rad = true_err
             tube = self.plan.tubes[self._seg]
             if err > tube.reseed_threshold_rad and now >= self._holdoff_until:
                 self._escalate(now, est, ref, f"tracking error {err:.3f} rad > {tube.reseed_threshold_rad:.3f}")
@@ -210,6 +248,7 @@ class Executive:
                 self._segment_end(now, est)
                 ref = self._ref_at(now)
         cmd = self.controller.command(est, *ref)
+        self._last_cmd = cmd
         if cmd.any_saturated:
             self.log.saturated_cycles += 1
         p.step(cmd.tau)
@@ -225,7 +264,8 @@ class Executive:
         p = self.plant
         for c in p.robot_obstacle_contacts():
             self.log.contacts.append({"t_s": p.t, "robot": c[0], "obstacle": c[1], "distance_m": float(c[2])})
-        self.log.min_clearance_m = min(self.log.min_clearance_m, float(p.min_clearance_m(0.1)))
+        if self.log.cycles % CLEARANCE_EVERY == 0:
+            self.log.min_clearance_m = min(self.log.min_clearance_m, float(p.min_clearance_m(0.1)))
 
     @property
     def done(self) -> bool:
@@ -239,6 +279,15 @@ class Executive:
         self._executed.append(now)
         self.wb.current_q = self.plan.waypoints[j + 1].copy()
         k = j + 1
+        if self._retreating:
+            if k >= self.plan.n_segments:  # parked at the retreat node: wait there for a plan
+                self._retreating = False
+                self._stopped = True
+                self._retry_at = now
+                return
+            self._seg = k
+            self._seed_segment(now)
+            return
         for idx, ev in enumerate(self.plan.goal_events):
             g = self._next_goal + idx
             if ev == k and g < len(self.log.goals) and not self.log.goals[g].reached:
@@ -273,7 +322,8 @@ class Executive:
         remaining = self._target(self._seg) - now
         if remaining > 0:
             traj = reference(tube, x, remaining, a0=ref[2])
-            if traj.duration <= remaining + 1e-6 and self._predict_ok(tube, x, traj):
+            if (traj.duration <= remaining + 1e-6 and getattr(traj, "mode", "") != "direct"
+                    and self._clear(traj) and self._predict_ok(tube, x, traj)):
                 self._ref, self._ref_t0 = traj, now
                 self._sample_ref()
                 self.log.escalations.append(Escalation(now, "absorb", reason, time.perf_counter() - t0))
@@ -282,6 +332,13 @@ class Executive:
         if self._reschedule_from(now, reason, x=x, a0=ref[2], remaining_min=t_min, t0=t0):
             return
         self._replan(now, est, reason + "; reschedule infeasible")
+
+    def _clear(self, traj) -> bool:
+        """A re-seeded reference leaves the checked segment while its residual decays (<= the tube's corridor,
+        at most the residual time): check that part against the current world before flying it."""
+        t = np.arange(0.0, min(traj.duration, RESEED_CHECK_S), RESEED_CHECK_DT_S)
+        q = sample_reference(traj, t)[0]
+        return bool(self.wb.is_valid_batch(q).all())
 
     def _predict_ok(self, tube, x, traj) -> bool:
         """Forward-simulate the controller on the robot model (no disturbance) and test the end state against R_g."""
@@ -323,7 +380,12 @@ class Executive:
 
         self.plan = replace(plan, schedule=sched, _refs=[])
         if x is not None:
-            self._ref = reference(plan.tubes[j], x, self._target(j) - now, a0=a0)
+            traj = reference(plan.tubes[j], x, self._target(j) - now, a0=a0)
+            if getattr(traj, "mode", "") == "direct" or not self._clear(traj):
+                self.plan = plan
+                self.log.events.append({"t_s": now, "event": "reschedule_rejected", "reason": "re-seeded reference not clear"})
+                return False
+            self._ref = traj
             self._ref_t0 = now
             self._sample_ref()
         else:
@@ -357,11 +419,12 @@ class Executive:
                     plan = self.wb.plan_route(remaining, start=est.q, start_s=start_s)
                     self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(err)})
                 except PlanningError as err2:
-                    return self._stop(now, est, f"{reason}; no plan: {err2}")
+                    return self._no_plan(now, est, f"{reason}; no plan: {err2}")
             else:
-                return self._stop(now, est, f"{reason}; no plan: {err}")
+                return self._no_plan(now, est, f"{reason}; no plan: {err}")
         self.log.escalations.append(Escalation(now, "replan", reason, time.perf_counter() - t0))
         self._stopped = False
+        self._retreating = False
         self.plan = plan
         self._seg = 0
         self._executed = [start_s]
@@ -381,6 +444,28 @@ class Executive:
         done = sum(1 for g in self.log.goals if g.reached)
         self._next_goal = done
         return self._goals[done:]
+
+    def _no_plan(self, now: float, est, reason: str) -> bool:
+        """No plan to the goals: back off to a node the arm came through (away from what blocked it), else stop."""
+        if self._stopped or self._retreating:
+            self._retry_at = now + RETRY_S
+            return False
+        back = [v for v in reversed(self.plan.nodes[: self._seg + 1]) if v >= 0] if self.plan is not None else []
+        for v in back[:3]:
+            try:
+                plan = self.wb.plan(int(v), start=est.q, start_s=now)
+            except PlanningError:
+                continue
+            self.log.escalations.append(Escalation(now, "stop", f"{reason}; retreating to node {v}"))
+            self.plan, self._seg, self._executed = plan, 0, [now]
+            self._retreating = True
+            self._retry_at = now + RETRY_S
+            if plan.n_segments == 0:
+                self._retreating = False
+                return self._stop(now, est, reason)
+            self._seed_segment(now, np.concatenate([est.q, est.qd]))
+            return False
+        return self._stop(now, est, reason)
 
     def _stop(self, now: float, est, reason: str) -> bool:
         """No plan: decelerate to rest within the limits where the arm is, and retry periodically."""
@@ -440,8 +525,12 @@ class Executive:
         if blocked or local_blocked:
             est = self.estimator.estimate
             what = f"edge {blocked[0]}" if blocked else "a local tube"
+            if self._retreating:  # the retreat itself is blocked: stop where we are
+                self._retreating = False
+                self._stop(now, est, f"obstacle {moved_box_name} blocks the retreat")
+                return
             self._replan(now, est, f"obstacle {moved_box_name} blocks {what} of the plan")
-        elif self._stopped:
+        elif self._stopped and now >= self._retry_at:
             self._try_resume(now, self.estimator.estimate)
 
     def _local_blocked(self) -> bool:

@@ -34,8 +34,8 @@ def rollout_end_state(robot, controller, x0, traj, *, dt_s: float = 0.004) -> np
     rq, rqd, rqdd = sample_reference(traj, np.concatenate([[0.0], times[:-1]]))
     h = traj.duration / n
     for k in range(n):
-        tau = controller.command(_State(k * h, q, v), rq[k], rqd[k], rqdd[k]).tau
-        a = pin.aba(model, data, q, v, tau - damping * v)
+        cmd = controller.command(_State(k * h, q, v), rq[k], rqd[k], rqdd[k])
+        a = pin.aba(model, data, q, v, cmd.tau - damping * v - cmd.friction_tau)
         v = v + h * a
         q = q + h * v
     return np.concatenate([q, v])

@@ -75,7 +75,7 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
     windows = {i: g.window for i, g in enumerate(task.goals) if g.window is not None}
     head = {"scene": scene.name, "task": task.name, "scenario": scenario.name if scenario else None,
             "seed": spec.seed, "roadmap": {"nodes": int(len(wb.nodes)), "edges": int(len(wb.edges))}}
-    t_wall = time.perf_counter()
+    t_plan = time.perf_counter()
     try:
         ex.start(goals, start=task.start, duration=task.duration, windows=windows, goal_names=goals)
     except PlanningError as err:
@@ -85,8 +85,10 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
                   "escalations": {"absorb": 0, "reschedule": 0, "replan": 0, "stop": 0, "events": []},
                   "contacts": [], "min_clearance_m": None, "max_tracking_error_rad": 0.0, "torque_saturation_s": 0.0,
                   "replan_latency_s": {"count": 0, "mean": None, "max": None}, "real_time_factor": None,
-                  "sim_s": 0.0, "wall_s": time.perf_counter() - t_wall}
+                  "sim_s": 0.0, "wall_s": time.perf_counter() - t_plan}
         return report, None
+    t_wall = time.perf_counter()  # the real-time factor counts simulation + control, not the first plan
+    head["initial_plan_s"] = t_wall - t_plan
     plan_end = ex.plan.end_s
     limit = spec.max_sim_s if spec.max_sim_s is not None else plan_end + TIMEOUT_PAD_S + sum(
         getattr(d, "duration_s", 0.0) or 0.0 for d in disturbances)

@@ -1,8 +1,9 @@
 """Build the flow tube of each directed roadmap edge.
 
-Per edge (≈1.5 ms, see docs/tubes.md): regions from the node rule, the exact worst-case minimum
-time over R_i from 4 Ruckig solves (certificate.py), D and the nominal duration from the policy,
-the certificate (40 solves), the corridor and the weights. ``build_tubes`` splits edges
+Per edge (≈2 ms, see docs/tubes.md): regions from the node rule, the exact worst-case minimum
+time over R_i from 4 residual solves and one line solve (certificate.py), D and the nominal
+duration from the policy, the certificate (22 line and 16 residual solves), the corridor and the
+weights. ``build_tubes`` splits edges
 into chunks for an executor; the chunk worker is a top-level function of plain arrays and dicts so
 process pools and dask can ship it.
 """
@@ -16,8 +17,9 @@ import numpy as np
 from chekhov_app.errors import PlanningError
 from chekhov_app.robot.limits import NDOF, Limits
 from chekhov_app.tubes.certificate import certify, worst_start
-from chekhov_app.tubes.generator import ReferenceGenerator, profile_segments
+from chekhov_app.tubes.follower import SegmentFollower
 from chekhov_app.tubes.profiles import evaluate_segments
+from chekhov_app.tubes.regions import Region
 from chekhov_app.tubes.spec import TubeSpec
 from chekhov_app.tubes.tube import COLUMNS, Certificate, FlowTube, TubeTable, Weights
 
@@ -53,7 +55,22 @@ def _settings(limits: Limits, spec: TubeSpec | None) -> TubeSpec:
     if not isinstance(spec, TubeSpec):
         raise ValueError(f"spec: expected a TubeSpec, got {type(spec).__name__}")
     spec.regions.check_limits(limits)
+    rv = spec.reference.residual_velocity_rad_s
+    bad = np.flatnonzero(spec.regions.start_v_rad_s >= rv)
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(f"tube_spec.reference.residual_velocity_rad_s: {rv} must exceed the start box's velocity "
+                         f"half-width ({spec.regions.start_v_rad_s[k]} on joint {k + 1})")
+    follower_for(limits, spec)  # residual shares below the limits
     return spec
+
+
+def follower_for(limits: Limits, spec: TubeSpec) -> SegmentFollower:
+    """The reference generator of tubes built with ``spec`` under ``limits``."""
+    try:
+        return SegmentFollower(limits, *spec.reference.shares())
+    except ValueError as err:
+        raise ValueError(f"tube_spec.reference: {err}") from None
 
 
 def duration_bounds(t_worst_s: float, t_centre_s: float, spec: TubeSpec) -> tuple[float, float, float]:
@@ -64,18 +81,18 @@ def duration_bounds(t_worst_s: float, t_centre_s: float, spec: TubeSpec) -> tupl
     return t_lo, t_hi, min(p.nominal_factor * t_lo, t_hi)
 
 
-def motion_energy(gen: ReferenceGenerator, q_a, q_b, duration_s: float,
+def motion_energy(gen: SegmentFollower, q_a, q_b, start: Region, residual_time_s: float, duration_s: float,
                   inverse_dynamics: InverseDynamics) -> float:
-    """∫‖τ‖² dt (N²·m²·s) along the rest-to-rest Ruckig motion q_a → q_b lasting ``duration_s``.
+    """∫‖τ‖² dt (N²·m²·s) along the tube reference from rest at q_a, lasting ``duration_s``.
 
     Between profile switches every joint is a polynomial, so τ is smooth there; 2-point
     Gauss–Legendre on each piece (switches plus a uniform split) is exact for ∫‖q̈‖² and
     converges fast otherwise, where a uniform rule would lose accuracy at every kink.
     """
     q_a = np.asarray(q_a, dtype=float)
-    traj = gen.trajectory(q_a, np.zeros(NDOF), q_b, duration_s)
-    seg = profile_segments([traj], q_a[None, :], np.zeros((1, NDOF)))
-    big_t = float(traj.duration)
+    x0 = np.concatenate([q_a, np.zeros(NDOF)])
+    seg = gen.reference(q_a, q_b, start, residual_time_s, x0, duration_s).segments
+    big_t = float(seg.duration[0])
     cuts = np.unique(np.concatenate([np.clip(seg.t0.ravel(), 0.0, big_t),
                                      np.linspace(0.0, big_t, ENERGY_MIN_PIECES + 1)]))
     cuts = cuts[np.concatenate([[True], np.diff(cuts) > 1e-12 * max(1.0, big_t)])]
@@ -88,39 +105,39 @@ def motion_energy(gen: ReferenceGenerator, q_a, q_b, duration_s: float,
     return float(np.sum(np.sum(tau * tau, axis=1) * np.concatenate([half, half])))
 
 
-def _build(gen: ReferenceGenerator, q_a: np.ndarray, q_b: np.ndarray, limits: Limits, spec: TubeSpec,
+def _build(gen: SegmentFollower, q_a: np.ndarray, q_b: np.ndarray, limits: Limits, spec: TubeSpec,
            rng: np.random.Generator, inverse_dynamics: InverseDynamics | None) -> FlowTube:
     start = spec.regions.start_region(q_a, limits)
     goal = spec.regions.goal_region(q_b, limits)
     kp, kd = spec.controller.gains(NDOF)
     common = dict(q_a=q_a, q_b=q_b, start_region=start, goal_region=goal, max_velocity=limits.velocity,
                   max_acceleration=limits.acceleration, max_jerk=limits.jerk, kp=kp, kd=kd,
-                  reseed_threshold_rad=spec.controller.reseed_threshold_rad)
+                  reseed_threshold_rad=spec.controller.reseed_threshold_rad, residual_velocity=gen.limits_residual[0],
+                  residual_acceleration=gen.limits_residual[1], residual_jerk=gen.limits_residual[2])
     path_length = float(np.linalg.norm(q_b - q_a))
     try:
-        worst = worst_start(gen, start, q_b)
-        t_centre = float(gen.independent_min_durations(q_a, np.zeros(NDOF), q_b).max())
-        t_lo, t_hi, nominal = duration_bounds(worst.t_min_s, t_centre, spec)
+        worst = worst_start(gen, start, q_a, q_b)
+        t_lo, t_hi, nominal = duration_bounds(worst.t_min_s, worst.line_time_s, spec)
         energy = float("nan")
         if inverse_dynamics is not None:
-            energy = motion_energy(gen, q_a, q_b, nominal, inverse_dynamics)
+            energy = motion_energy(gen, q_a, q_b, start, worst.residual_time_s, nominal, inverse_dynamics)
     except PlanningError as err:  # Ruckig could not even solve the edge's extreme cases: no tube
         inf, nan = float("inf"), float("nan")
         nothing = Certificate(n_kin=0, fail_kin=0, n_vertex_dur=0, fail_vertex=0, failure_bound=1.0,
                               max_end_error=nan, max_duration_error_s=nan, max_deviation_rad=np.full(NDOF, nan))
-        tube = FlowTube(**common, duration_bounds=(inf, inf), nominal_duration_s=inf, t_min_centre_s=nan,
-                        corridor_radius=np.full(NDOF, inf), certificate=nothing,
+        tube = FlowTube(**common, residual_time_s=inf, duration_bounds=(inf, inf), nominal_duration_s=inf,
+                        t_min_centre_s=nan, corridor_radius=np.full(NDOF, inf), certificate=nothing,
                         weights=Weights(inf, path_length, nan), valid=False, reason=f"no reference: {err}")
         return FlowTube.from_row(tube.row())
-    res = certify(q_a, q_b, start, goal, (t_lo, t_hi), limits, spec.certificate, rng, gen=gen)
+    res = certify(q_a, q_b, start, goal, (t_lo, t_hi), limits, spec.certificate, rng, follower=gen, worst=worst)
     valid = not res.failures
     reason = ""
     if not valid:
         counts = ", ".join(f"{k} {v}" for k, v in sorted(res.failures.items()))
         reason = f"certificate failed ({counts}); first: {res.first_failure}"
     tube = FlowTube(
-        **common, duration_bounds=(t_lo, t_hi), nominal_duration_s=nominal, t_min_centre_s=t_centre,
-        corridor_radius=res.corridor_radius, certificate=res.certificate,
+        **common, residual_time_s=worst.residual_time_s, duration_bounds=(t_lo, t_hi), nominal_duration_s=nominal,
+        t_min_centre_s=worst.line_time_s, corridor_radius=res.corridor_radius, certificate=res.certificate,
         weights=Weights(nominal, path_length, energy), valid=valid, reason=reason,
     )
     return FlowTube.from_row(tube.row())  # validated, read-only arrays
@@ -129,7 +146,7 @@ def _build(gen: ReferenceGenerator, q_a: np.ndarray, q_b: np.ndarray, limits: Li
 def build_tube(q_a, q_b, limits: Limits, spec: TubeSpec | None = None, *,
                rng: np.random.Generator | int | None = None,
                inverse_dynamics: InverseDynamics | None = None) -> FlowTube:
-    """The flow tube of edge q_a → q_b (rest-to-rest) under ``limits``.
+    """The flow tube of edge q_a → q_b (rest-to-rest, following the straight segment) under ``limits``.
 
     An edge whose certificate fails is returned with ``valid=False`` and a ``reason``; bad input
     (shape, non-finite, outside the joint limits, q_a == q_b) raises ValueError naming the argument.
@@ -140,7 +157,7 @@ def build_tube(q_a, q_b, limits: Limits, spec: TubeSpec | None = None, *,
     q_b = _configuration(q_b, "q_b", limits)
     if np.array_equal(q_a, q_b):
         raise ValueError("q_b: equals q_a; an edge needs two distinct configurations")
-    return _build(ReferenceGenerator(limits), q_a, q_b, limits, spec, np.random.default_rng(rng), inverse_dynamics)
+    return _build(follower_for(limits, spec), q_a, q_b, limits, spec, np.random.default_rng(rng), inverse_dynamics)
 
 
 def build_tube_chunk(payload: dict) -> dict[str, np.ndarray]:
@@ -150,7 +167,7 @@ def build_tube_chunk(payload: dict) -> dict[str, np.ndarray]:
     """
     limits = Limits(**payload["limits"])
     spec = TubeSpec.from_dict(payload["spec"])
-    gen = ReferenceGenerator(limits)
+    gen = follower_for(limits, spec)
     q_a, q_b = np.asarray(payload["q_a"], dtype=float), np.asarray(payload["q_b"], dtype=float)
     tubes = [
         _build(gen, q_a[i], q_b[i], limits, spec, np.random.default_rng([int(payload["seed"]), int(e)]),

@@ -1,25 +1,29 @@
-"""Per-edge kinematic certificate, and the exact worst-case start of a box.
+"""Per-edge kinematic certificate of the segment-following reference, and the exact worst start of a box.
 
-Two structural facts make most of it exhaustive rather than sampled:
+From a start x0 ∈ R_i (at rest reference acceleration) the reference is q_a + s_T(t)·d + r(t)
+(follower.py): the line s_T depends on T only, and joint j's residual r_j on (q0_j, q̇0_j) only
+(``Synchronization.No``: each joint is solved on its own; tested bit for bit). Three facts follow.
 
-1. Worst-case minimum time. For the integrator chain with box limits on jerk, acceleration and
-velocity, the set of start states that can reach the rest target within time τ is convex (linear
-dynamics, convex input and state constraints), and reaching within τ implies reaching at any
-τ' > τ (arrive, then wait at rest). So T_min is quasi-convex and its maximum over a box is attained
-at a vertex. for the integrator chain with box limits on jerk, acceleration and
-velocity, the set of start states that can reach the rest target within time τ is convex (linear
-dynamics, convex input and state constraints), and reaching within τ implies reaching at any
-τ' > τ (arrive, then wait at rest). So T_min is quasi-convex and its maximum over a box is attained
-at a vertex. The 7 joints are independent and the synchronised minimum time of a rest target is the
-max of the per-joint ones, so the max over the 2^14 vertices is the max over each joint's 4 (q, q̇)
-corners: 4 unsynchronised Ruckig solves, one per corner pattern, give all of them.
+1. Worst-case minimum time. T_min(x0) = max(T_line, max_j τ_j(x0_j)), T_line the line's minimum
+   (a constant) and τ_j the residual's time-optimal duration. For the integrator chain with box
+   limits on jerk, acceleration and velocity, the start states that reach rest at 0 within τ form a
+   convex set (linear dynamics, convex constraints), and reaching within τ implies reaching at any
+   τ' > τ (arrive, then wait). So τ_j is quasi-convex and its maximum over the joint's (q, q̇)
+   rectangle is at one of its 4 corners: 4 unsynchronised solves give the exact maximum over R_i.
+   It is also the switch time τ of every start-mode reference, which is why τ_j <= τ must hold.
 
-2. Vertex sweep. With a fixed feasible duration T, Ruckig's time synchronisation solves each joint
-for exactly T on its own, so a joint's motion depends only on its own (q0, q̇0) (we checked: bit
-for bit). The 4 corner-pattern solves at T therefore contain the motion of every one of the 2^14
-vertices at T, and checking them checks all vertices. Across 9×9 grids of each joint's (q0, q̇0)
-rectangle the position envelope at every instant was attained at the corners (to 1e-8 rad), so the
-corridor is taken from the corner envelope; random interior samples test that claim each build.
+2. Vertex sweep. At a fixed T every vertex's reference is the common line plus, per joint, the
+   residual of that joint's corner. The 4 corner-pattern references at T therefore contain, joint
+   by joint, the motion of all 2^14 vertices at T; checking them checks all vertices.
+
+3. Corridor. Up to T, |q_j(t) − (q_a + s(t)d)_j| = |r_j(t)| with s(t) ∈ [0, 1], so the corridor is
+   r_j = max over R_i and t of |r_j|, independent of T. The peak of a time-optimal stop-and-return
+   is the start offset plus the distance travelled while reversing: the profile brakes at full
+   effort first, so that distance grows with the outward speed, and a start moving inwards
+   overshoots by less than it would have travelled outwards. The maximum is therefore at the corner
+   (offset, speed both outward), and the exact peaks of the 4 corner residuals give it (tests
+   check it against dense grids of each rectangle, and each build's random interior samples must
+   lie inside the corridor).
 """
 
 from __future__ import annotations
@@ -31,33 +35,60 @@ import numpy as np
 
 from chekhov_app.errors import PlanningError
 from chekhov_app.robot.limits import NDOF, Limits
-from chekhov_app.tubes.generator import ReferenceGenerator, profile_segments
-from chekhov_app.tubes.profiles import corridor_ratio, envelope_radius, evaluate_segments, segment_extremes
+from chekhov_app.tubes.follower import SegmentFollower
+from chekhov_app.tubes.profiles import (N_SEGMENTS, compose_segments, corridor_ratio, evaluate_segments,
+                                       line_range, segment_extremes, segments_from_profiles)
 from chekhov_app.tubes.regions import Region
 from chekhov_app.tubes.spec import CertificateSpec
 from chekhov_app.tubes.tube import Certificate, failure_bound
 
 _LIMIT_RTOL = 1e-9
+_SEGMENT_TOL = 1e-9
+_CORRIDOR_SLACK_RAD = 1e-9
+"""Added to the exact corridor: the worst vertex attains it, so rounding alone could put a sample outside."""
 
 
 @dataclass(frozen=True, eq=False)
 class WorstStart:
-    """Largest per-joint minimum time over a start box and the vertex that attains it."""
+    """The largest minimum time over a start box and what it is made of.
+
+    ``t_min_s = max(line_time_s, residual_time_s)``; ``residual_time_s`` is the largest residual
+    time over the box (the references' switch time), ``per_joint_s`` its per-joint maxima and
+    ``state`` a vertex attaining them. ``corner_dt``/``corner_j`` (4, 7, 9) are the residuals of
+    the 4 corner patterns, from ``corner_start`` (4, 7, 3).
+    """
 
     t_min_s: float
+    line_time_s: float
+    residual_time_s: float
     per_joint_s: np.ndarray
     state: np.ndarray
+    corner_dt: np.ndarray
+    corner_j: np.ndarray
+    corner_start: np.ndarray
 
 
-def worst_start(gen: ReferenceGenerator, region: Region, q_target) -> WorstStart:
-    """max over x0 ∈ region of Ruckig's T_min(x0 → (q_target, 0)); exact by quasi-convexity (module doc)."""
+def worst_start(follower: SegmentFollower, region: Region, q_a, q_b) -> WorstStart:
+    """max over x0 ∈ region of the reference's minimum time, exact by quasi-convexity (module doc)."""
+    q_a, q_b = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
     cq, cv = region.joint_corners()
-    times = np.stack([gen.independent_min_durations(cq[k], cv[k], q_target) for k in range(4)])
+    dts, js, times = [], [], []
+    for k in range(4):
+        dt, jerk, dur = follower.residual(cq[k] - q_a, cv[k])
+        dts.append(dt)
+        js.append(jerk)
+        times.append(dur)
+    times = np.array(times)
     arg = np.argmax(times, axis=0)
     cols = np.arange(NDOF)
     per_joint = times[arg, cols]
-    state = np.concatenate([cq[arg, cols], cv[arg, cols]])
-    return WorstStart(float(per_joint.max()), per_joint, state)
+    residual_time = float(per_joint.max())
+    shared_s, full_s = follower.line_limits(q_b - q_a)
+    _, _, line_time = follower.line((0.0, 0.0, 0.0), shared_s, full_s, residual_time, 0.0)
+    start = np.stack([cq - q_a, cv, np.zeros_like(cq)], axis=2)
+    return WorstStart(max(line_time, residual_time), line_time, residual_time, per_joint,
+                      np.concatenate([cq[arg, cols], cv[arg, cols]]),
+                      np.array(dts).reshape(4, NDOF, N_SEGMENTS), np.array(js).reshape(4, NDOF, N_SEGMENTS), start)
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,49 +99,36 @@ class CertificateResult:
     first_failure: str
 
 
-class _Checked:
-    """Solve a list of (x0, T) pairs and run every per-trajectory check on the results."""
-
-    def __init__(self, gen: ReferenceGenerator, pairs: list[tuple[np.ndarray, float]], q_b: np.ndarray):
-        self.trajs, self.starts, self.requested, self.errors = [], [], [], []
-        q_b_list = q_b.tolist()
-        for i, (x0, t_req) in enumerate(pairs):
-            try:
-                self.trajs.append(gen.trajectory(x0[:NDOF], x0[NDOF:], q_b_list, t_req))
-            except PlanningError as err:
-                self.errors.append((i, str(err)))
-                continue
-            self.starts.append(x0)
-            self.requested.append(t_req)
-        self.seg = None
-        if self.trajs:
-            starts = np.array(self.starts)
-            self.seg = profile_segments(self.trajs, starts[:, :NDOF], starts[:, NDOF:])
-        self.requested = np.array(self.requested)
-
-    def checks(self, q_b, goal_region: Region, limits: Limits, spec: CertificateSpec):
-        """name -> bool per solved pair; the end state comes from integrating the jerk profile ourselves."""
-        q_end, v_end, _ = evaluate_segments(self.seg, self.seg.duration[:, None])
-        end = np.concatenate([q_end[:, 0], v_end[:, 0]], axis=1)
-        target = np.concatenate([q_b, np.zeros(NDOF)])
-        self.end_err = np.max(np.abs(end - target), axis=1)
-        self.dur_err = np.abs(self.seg.duration - self.requested)
-        ext = segment_extremes(self.seg)
-        self.peak_velocity = ext["velocity"]
-        return {
-            "duration": self.dur_err <= spec.duration_tol_s,
-            "end_state": (self.end_err <= spec.end_tol) & goal_region.contains(end),
-            "velocity": np.all(ext["velocity"] <= limits.velocity * (1 + _LIMIT_RTOL), axis=1),
-            "acceleration": np.all(ext["acceleration"] <= limits.acceleration * (1 + _LIMIT_RTOL), axis=1),
-            "jerk": np.all(ext["jerk"] <= limits.jerk * (1 + _LIMIT_RTOL), axis=1),
-            "position_limit": np.all((ext["position_min"] >= limits.position_lower)
-                                     & (ext["position_max"] <= limits.position_upper), axis=1),
-        }
+def _checks(seg, requested, q_b, goal_region: Region, limits: Limits, spec: CertificateSpec):
+    """name -> bool per reference, plus end and duration errors; the end state comes from integrating
+    the composed jerk profile ourselves, an independent check that both parts land on target."""
+    q_end, v_end, _ = evaluate_segments(seg, seg.duration[:, None])
+    end = np.concatenate([q_end[:, 0], v_end[:, 0]], axis=1)
+    end_err = np.max(np.abs(end - np.concatenate([q_b, np.zeros(NDOF)])), axis=1)
+    dur_err = np.abs(seg.duration - requested)
+    ext = segment_extremes(seg)
+    checks = {
+        "duration": dur_err <= spec.duration_tol_s,
+        "end_state": (end_err <= spec.end_tol) & goal_region.contains(end),
+        "velocity": np.all(ext["velocity"] <= limits.velocity * (1 + _LIMIT_RTOL), axis=1),
+        "acceleration": np.all(ext["acceleration"] <= limits.acceleration * (1 + _LIMIT_RTOL), axis=1),
+        "jerk": np.all(ext["jerk"] <= limits.jerk * (1 + _LIMIT_RTOL), axis=1),
+        "position_limit": np.all((ext["position_min"] >= limits.position_lower)
+                                 & (ext["position_max"] <= limits.position_upper), axis=1),
+    }
+    return checks, end_err, dur_err
 
 
-def _tally(checks: dict[str, np.ndarray], n_solved: int, failures: Counter, label: str,
-           requested: np.ndarray, notes: list[str]) -> np.ndarray:
-    ok = np.ones(n_solved, dtype=bool)
+def _line_checks(line_dt, line_j, line_start) -> tuple[np.ndarray, np.ndarray]:
+    """Exact s-range per line: (on the segment, excess beyond [0, 1])."""
+    lo, hi = line_range(line_dt, line_j, line_start)
+    excess = np.maximum(np.maximum(hi - 1.0, -lo), 0.0)
+    return excess <= _SEGMENT_TOL, excess
+
+
+def _tally(checks: dict[str, np.ndarray], failures: Counter, label: str, requested: np.ndarray,
+           notes: list[str]) -> np.ndarray:
+    ok = np.ones(len(requested), dtype=bool)
     for name, passed in checks.items():
         bad = np.flatnonzero(~passed)
         if bad.size:
@@ -121,63 +139,93 @@ def _tally(checks: dict[str, np.ndarray], n_solved: int, failures: Counter, labe
 
 
 def certify(q_a, q_b, start_region: Region, goal_region: Region, duration_bounds: tuple[float, float],
-            limits: Limits, spec: CertificateSpec, rng: np.random.Generator, *,
-            gen: ReferenceGenerator | None = None) -> CertificateResult:
-    """Check the Ruckig references the executive would fly from R_i at durations in D.
+            limits: Limits, spec: CertificateSpec, rng: np.random.Generator, *, follower: SegmentFollower,
+            worst: WorstStart | None = None) -> CertificateResult:
+    """Check the references the executive would fly from R_i at durations in D.
+
+    ``follower`` carries the split; its limits are the ones the references are built with, and
+    ``limits`` the ones they are checked against (they differ only in tests that must fail).
+    ``worst`` is ``worst_start(follower, start_region, q_a, q_b)`` if already computed.
 
     Vertex sweep: the 4 corner patterns at ``n_durations`` durations spread evenly over D (both
     ends included), which covers all 2^14 vertices at those durations. Random part: ``n_random``
-    (x0, T) pairs, x0 half uniform in R_i and half random vertices, T uniform in D; these carry
-    the rule-of-three bound. Every trajectory passes iff: Ruckig solves; the duration is T
-    (± ``duration_tol_s``); integrating its jerk profile ourselves ends within ``end_tol`` of
-    (q_b, 0) and inside R_g; peak |q̇|, |q̈|, |jerk| and the position range are within the limits
-    (exact from the profiles; Ruckig does not enforce position limits). Random samples must also
-    stay inside the corridor, which is computed from the vertex envelope (``envelope_radius``) plus
-    a Lipschitz slack (peak speed × half the instant spacing) times ``corridor_safety``; with
-    ``corridor_cap_rad`` set, a wider corridor fails the edge.
+    (x0, T) pairs, x0 half random vertices and half uniform in R_i, T uniform in D, solved through
+    ``SegmentFollower.plan`` like ``reference``; these carry the rule-of-three bound. Every reference
+    passes iff: it solves in start mode with its residual done by the switch time; its duration is
+    T (± ``duration_tol_s``); integrating its jerk profile ourselves ends within ``end_tol`` of
+    (q_b, 0) and inside R_g; peak |q̇|, |q̈|, |jerk| and the position range are within ``limits``
+    (exact from the profiles; Ruckig does not enforce position limits); the line stays in s ∈ [0, 1].
+    Random references must also lie in the corridor (``corridor_ratio``, exact at each instant);
+    with ``corridor_cap_rad`` set, a wider corridor fails the edge.
     """
-    gen = ReferenceGenerator(limits) if gen is None else gen
     q_a, q_b = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
     t_lo, t_hi = duration_bounds
-    cq, cv = start_region.joint_corners()
-    corners = np.concatenate([cq, cv], axis=1)
-    sweep = [(x, t) for t in np.linspace(t_lo, t_hi, spec.n_durations) for x in corners]
+    failures: Counter[str] = Counter()
+    notes: list[str] = []
+    worst = worst_start(follower, start_region, q_a, q_b) if worst is None else worst
+    tau = worst.residual_time_s
+    shared_s, full_s = follower.line_limits(q_b - q_a)
+    durations = np.linspace(t_lo, t_hi, spec.n_durations)
+
+    # vertex sweep: one line per duration, the 4 corner residuals shared by all of them
+    corner_time = np.sum(worst.corner_dt, axis=2).max(axis=1)
+    fail_vertex, max_end, max_dur_err, excess = spec.n_durations, 0.0, 0.0, np.zeros(1)
+    try:
+        lines = [follower.line((0.0, 0.0, 0.0), shared_s, full_s, tau, float(t)) for t in durations]
+    except PlanningError as err:
+        failures["vertex_ruckig_error"] += 1
+        notes.append(f"vertex ruckig_error: {err}")
+        lines = None
+    if lines is not None:
+        line_dt = np.repeat(np.array([x[0] for x in lines]), 4, axis=0)
+        line_j = np.repeat(np.array([x[1] for x in lines]), 4, axis=0)
+        line_start = np.zeros((len(line_dt), 3))
+        total = np.maximum(np.repeat([x[2] for x in lines], 4), np.tile(corner_time, spec.n_durations))
+        tile = (spec.n_durations, 1, 1)
+        seg = compose_segments(line_dt, line_j, line_start, np.tile(worst.corner_dt, tile),
+                               np.tile(worst.corner_j, tile), np.tile(worst.corner_start, tile), q_a, q_b, total)
+        sweep_req = np.repeat(durations, 4)
+        checks, end_err, dur_err = _checks(seg, sweep_req, q_b, goal_region, limits, spec)
+        checks["on_segment"], excess = _line_checks(line_dt, line_j, line_start)
+        ok = _tally(checks, failures, "vertex", sweep_req, notes)
+        fail_vertex = int(np.sum(~ok.reshape(spec.n_durations, 4).all(axis=1)))
+        max_end, max_dur_err = float(end_err.max()), float(dur_err.max())
+
+    # corridor: the residual's exact peak over the corners (it does not depend on T)
+    res_seg = segments_from_profiles(worst.corner_dt, worst.corner_j, worst.corner_start[:, :, 0],
+                                     worst.corner_start[:, :, 1], 0.0, corner_time)
+    ext = segment_extremes(res_seg)
+    peak = np.maximum(np.abs(ext["position_min"]), np.abs(ext["position_max"])).max(axis=0)
+    max_dev = peak + excess.max() * np.abs(q_b - q_a)
+    corridor = spec.corridor_safety * max_dev + _CORRIDOR_SLACK_RAD
+
+    # random part, through the reference's own code path
     n_vert = spec.n_random // 2
     rand_x = np.vstack([start_region.sample_vertices(rng, n_vert), start_region.sample(rng, spec.n_random - n_vert)])
     rand_t = rng.uniform(t_lo, t_hi, size=spec.n_random)
-
-    failures: Counter[str] = Counter()
-    notes: list[str] = []
-    vs = _Checked(gen, sweep, q_b)
-    rs = _Checked(gen, list(zip(rand_x, rand_t)), q_b)
-    for label, part in (("vertex", vs), ("random", rs)):
-        if part.errors:
-            failures[f"{label}_ruckig_error"] += len(part.errors)
-            notes.append(f"{label} ruckig_error: {part.errors[0][1]}")
-
-    corridor = np.full(NDOF, np.inf)
-    max_dev = np.full(NDOF, np.inf)
-    fail_vertex = spec.n_durations
-    if not vs.errors:
-        radius, spacing = envelope_radius(vs.seg, 4, q_a, q_b, spec.corridor_step_s)
-        ok = _tally(vs.checks(q_b, goal_region, limits, spec), len(vs.trajs), failures, "vertex",
-                    vs.requested, notes)
-        fail_vertex = int(np.sum(~ok.reshape(spec.n_durations, 4).all(axis=1)))
-        slack = 0.5 * spacing * vs.peak_velocity.max(axis=0)
-        max_dev = radius
-        corridor = spec.corridor_safety * (radius + slack)
-    fail_kin = len(rs.errors)
-    max_end, max_dur_err = 0.0, 0.0
-    if rs.trajs:
-        checks = rs.checks(q_b, goal_region, limits, spec)
-        if np.all(np.isfinite(corridor)):
-            ratio, _ = corridor_ratio(rs.seg, q_a, q_b, corridor, spec.random_time_samples)
-            checks["corridor"] = ratio <= 1.0
-        fail_kin += int(np.sum(~_tally(checks, len(rs.trajs), failures, "random", rs.requested, notes)))
-        max_end, max_dur_err = float(rs.end_err.max()), float(rs.dur_err.max())
-    if vs.trajs and not vs.errors:
-        max_end = max(max_end, float(vs.end_err.max()))
-        max_dur_err = max(max_dur_err, float(vs.dur_err.max()))
+    plans, requested, fail_kin = [], [], 0
+    for x0, t_req in zip(rand_x, rand_t):
+        try:
+            plan = follower.plan(q_a, q_b, start_region, tau, x0, float(t_req))
+        except PlanningError as err:
+            failures["random_ruckig_error"] += 1
+            notes.append(f"random ruckig_error: {err}")
+            fail_kin += 1
+            continue
+        plans.append(plan)
+        requested.append(t_req)
+    if plans:
+        requested = np.array(requested)
+        seg = follower.compose(plans, q_a, q_b)
+        checks, end_err, dur_err = _checks(seg, requested, q_b, goal_region, limits, spec)
+        checks["mode"] = np.array([p.mode == "start" and p.residual_s <= tau for p in plans])
+        checks["on_segment"], _ = _line_checks(np.array([p.line_dt for p in plans]),
+                                               np.array([p.line_j for p in plans]),
+                                               np.array([p.line_start for p in plans]))
+        ratio, _ = corridor_ratio(seg, q_a, q_b, corridor, spec.random_time_samples)
+        checks["corridor"] = ratio <= 1.0
+        fail_kin += int(np.sum(~_tally(checks, failures, "random", requested, notes)))
+        max_end, max_dur_err = max(max_end, float(end_err.max())), max(max_dur_err, float(dur_err.max()))
     if spec.corridor_cap_rad is not None and np.any(corridor > spec.corridor_cap_rad):
         failures["corridor_cap"] += 1
         notes.append(f"corridor {corridor.max():.4f} rad exceeds cap {spec.corridor_cap_rad}")

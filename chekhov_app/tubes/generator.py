@@ -9,8 +9,6 @@ the compiled kernels of ``profiles.py`` evaluate them.
 
 from __future__ import annotations
 
-from itertools import chain
-
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
@@ -24,8 +22,50 @@ rest-to-rest move with a=3, j=30, where 2a³/j² = 0.06). Minimum time is contin
 position, so retrying from 1 nrad away gives the same answer to ~1e-9 s."""
 
 
+def solve(otg: Ruckig, inp: InputParameter, traj: Trajectory) -> None:
+    """``otg.calculate`` with the boundary-case retry; PlanningError(reason="reference_failed") if it fails."""
+    q0 = list(inp.current_position)
+    try:
+        try:
+            result = otg.calculate(inp, traj)
+        except RuckigError:
+            inp.current_position = [x + _NUDGE_RAD for x in q0]
+            try:
+                result = otg.calculate(inp, traj)
+            finally:
+                inp.current_position = q0
+    except RuckigError as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else "no message"
+        raise PlanningError(f"ruckig failed from {q0}: {first}", reason="reference_failed") from None
+    except ValueError as err:
+        # the 0.19.4 binding cannot name some error codes (e.g. -101, a duration over Ruckig's cap)
+        raise PlanningError(f"ruckig failed from {q0}: {err}", reason="reference_failed") from None
+    if result != Result.Working:
+        raise PlanningError(f"ruckig returned {result} from {q0}", reason="reference_failed")
+
+
+def profile_rows(traj: Trajectory) -> list[tuple[list[float], list[float]]]:
+    """Per DOF (9 segment lengths, 9 jerks): brake segments (zero unless present), then the 7 phases.
+
+    A DOF's rows may end before ``traj.duration`` (unsynchronised solves); it is at rest after that.
+    """
+    rows = []
+    for prof in traj.profiles[0]:
+        if prof.accel.duration > 0.0:
+            raise PlanningError("ruckig profile has a post-segment this evaluator does not model",
+                                reason="unsupported_profile")
+        b = prof.brake
+        rows.append((b.t + prof.t, b.j + prof.j))
+    return rows
+
+
 class ReferenceGenerator:
-    """Ruckig bound to one set of velocity / acceleration / jerk limits (rest-to-rest targets)."""
+    """7-DOF Ruckig bound to one set of velocity / acceleration / jerk limits (rest-to-rest targets).
+
+    Time-synchronised, so the joints do not stay on the straight segment from off-centre starts; the
+    tube reference is ``SegmentFollower`` (follower.py), which falls back to this only when a
+    re-seed state cannot be split within the limits.
+    """
 
     def __init__(self, limits: Limits):
         self.limits = limits
@@ -46,23 +86,9 @@ class ReferenceGenerator:
         return inp
 
     def _solve(self, inp: InputParameter, q0, v0, traj: Trajectory) -> None:
-        q0 = np.asarray(q0, dtype=float).tolist()  # pybind converts Python floats faster than numpy scalars
-        inp.current_position = q0
+        inp.current_position = np.asarray(q0, dtype=float).tolist()  # pybind converts floats faster than numpy
         inp.current_velocity = np.asarray(v0, dtype=float).tolist()
-        try:
-            try:
-                result = self._otg.calculate(inp, traj)
-            except RuckigError:
-                inp.current_position = [x + _NUDGE_RAD for x in q0]
-                result = self._otg.calculate(inp, traj)
-        except RuckigError as err:
-            first = str(err).strip().splitlines()[0] if str(err).strip() else "no message"
-            raise PlanningError(f"ruckig failed from q0={q0}: {first}", reason="reference_failed") from None
-        except ValueError as err:
-            # the 0.19.4 binding cannot name some error codes (e.g. -101, a duration over Ruckig's cap)
-            raise PlanningError(f"ruckig failed from q0={q0}: {err}", reason="reference_failed") from None
-        if result != Result.Working:
-            raise PlanningError(f"ruckig returned {result} from q0={q0}", reason="reference_failed")
+        solve(self._otg, inp, traj)
 
     def independent_min_durations(self, q0, v0, q_target) -> np.ndarray:
         """Each joint's own minimum time to rest at ``q_target`` (s), from one unsynchronised solve."""
@@ -93,40 +119,28 @@ class ReferenceGenerator:
         return traj
 
 
-def _profile_rows(traj: Trajectory) -> list[list[float]]:
-    """One row per joint: the 9 segment lengths, then the 9 jerks (brake segments zero unless present)."""
-    rows = []
-    duration = traj.duration
-    z2 = [0.0, 0.0]
-    for prof in traj.profiles[0]:
-        t = prof.t
-        if abs(sum(t) - duration) <= 1e-12 * max(1.0, duration):
-            rows.append(z2 + t + z2 + prof.j)
-            continue
-        b = prof.brake
-        if abs(b.duration + sum(t) - duration) > 1e-9 * max(1.0, duration):
-            raise PlanningError("ruckig profile has a post-segment this evaluator does not model",
-                                reason="unsupported_profile")
-        rows.append(b.t + t + b.j + prof.j)
-    return rows
-
-
 def profile_segments(trajs: list[Trajectory], q0=None, v0=None, a0=None) -> Segments:
     """Segments of Ruckig trajectories; only lengths and jerks are read, start states are integrated.
 
     Reading Ruckig's per-phase states costs 3× more, and integrating from the start state makes the
-    end state an independent check that Ruckig's profile really lands on the target. ``q0``/``v0``/
-    ``a0`` are (k, 7) start states; by default they are read from each trajectory at t = 0 (v0 and
-    a0 default to 0 when only q0 is given).
+    end state an independent check that Ruckig's profile really lands on the target. Each row gets a
+    rest tail to the trajectory's duration (a DOF of an unsynchronised solve may finish early).
+    ``q0``/``v0``/``a0`` are (k, 7) start states; by default they are read from each trajectory at
+    t = 0 (v0 and a0 default to 0 when only q0 is given).
     """
     k = len(trajs)
-    width = NDOF * 2 * N_SEGMENTS
-    rows = chain.from_iterable(row for traj in trajs for row in _profile_rows(traj))
-    arr = np.fromiter(rows, dtype=float, count=k * width).reshape(k, NDOF, 2, N_SEGMENTS)
+    width = N_SEGMENTS + 1
+    dt = np.zeros((k, NDOF, width))
+    jerk = np.zeros((k, NDOF, width))
+    duration = np.array([traj.duration for traj in trajs], dtype=float)
+    for n, traj in enumerate(trajs):
+        rows = profile_rows(traj)
+        dt[n, :, :N_SEGMENTS] = [r[0] for r in rows]
+        jerk[n, :, :N_SEGMENTS] = [r[1] for r in rows]
+    dt[:, :, N_SEGMENTS] = np.maximum(duration[:, None] - dt[:, :, :N_SEGMENTS].sum(axis=2), 0.0)
     if q0 is None:
         starts = np.array([traj.at_time(0.0) for traj in trajs], dtype=float).reshape(k, 3, NDOF)
         q0, v0, a0 = starts[:, 0], starts[:, 1], starts[:, 2]
     v0 = 0.0 if v0 is None else v0
     a0 = 0.0 if a0 is None else a0
-    duration = np.array([traj.duration for traj in trajs], dtype=float)
-    return segments_from_profiles(arr[:, :, 0, :], arr[:, :, 1, :], q0, v0, a0, duration)
+    return segments_from_profiles(dt, jerk, q0, v0, a0, duration)

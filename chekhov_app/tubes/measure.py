@@ -1,7 +1,7 @@
-"""Measurements behind docs/tubes.md: build cost, worst-case falsification, corridor coverage.
+"""Measurements behind docs/tubes.md: build cost, worst-case falsification, corridor coverage, reference cost.
 
-Run ``python -m chekhov_app.tubes.measure [--edges N] [--seed S]``; it prints one JSON object.
-Timings are wall and CPU per edge on whatever machine runs it (ours: 2 shared cores).
+Run ``python -m chekhov_app.tubes.measure [--edges N] [--seed S] [--falsify K] [--pool W]``; it prints
+one JSON object. Timings are wall and CPU per edge on whatever machine runs it (ours: 2 shared cores).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 from chekhov_app.robot.limits import NDOF, Limits
 from chekhov_app.tubes.build import build_tube, build_tubes
 from chekhov_app.tubes.certificate import worst_start
-from chekhov_app.tubes.generator import ReferenceGenerator, profile_segments
-from chekhov_app.tubes.profiles import corridor_ratio
+from chekhov_app.tubes.profiles import corridor_ratio, evaluate_segments
+from chekhov_app.tubes.reference import reference, tube_generator
 from chekhov_app.tubes.spec import TubeSpec
 from chekhov_app.tubes.tube import FlowTube
 
@@ -33,29 +33,29 @@ def random_edges(limits: Limits, n: int, rng: np.random.Generator,
     return q_a, q_b
 
 
-def synchronized_min_time(gen: ReferenceGenerator, x0, q_target) -> float:
-    """Full 7-DOF time-synchronised Ruckig minimum duration from x0 (14,) to rest at q_target."""
-    return float(gen.trajectory(x0[:NDOF], x0[NDOF:], q_target).duration)
+def falsify_worst_case(tube: FlowTube, rng: np.random.Generator, *, n_random: int = 200, n_ascent: int = 3,
+                       ascent_iters: int = 60) -> dict[str, float]:
+    """Try to beat the exact corner maximum of the reference's minimum time over R_i.
 
-
-def falsify_worst_case(tube: FlowTube, limits: Limits, rng: np.random.Generator, *,
-                       n_random: int = 200, n_ascent: int = 3, ascent_iters: int = 60) -> dict[str, float]:
-    """Try to beat the corner maximum of T_min over R_i with full synchronised solves.
-
-    Random interior points and random vertices, then coordinate ascent (per coordinate, try both
-    bounds and two interior points) from the best few. Returns the corner max and the
-    best found by each; "beaten" if any exceeds the corner max by more than 1e-9 s.
+    Each candidate x0 is timed by ``reference(tube, x0, 0)`` (the fastest reference from x0): random
+    interior points and random vertices, then coordinate ascent (per coordinate, try both bounds and
+    two interior points) from the best few. Returns the corner max and the best found by each;
+    "beaten" if any exceeds the corner max by more than 1e-9 s.
     """
-    gen = ReferenceGenerator(limits)
+    gen = tube_generator(tube)
     region = tube.start_region
-    corner = worst_start(gen, region, tube.q_b).t_min_s
+    corner = worst_start(gen, region, tube.q_a, tube.q_b).t_min_s
+
+    def t_min(x) -> float:
+        return reference(tube, x, 0.0, generator=gen).duration
+
     samples = np.vstack([region.sample(rng, n_random // 2), region.sample_vertices(rng, n_random - n_random // 2)])
-    times = np.array([synchronized_min_time(gen, x, tube.q_b) for x in samples])
+    times = np.array([t_min(x) for x in samples])
     best_random = float(times.max())
     best_ascent = -np.inf
     for x in samples[np.argsort(times)[-n_ascent:]]:
         x = x.copy()
-        f = synchronized_min_time(gen, x, tube.q_b)
+        f = t_min(x)
         for _ in range(ascent_iters // len(x) + 1):
             improved = False
             for i in rng.permutation(len(x)):
@@ -63,7 +63,7 @@ def falsify_worst_case(tube: FlowTube, limits: Limits, rng: np.random.Generator,
                               region.lo[i] + 0.382 * (region.hi[i] - region.lo[i])):
                     y = x.copy()
                     y[i] = value
-                    fy = synchronized_min_time(gen, y, tube.q_b)
+                    fy = t_min(y)
                     if fy > f + 1e-12:
                         x, f, improved = y, fy, True
             if not improved:
@@ -74,18 +74,65 @@ def falsify_worst_case(tube: FlowTube, limits: Limits, rng: np.random.Generator,
             "t_lo_s": tube.duration_bounds[0]}
 
 
-def corridor_coverage(tube: FlowTube, limits: Limits, rng: np.random.Generator, n: int = 200,
+def corridor_coverage(tube: FlowTube, rng: np.random.Generator, n: int = 200,
                       n_times: int = 256) -> dict[str, float]:
-    """Largest corridor ratio λ over fresh random (x0, T) pairs: C(λ·corridor_radius) just holds every
-    sampled point, so <= 1 means the certified corridor covers them."""
-    gen = ReferenceGenerator(limits)
+    """Largest corridor ratio λ over fresh random (x0, T) pairs through ``reference``: C(λ·corridor_radius)
+    just holds every sampled point, so <= 1 means the certified corridor covers them."""
+    gen = tube_generator(tube)
     region = tube.start_region
     t_lo, t_hi = tube.duration_bounds
     x0 = np.vstack([region.sample(rng, n // 2), region.sample_vertices(rng, n - n // 2)])
-    trajs = [gen.trajectory(x[:NDOF], x[NDOF:], tube.q_b, rng.uniform(t_lo, t_hi)) for x in x0]
-    seg = profile_segments(trajs, x0[:, :NDOF], x0[:, NDOF:])
-    ratio, _ = corridor_ratio(seg, tube.q_a, tube.q_b, tube.corridor_radius, n_times)
-    return {"max_ratio": float(ratio.max()), "max_corridor_rad": float(tube.corridor_radius.max())}
+    worst = 0.0
+    for x in x0:
+        seg = reference(tube, x, rng.uniform(t_lo, t_hi), generator=gen).segments
+        ratio, _ = corridor_ratio(seg, tube.q_a, tube.q_b, tube.corridor_radius, n_times)
+        worst = max(worst, float(ratio[0]))
+    return {"max_ratio": worst, "max_corridor_rad": float(tube.corridor_radius.max())}
+
+
+def reference_call_us(tube: FlowTube, rng: np.random.Generator, n: int = 400) -> dict[str, float]:
+    """Median and 95th-percentile CPU time of one ``reference`` call (µs; CPU, so that other jobs on a shared
+    machine do not count), from R_i (start mode) and from mid-edge states (re-seed mode: a point part way
+    along the segment, pushed by up to 0.02 rad and 0.3 rad/s)."""
+    gen = tube_generator(tube)
+    t_lo, t_hi = tube.duration_bounds
+    starts = tube.start_region.sample(rng, n)
+    s = rng.uniform(0.2, 0.8, n)
+    q = tube.q_a + s[:, None] * (tube.q_b - tube.q_a) + rng.uniform(-0.02, 0.02, (n, NDOF))
+    v = (tube.q_b - tube.q_a) / t_lo * rng.uniform(0.3, 1.0, (n, 1)) + rng.uniform(-0.3, 0.3, (n, NDOF))
+    out = {}
+    for name, xs in (("start", starts), ("reseed", np.concatenate([q, v], axis=1))):
+        times = []
+        for x in xs:
+            t = time.process_time()
+            reference(tube, x, rng.uniform(t_lo, t_hi), generator=gen)
+            times.append(time.process_time() - t)
+        out[f"reference_{name}_cpu_us_median"] = 1e6 * float(np.median(times))
+        out[f"reference_{name}_cpu_us_p95"] = 1e6 * float(np.percentile(times, 95))
+    return out
+
+
+def reseed_absorb(tube: FlowTube, rng: np.random.Generator, n: int = 40) -> dict[str, int]:
+    """Re-seeds part way along the nominal reference, as the executive makes them after a push.
+
+    The state at a random time of the nominal reference from rest at q_a, positions pushed by up to 0.02 rad and
+    velocities by up to 0.3 rad/s (times U(0, 1)), the reference acceleration as a0 and the remaining nominal time.
+    Counts how often the segment reference meets it, how often plain 7-DOF Ruckig under the same limits would
+    (the previous reference), and each mode.
+    """
+    gen = tube_generator(tube)
+    T = tube.nominal_duration_s
+    nominal = reference(tube, np.concatenate([tube.q_a, np.zeros(NDOF)]), T, generator=gen)
+    out = {"reseeds": n, "met": 0, "direct_met": 0, "start": 0, "reseed": 0, "direct": 0}
+    for _ in range(n):
+        t = rng.uniform(0.02, 0.95) * T
+        q, qd, qdd = (x[0, 0] for x in evaluate_segments(nominal.segments, np.array([[t]])))
+        x = np.concatenate([q + rng.uniform(-0.02, 0.02, NDOF), qd + rng.uniform(-0.3, 0.3, NDOF) * rng.uniform()])
+        ref = reference(tube, x, T - t, a0=qdd, generator=gen)
+        out[ref.mode] += 1
+        out["met"] += int(ref.duration <= T - t + 1e-9)
+        out["direct_met"] += int(gen.direct(x, tube.q_b, T - t, qdd).duration <= T - t + 1e-9)
+    return out
 
 
 def measure(n_edges: int = 400, seed: int = 0, n_falsify: int = 20, pool_workers: int = 0) -> dict[str, object]:
@@ -112,8 +159,10 @@ def measure(n_edges: int = 400, seed: int = 0, n_falsify: int = 20, pool_workers
                   "pool_per_edge_wall_ms": 1e3 * wall_pool / n_edges}
     bounds = table.duration_bounds
     t_min_c = table.column("t_min_centre_s")
-    fals = [falsify_worst_case(table[e], limits, rng) for e in range(min(n_falsify, n_edges))]
-    cover = [corridor_coverage(table[e], limits, rng) for e in range(min(n_falsify, n_edges))]
+    fals = [falsify_worst_case(table[e], rng) for e in range(min(n_falsify, n_edges))]
+    cover = [corridor_coverage(table[e], rng) for e in range(min(n_falsify, n_edges))]
+    timing = reference_call_us(table[0], rng)
+    absorb = [reseed_absorb(table[e], rng) for e in range(min(n_falsify, n_edges))]
     corridor = table.column("corridor_radius")
     return {
         "edges": n_edges,
@@ -135,6 +184,8 @@ def measure(n_edges: int = 400, seed: int = 0, n_falsify: int = 20, pool_workers
         "falsifier_max_gap_s": float(max(max(f["random_max_s"], f["ascent_max_s"]) - f["corner_max_s"]
                                          for f in fals)),
         "corridor_coverage_max_ratio": float(max(c["max_ratio"] for c in cover)),
+        **timing,
+        **({f"reseed_{k}": int(sum(a[k] for a in absorb)) for k in absorb[0]} if absorb else {}),
         **pooled,
     }
 

@@ -1,9 +1,11 @@
 """Piecewise-constant-jerk joint motions (Ruckig's profiles) evaluated in compiled loops.
 
-The certificate checks ~32 trajectories × 64 instants × 7 joints per edge and 20k edges per
+The certificate checks ~40 trajectories × 64 instants × 7 joints per edge and 20k edges per
 roadmap; numpy on arrays this small spends its time in call overhead (≈1.5 ms per edge measured),
-so the kernels here are numba loops (≈0.05 ms). Arrays are (rows, 9): one row per (trajectory,
-joint), one column per segment (2 brake segments, then Ruckig's 7 phases).
+so the kernels here are numba loops (≈0.05 ms). Arrays are (rows, width): one row per (trajectory,
+joint), one column per constant-jerk segment. A Ruckig profile has width 9 (2 brake segments, then
+its 7 phases); a segment-following reference (``compose_segments``) merges its line and residual
+profiles into one row per joint, width ``COMPOSED_WIDTH``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,11 @@ import numpy as np
 from chekhov_app.robot.limits import NDOF
 
 N_SEGMENTS = 9
+"""Columns of one Ruckig profile: its 2 brake segments, then its 7 phases."""
+LINE_WIDTH = 2 * N_SEGMENTS
+"""Columns of a line profile s(t): the shared-limit part up to the switch, then the full-limit part."""
+COMPOSED_WIDTH = LINE_WIDTH + N_SEGMENTS + 1
+"""Columns of a composed joint row: every line and residual switch, plus a rest tail to the common end."""
 
 
 class Segments(NamedTuple):
@@ -46,14 +53,14 @@ def _integrate(dt, j, p, v, a, t0):
 
 
 def segments_from_profiles(dt, j, q0, v0, a0, duration) -> Segments:
-    """Segments of k trajectories from (k, 7, 9) lengths and jerks and (k, 7) start states."""
+    """Segments of k trajectories from (k, 7, w) lengths and jerks and (k, 7) start states."""
     dt = np.ascontiguousarray(dt, dtype=float)
     j = np.ascontiguousarray(j, dtype=float)
-    k = dt.shape[0]
-    p, v, a = (np.zeros((k, NDOF, N_SEGMENTS)) for _ in range(3))
+    k, width = dt.shape[0], dt.shape[-1]
+    p, v, a = (np.zeros((k, NDOF, width)) for _ in range(3))
     p[:, :, 0], v[:, :, 0], a[:, :, 0] = q0, v0, a0
     t0 = np.empty_like(dt)
-    rows = (k * NDOF, N_SEGMENTS)
+    rows = (k * NDOF, width)
     _integrate(dt.reshape(rows), j.reshape(rows), p.reshape(rows), v.reshape(rows), a.reshape(rows),
                t0.reshape(rows))
     return Segments(t0, dt, p, v, a, j, np.asarray(duration, dtype=float))
@@ -82,8 +89,10 @@ def _evaluate(t0, p, v, a, j, duration, times, ndof, q_out, v_out, a_out):
 
 
 def _rows(seg: Segments):
-    shape = (len(seg.duration) * NDOF, N_SEGMENTS)
-    return tuple(np.ascontiguousarray(x).reshape(shape) for x in (seg.t0, seg.dt, seg.p, seg.v, seg.a, seg.j))
+    shape = (len(seg.duration) * NDOF, seg.dt.shape[-1])
+    return (np.ascontiguousarray(seg.t0).reshape(shape), np.ascontiguousarray(seg.dt).reshape(shape),
+            np.ascontiguousarray(seg.p).reshape(shape), np.ascontiguousarray(seg.v).reshape(shape),
+            np.ascontiguousarray(seg.a).reshape(shape), np.ascontiguousarray(seg.j).reshape(shape))
 
 
 def evaluate_segments(seg: Segments, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -168,6 +177,33 @@ def segment_extremes(seg: Segments) -> dict[str, np.ndarray]:
 
 
 @numba.njit(cache=True)
+def _within(dt, p, v, a, j, ndof, limits, rtol) -> bool:
+    """True iff every row's exact peak |v|, |a|, |j| is within ``limits`` (3, ndof) of its joint."""
+    out = np.empty((1, 5))
+    for r in range(dt.shape[0]):
+        _extremes(dt[r:r + 1], p[r:r + 1], v[r:r + 1], a[r:r + 1], j[r:r + 1], out)
+        i = r % ndof
+        for c in range(3):
+            if out[0, c] > limits[c, i] * (1.0 + rtol):
+                return False
+    return True
+
+
+def within_limits(seg: Segments, limits: np.ndarray, rtol: float = 1e-9) -> bool:
+    """Whether every trajectory's exact peak |q̇|, |q̈|, |jerk| is within ``limits`` (3, 7): v, a, j rows."""
+    _, dt, p, v, a, j = _rows(seg)
+    return bool(_within(dt, p, v, a, j, NDOF, np.ascontiguousarray(limits, dtype=float), float(rtol)))
+
+
+def segment_peaks(seg: Segments) -> np.ndarray:
+    """Exact peak |q̇|, |q̈|, |jerk| of each trajectory and joint, (k, 7, 3); the lean part of ``segment_extremes``."""
+    _, dt, p, v, a, j = _rows(seg)
+    out = np.empty((dt.shape[0], 5))
+    _extremes(dt, p, v, a, j, out)
+    return out[:, :3].reshape(len(seg.duration), NDOF, 3)
+
+
+@numba.njit(cache=True)
 def _ratio_at(q, q_a, d, r, ndof, c, b):
     """min over s ∈ [0, 1] of max_i |q_i − q_a_i − s d_i| / r_i, exactly (c, b are scratch arrays).
 
@@ -240,68 +276,93 @@ def corridor_ratio(seg: Segments, q_a, q_b, radius, n_times: int) -> tuple[np.nd
 
 
 @numba.njit(cache=True)
-def _envelope(t0, p, v, a, j, duration, n_group, step_s, q_a, q_b, ndof, r_out, h_out):
-    d = q_b - q_a
-    dd = 0.0
-    for i in range(ndof):
-        dd += d[i] * d[i]
-    n_groups = duration.shape[0] // n_group
-    lo = np.empty(ndof)
-    hi = np.empty(ndof)
-    seg = np.zeros((n_group, ndof), dtype=np.int64)
-    last = t0.shape[1] - 1
-    for i in range(ndof):
-        r_out[i] = 0.0
-    h_max = 0.0
-    for g in range(n_groups):
-        big_t = 0.0
-        for c in range(n_group):
-            big_t = max(big_t, duration[g * n_group + c])
-        n_inst = int(np.ceil(big_t / step_s)) + 1
-        h = big_t / (n_inst - 1)
-        h_max = max(h_max, h)
-        seg[:, :] = 0
-        for m in range(n_inst):
-            t = big_t * m / (n_inst - 1)
-            proj = 0.0
-            for i in range(ndof):
-                lo[i] = np.inf
-                hi[i] = -np.inf
-                for c in range(n_group):
-                    r = (g * n_group + c) * ndof + i
-                    tc = min(t, duration[g * n_group + c])  # a member may (wrongly) be shorter: hold its end
-                    s = seg[c, i]
-                    while s < last and t0[r, s + 1] <= tc:
-                        s += 1
-                    seg[c, i] = s
-                    tau = tc - t0[r, s]
-                    q = p[r, s] + tau * (v[r, s] + tau * (a[r, s] / 2 + tau * j[r, s] / 6))
-                    lo[i] = min(lo[i], q)
-                    hi[i] = max(hi[i], q)
-                proj += (0.5 * (lo[i] + hi[i]) - q_a[i]) * d[i]
-            sp = min(max(proj / dd, 0.0), 1.0)
-            for i in range(ndof):
-                c_i = 0.5 * (lo[i] + hi[i])
-                r_out[i] = max(r_out[i], abs(c_i - q_a[i] - sp * d[i]) + 0.5 * (hi[i] - lo[i]))
-    h_out[0] = h_max
+def _compose(line_dt, line_j, line_start, res_dt, res_j, res_start, q_a, d, total, t0, dt, jerk, p, v, a):
+    """Merge each line row (k, wl) scaled by d_i with residual row (k·7, wr) into (k·7, W) segments,
+    then integrate the start states (sum of both parts) through them.
+
+    Between consecutive switches of either part both jerks are constant, so the sum is one
+    constant-jerk segment with jerk d_i·j_line + j_res; a part that has ended contributes 0 (it is
+    at rest). A rest tail (jerk 0) runs each row to the common duration ``total[k]``.
+    """
+    ndof = d.shape[0]
+    wl = line_dt.shape[1]
+    wr = res_dt.shape[1]
+    width = dt.shape[1]
+    for k in range(line_dt.shape[0]):
+        for i in range(ndof):
+            r = k * ndof + i
+            for c in range(width):
+                dt[r, c] = 0.0
+                jerk[r, c] = 0.0
+            ia = 0
+            ib = 0
+            end_a = line_dt[k, 0]
+            end_b = res_dt[r, 0]
+            t = 0.0
+            col = 0
+            while t < total[k] and col < width:
+                t_next = min(end_a, end_b, total[k])
+                if t_next > t:
+                    jl = d[i] * line_j[k, ia] if ia < wl else 0.0
+                    jr = res_j[r, ib] if ib < wr else 0.0
+                    dt[r, col] = t_next - t
+                    jerk[r, col] = jl + jr
+                    col += 1
+                    t = t_next
+                while ia < wl and end_a <= t:
+                    ia += 1
+                    end_a = end_a + line_dt[k, ia] if ia < wl else np.inf
+                while ib < wr and end_b <= t:
+                    ib += 1
+                    end_b = end_b + res_dt[r, ib] if ib < wr else np.inf
+            p[r, 0] = q_a[i] + line_start[k, 0] * d[i] + res_start[r, 0]
+            v[r, 0] = line_start[k, 1] * d[i] + res_start[r, 1]
+            a[r, 0] = line_start[k, 2] * d[i] + res_start[r, 2]
+    _integrate(dt, jerk, p, v, a, t0)
 
 
-def envelope_radius(seg: Segments, n_group: int, q_a, q_b, step_s: float) -> tuple[np.ndarray, float]:
-    """Per-joint corridor radius covering every combination of the trajectories in each group.
+def compose_segments(line_dt, line_j, line_start, res_dt, res_j, res_start, q_a, q_b, duration) -> Segments:
+    """Segments of k references q(t) = q_a + s(t)(q_b − q_a) + r(t), one row per joint.
 
-    Trajectories come in groups of ``n_group`` with one duration per group. Joints of a
-    time-synchronised rest-to-rest motion with a fixed feasible duration move independently, so at
-    each instant the motions of all combinations (one group member per joint) fill the box
-    Π_i [lo_i, hi_i]; the radius r_i = |c_i − p_i(s*)| + w_i (box centre c, half-width w, s* the L2
-    projection of c) puts that box inside the corridor around p(s*). Instants are at most
-    ``step_s`` apart; returns the radius and the actual largest spacing (for a Lipschitz slack).
+    ``line_dt``/``line_j`` (k, wl) are the segments of s(t) with start state ``line_start`` (k, 3) =
+    (s, ṡ, s̈); ``res_dt``/``res_j`` (k, 7, wr) the residual's per-joint segments with start states
+    ``res_start`` (k, 7, 3); ``duration`` (k,) the common end. The start state of row i is the sum of
+    the parts, and the positions are integrated from it, so the end state checks both profiles.
     """
     q_a = np.asarray(q_a, dtype=float)
-    q_b = np.asarray(q_b, dtype=float)
-    if len(seg.duration) % n_group:
-        raise ValueError(f"envelope_radius: {len(seg.duration)} trajectories do not form groups of {n_group}")
-    t0, _, p, v, a, j = _rows(seg)
-    r = np.empty(NDOF)
-    h = np.empty(1)
-    _envelope(t0, p, v, a, j, seg.duration, int(n_group), float(step_s), q_a, q_b, NDOF, r, h)
-    return r, float(h[0])
+    d = np.asarray(q_b, dtype=float) - q_a
+    line_dt = np.ascontiguousarray(line_dt, dtype=float)
+    k, wl = line_dt.shape
+    wr = np.shape(res_dt)[-1]
+    width = wl + wr + 1
+    rows = k * NDOF
+    t0, dt, jerk, p, v, a = (np.empty((rows, width)) for _ in range(6))
+    total = np.ascontiguousarray(duration, dtype=float).reshape(k)
+    _compose(line_dt, np.ascontiguousarray(line_j, dtype=float), np.ascontiguousarray(line_start, dtype=float),
+             np.ascontiguousarray(res_dt, dtype=float).reshape(rows, wr),
+             np.ascontiguousarray(res_j, dtype=float).reshape(rows, wr),
+             np.ascontiguousarray(res_start, dtype=float).reshape(rows, 3), q_a, d, total, t0, dt, jerk, p, v, a)
+    shape = (k, NDOF, width)
+    return Segments(t0.reshape(shape), dt.reshape(shape), p.reshape(shape), v.reshape(shape), a.reshape(shape),
+                    jerk.reshape(shape), total)
+
+
+def line_extremes(line_dt, line_j, line_start) -> np.ndarray:
+    """Exact extremes of each line profile s(t): (k, 5) columns peak |ṡ|, |s̈|, |jerk|, min s, max s."""
+    dt = np.ascontiguousarray(line_dt, dtype=float)
+    j = np.ascontiguousarray(line_j, dtype=float)
+    start = np.asarray(line_start, dtype=float).reshape(-1, 3)
+    k, width = dt.shape
+    p, v, a = (np.zeros((k, width)) for _ in range(3))
+    p[:, 0], v[:, 0], a[:, 0] = start[:, 0], start[:, 1], start[:, 2]
+    t0 = np.empty_like(dt)
+    _integrate(dt, j, p, v, a, t0)
+    out = np.empty((k, 5))
+    _extremes(dt, p, v, a, j, out)
+    return out
+
+
+def line_range(line_dt, line_j, line_start) -> tuple[np.ndarray, np.ndarray]:
+    """Exact (min, max) of each line profile s(t), (k,) each: the reference lies on the segment iff ⊂ [0, 1]."""
+    out = line_extremes(line_dt, line_j, line_start)
+    return out[:, 3], out[:, 4]

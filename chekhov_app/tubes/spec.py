@@ -31,17 +31,18 @@ def _positive(name: str, value, *, allow_zero: bool = False) -> float:
 
 @dataclass(frozen=True)
 class DurationPolicy:
-    """How D = [T_lo, T_hi] and the scheduler's nominal duration follow from Ruckig minimum times.
+    """How D = [T_lo, T_hi] and the scheduler's nominal duration follow from the reference's minimum times.
 
-    - ``T_lo = (1 + margin_rel) · max_{x0 ∈ R_i} T_min(x0) + margin_s``. The max is exact (box corners,
-      see build.py); the 2 % and 4 ms (two 2 ms control cycles) are slack for a segment that starts
-      a cycle late and for the tracking error the computed-torque loop carries into the edge.
+    - ``T_lo = (1 + margin_rel) · max_{x0 ∈ R_i} T_min(x0) + margin_s``. The max is exact (the line's
+      minimum and the residual's box corners, see certificate.py); the 2 % and 4 ms (two 2 ms control
+      cycles) are slack for a segment that starts a cycle late and for the tracking error the
+      computed-torque loop carries into the edge.
     - ``T_hi = max(t_hi_factor · T_min(centre), T_lo + t_hi_min_slack_s)``. Rest-to-rest targets are
       reachable for every T >= T_min (the arm may arrive and wait), so the upper end is a policy,
       not a feasibility limit. Factor 3 matches the scheduling example of flow-tubes.md §4 and lets a
       segment absorb a hold of twice its own length; the 1 s floor gives short edges enough room
-      for the 0.3–2 s timing-delay tests. Longer is not better: slow profiles from off-centre
-      starts wander further from the straight edge, which the certified corridor must cover.
+      for the 0.3–2 s timing-delay tests. The corridor does not depend on T (the residual is
+      time-optimal whatever the duration), so a longer T_hi costs no clearance.
     - ``nominal = min(nominal_factor · T_lo, T_hi)``: 1.3 leaves the controller authority at every
       start in R_i (at T_lo it has none), the low end of the 1.3–1.5 preference in flow-tubes.md §4.
     """
@@ -63,7 +64,7 @@ class DurationPolicy:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """Computed-torque PD that tracks the Ruckig reference inside the tube (track-and-reset policy).
+    """Computed-torque PD that tracks the tube's reference inside the tube (track-and-reset policy).
 
     τ = M(q)(q̈_ref + Kp e + Kd ė) + h(q, q̇): the error is then a decoupled LTI system per joint with
     natural frequency ω and damping ζ, Kp = ω², Kd = 2ζω. ω = 10 rad/s, ζ = 1 (no overshoot): at the
@@ -89,23 +90,50 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True)
+class ReferenceSpec:
+    """The residual's share R of the joint limits in the segment-following reference (follower.py).
+
+    The line along the segment gets the rest, F − R, until the residual is at rest, then all of F.
+    R is the same in every joint because the start box it absorbs is (±0.03 rad, ±0.15 rad/s in
+    every joint). The deviation from the segment is at most the start offset plus the residual's
+    stopping distance from 0.15 rad/s: 0.03 + ≈0.019 = 0.049 rad with these values (the jerk-limited
+    stop from v needs v·(v/a + a/j)/2). More R narrows the corridor but slows the line's first
+    ≈0.75 s: on the default scene T_lo rose ≈7 % (median) over the old time-synchronised reference
+    with these values, ≈8 % with (1.0, 10), ≈5 % with (0.7, 10) for 0.051 rad (docs/tubes.md).
+    ``residual_velocity_rad_s`` must exceed the start box's velocity half-width, so a start in R_i is
+    within R (checked when tubes are built); the line barely moves before the switch, so its
+    velocity share costs almost nothing.
+    """
+
+    residual_velocity_rad_s: float = 0.2
+    residual_acceleration_rad_s2: float = 0.8
+    residual_jerk_rad_s3: float = 12.0
+
+    def __post_init__(self) -> None:
+        for name in ("residual_velocity_rad_s", "residual_acceleration_rad_s2", "residual_jerk_rad_s3"):
+            _positive(name, getattr(self, name))
+
+    def shares(self) -> tuple[float, float, float]:
+        return self.residual_velocity_rad_s, self.residual_acceleration_rad_s2, self.residual_jerk_rad_s3
+
+
+@dataclass(frozen=True)
 class CertificateSpec:
     """Size of the per-edge certificate and the corridor rule (certificate.py has the method).
 
-    ``n_durations`` durations evenly over D (ends included) at which all 2^14 vertices are checked
-    exactly by 4 Ruckig solves each; ``n_random`` random (x0, T) pairs for the rule-of-three bound
-    (3/16 per edge, 3/(16·edges) pooled over a roadmap, ``TubeTable.pooled_failure_bound``). 6 × 4 +
-    16 = 40 solves keep an edge near 1.5 ms. Corridor instants are at most ``corridor_step_s`` apart
-    (the slack between them is added exactly from the peak speed); ``corridor_safety`` covers the
-    durations between the swept ones. ``corridor_cap_rad`` (optional) makes a wider corridor a
-    certificate failure, for a caller that knows the clearance it can afford.
-    ``random_time_samples`` instants per random trajectory for its corridor check.
+    ``n_durations`` durations evenly over D (ends included) at which all 2^14 vertices of R_i are
+    checked exactly (one line solve each, plus the 4 corner residuals shared by all durations);
+    ``n_random`` random (x0, T) pairs through the same code path as ``reference`` for the
+    rule-of-three bound (3/16 per edge, 3/(16·edges) pooled, ``TubeTable.pooled_failure_bound``).
+    The corridor is the exact largest residual over R_i (it does not depend on T), times
+    ``corridor_safety`` (1: nothing is sampled, so there is no gap to cover). ``corridor_cap_rad``
+    (optional) makes a wider corridor a certificate failure, for a caller that knows the clearance
+    it can afford. ``random_time_samples`` instants per random trajectory for its corridor check.
     """
 
     n_durations: int = 6
     n_random: int = 16
-    corridor_safety: float = 1.1
-    corridor_step_s: float = 0.02
+    corridor_safety: float = 1.0
     corridor_cap_rad: float | None = None
     random_time_samples: int = 64
     duration_tol_s: float = 1e-6
@@ -120,7 +148,6 @@ class CertificateSpec:
             raise ValueError(f"tube_spec.corridor_safety: must be >= 1 ({self.corridor_safety})")
         if self.corridor_cap_rad is not None:
             _positive("corridor_cap_rad", self.corridor_cap_rad)
-        _positive("corridor_step_s", self.corridor_step_s)
         _positive("duration_tol_s", self.duration_tol_s)
         _positive("end_tol", self.end_tol)
 
@@ -133,19 +160,23 @@ class TubeSpec:
     durations: DurationPolicy = field(default_factory=DurationPolicy)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     certificate: CertificateSpec = field(default_factory=CertificateSpec)
+    reference: ReferenceSpec = field(default_factory=ReferenceSpec)
 
     def __post_init__(self) -> None:
         for name, cls in (("regions", RegionSpec), ("durations", DurationPolicy),
-                          ("controller", ControllerSpec), ("certificate", CertificateSpec)):
+                          ("controller", ControllerSpec), ("certificate", CertificateSpec),
+                          ("reference", ReferenceSpec)):
             if not isinstance(getattr(self, name), cls):
                 got = type(getattr(self, name)).__name__
                 raise ValueError(f"tube_spec.{name}: expected a {cls.__name__}, got {got}")
 
     def to_dict(self) -> dict:
         return {"regions": self.regions.to_dict(), "durations": asdict(self.durations),
-                "controller": asdict(self.controller), "certificate": asdict(self.certificate)}
+                "controller": asdict(self.controller), "certificate": asdict(self.certificate),
+                "reference": asdict(self.reference)}
 
     @classmethod
     def from_dict(cls, d) -> "TubeSpec":
         return cls(RegionSpec.from_dict(d["regions"]), DurationPolicy(**d["durations"]),
-                   ControllerSpec(**d["controller"]), CertificateSpec(**d["certificate"]))
+                   ControllerSpec(**d["controller"]), CertificateSpec(**d["certificate"]),
+                   ReferenceSpec(**d.get("reference", {})))

@@ -37,6 +37,10 @@ COLUMNS: dict[str, tuple[tuple[int, ...], str]] = {
     "kp": ((NDOF,), "f8"),
     "kd": ((NDOF,), "f8"),
     "reseed_threshold_rad": ((), "f8"),
+    "residual_velocity": ((NDOF,), "f8"),
+    "residual_acceleration": ((NDOF,), "f8"),
+    "residual_jerk": ((NDOF,), "f8"),
+    "residual_time_s": ((), "f8"),
     "corridor_radius": ((NDOF,), "f8"),
     "cert_n_kin": ((), "i8"),
     "cert_fail_kin": ((), "i8"),
@@ -75,13 +79,14 @@ def _objective_field(objective: str) -> str:
 class Certificate:
     """Kinematic certificate of one edge (see certificate.py).
 
-    ``n_kin`` random (x0, T) ∈ R_i × D pairs were solved with Ruckig and ``fail_kin`` missed a
-    requirement (exact duration, end in R_g, v/a/j and position limits, inside the corridor);
+    ``n_kin`` random (x0, T) ∈ R_i × D pairs were solved as ``reference`` solves them and ``fail_kin``
+    missed a requirement (exact duration, end in R_g, v/a/j and position limits, on the segment
+    once the residual is at rest, inside the corridor);
     ``failure_bound`` is the 95 % upper confidence bound on the failure probability of a random
     pair (rule of three, 3/n, when nothing failed). Separately, all 2^14 vertices of R_i were
     checked exactly at ``n_vertex_dur`` durations spread over D; ``fail_vertex`` of those failed.
-    ``max_deviation_rad`` is the vertex-envelope distance from the straight segment per joint (the
-    corridor before slack and safety factor).
+    ``max_deviation_rad`` is the largest distance from the straight segment per joint over R_i (the
+    residual's exact peak over the box corners; the corridor before its safety factor).
     """
 
     n_kin: int
@@ -98,9 +103,11 @@ class Certificate:
 class FlowTube:
     """F(R_i, R_g, D) for the edge q_a → q_b plus what the executive needs to fly it.
 
-    The control policy: a Ruckig reference (time-synchronised, to rest at q_b, limits
-    ``max_velocity/acceleration/jerk``, ``minimum_duration`` = the scheduled t_f ∈ D) tracked by
-    computed torque with gains ``kp``/``kd``, re-seeded when the error exceeds ``reseed_threshold_rad``.
+    The control policy: the segment-following reference (follower.py: a 1-DOF profile along q_a → q_b
+    plus a residual from the start offset that is at rest after ``residual_time_s`` within
+    ``residual_velocity/acceleration/jerk``, all within ``max_velocity/acceleration/jerk``, lasting
+    the scheduled t_f ∈ D) tracked by computed torque with gains ``kp``/``kd``, re-seeded when the
+    error exceeds ``reseed_threshold_rad``.
     Every certified motion stays in the corridor C(r) = {q_a + s(q_b − q_a) + δ : s ∈ [0, 1], |δ_i| <= r_i}
     with r = ``corridor_radius`` (rad per joint): the set the collision layer must keep clear.
     """
@@ -118,6 +125,10 @@ class FlowTube:
     kp: np.ndarray
     kd: np.ndarray
     reseed_threshold_rad: float
+    residual_velocity: np.ndarray
+    residual_acceleration: np.ndarray
+    residual_jerk: np.ndarray
+    residual_time_s: float
     corridor_radius: np.ndarray
     certificate: Certificate
     weights: Weights
@@ -142,7 +153,10 @@ class FlowTube:
             "nominal_duration_s": self.nominal_duration_s, "t_min_centre_s": self.t_min_centre_s,
             "max_velocity": self.max_velocity, "max_acceleration": self.max_acceleration,
             "max_jerk": self.max_jerk, "kp": self.kp, "kd": self.kd,
-            "reseed_threshold_rad": self.reseed_threshold_rad, "corridor_radius": self.corridor_radius,
+            "reseed_threshold_rad": self.reseed_threshold_rad,
+            "residual_velocity": self.residual_velocity, "residual_acceleration": self.residual_acceleration,
+            "residual_jerk": self.residual_jerk, "residual_time_s": self.residual_time_s,
+            "corridor_radius": self.corridor_radius,
             "cert_n_kin": c.n_kin, "cert_fail_kin": c.fail_kin, "cert_n_vertex_dur": c.n_vertex_dur,
             "cert_fail_vertex": c.fail_vertex, "cert_failure_bound": c.failure_bound,
             "cert_max_end_error": c.max_end_error, "cert_max_duration_error_s": c.max_duration_error_s,
@@ -164,6 +178,8 @@ class FlowTube:
             nominal_duration_s=float(r["nominal_duration_s"]), t_min_centre_s=float(r["t_min_centre_s"]),
             max_velocity=r["max_velocity"], max_acceleration=r["max_acceleration"], max_jerk=r["max_jerk"],
             kp=r["kp"], kd=r["kd"], reseed_threshold_rad=float(r["reseed_threshold_rad"]),
+            residual_velocity=r["residual_velocity"], residual_acceleration=r["residual_acceleration"],
+            residual_jerk=r["residual_jerk"], residual_time_s=float(r["residual_time_s"]),
             corridor_radius=r["corridor_radius"],
             certificate=Certificate(
                 n_kin=int(r["cert_n_kin"]), fail_kin=int(r["cert_fail_kin"]),

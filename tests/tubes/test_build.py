@@ -9,8 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from chekhov_app.tubes import (DurationPolicy, ReferenceGenerator, TubeSpec, build_tube, build_tubes,
-                               profile_segments, vertex_invariant_violations)
+from chekhov_app.tubes import (DurationPolicy, ReferenceSpec, TubeSpec, build_tube, build_tubes, reference,
+                               sample_reference, vertex_invariant_violations)
 
 from .conftest import Rnea, seven_dof_arm
 
@@ -79,23 +79,26 @@ def test_invariant_holds_for_built_tubes_on_random_graph(limits):
             assert table[k].start_region.contains_region(table[i].goal_region)
 
 
-def exact_accel_energy(gen, q_a, q_b, duration):
+def centre_reference(tube):
+    """The reference the energy weight integrates: from rest at q_a, at the nominal duration."""
+    return reference(tube, np.concatenate([tube.q_a, np.zeros(7)]), tube.nominal_duration_s)
+
+
+def exact_accel_energy(tube):
     """∫‖q̈‖² dt in closed form: q̈ is linear on each constant-jerk segment."""
-    seg = profile_segments([gen.trajectory(q_a, np.zeros(7), q_b, duration)], q_a[None], np.zeros((1, 7)))
+    seg = centre_reference(tube).segments
     a0, j, h = seg.a[0], seg.j[0], seg.dt[0]
     return float(np.sum(a0 * a0 * h + a0 * j * h * h + j * j * h ** 3 / 3))
 
 
 def test_weights_path_length_and_energy_oracles(limits, edges):
-    gen = ReferenceGenerator(limits)
     for e in (0, 3, 7):
         q_a, q_b = edges[0][e], edges[1][e]
         t = build_tube(q_a, q_b, limits, rng=0, inverse_dynamics=lambda q, v, a: a)
         assert t.weights.path_length_rad == float(np.linalg.norm(q_b - q_a))
         assert t.weight("path_length") == t.weights.path_length_rad
         assert t.weight("duration") == t.nominal_duration_s
-        exact = exact_accel_energy(gen, q_a, q_b, t.nominal_duration_s)
-        assert t.weight("energy") == pytest.approx(exact, rel=1e-9)
+        assert t.weight("energy") == pytest.approx(exact_accel_energy(t), rel=1e-9)
 
 
 def test_energy_against_pinocchio_dense_oracle(limits, edges):
@@ -103,9 +106,10 @@ def test_energy_against_pinocchio_dense_oracle(limits, edges):
     t = build_tube(q_a, q_b, limits, rng=0, inverse_dynamics=Rnea(True))
     model = seven_dof_arm(True)
     data = model.createData()
-    traj = ReferenceGenerator(limits).trajectory(q_a, np.zeros(7), q_b, t.nominal_duration_s)
-    times = np.linspace(0, traj.duration, 4001)
-    f = [np.sum(pin.rnea(model, data, *map(np.array, traj.at_time(x))) ** 2) for x in times]
+    ref = centre_reference(t)
+    times = np.linspace(0, ref.duration, 4001)
+    q, qd, qdd = sample_reference(ref, times)
+    f = [np.sum(pin.rnea(model, data, q[i], qd[i], qdd[i]) ** 2) for i in range(len(times))]
     assert t.weight("energy") == pytest.approx(np.trapezoid(f, times), rel=1e-5)
     assert t.weight("energy") > 0
 
@@ -117,8 +121,8 @@ def test_energy_scales_with_duration_and_gravity(limits, edges):
     e_fast = build_tube(q_a, q_b, limits, fast, rng=0, inverse_dynamics=no_g).weight("energy")
     e_slow = build_tube(q_a, q_b, limits, slow, rng=0, inverse_dynamics=no_g).weight("energy")
     assert 0 < e_slow < e_fast
-    # without gravity a pure time scaling by 2 would cut ∫‖τ‖² by 2³; Ruckig profiles are not pure
-    # scalings, but the drop is of that order
+    # without gravity a pure time scaling by 2 would cut ∫‖τ‖² by 2³; jerk-limited profiles are not
+    # pure scalings, but the drop is of that order
     assert 3.0 < e_fast / e_slow < 20.0
     e_g = build_tube(q_a, q_b, limits, slow, rng=0, inverse_dynamics=Rnea(True)).weight("energy")
     assert e_g != pytest.approx(e_slow, rel=1e-3)
@@ -170,32 +174,42 @@ def test_spec_errors():
         CertificateSpec(n_random=0)
     with pytest.raises(ValueError, match="tube_spec.regions: expected a RegionSpec"):
         TubeSpec(regions=None)
-    spec = TubeSpec(certificate=CertificateSpec(corridor_cap_rad=0.3))
+    with pytest.raises(ValueError, match="tube_spec.residual_jerk_rad_s3: must be a finite number > 0"):
+        ReferenceSpec(residual_jerk_rad_s3=0)
+    spec = TubeSpec(certificate=CertificateSpec(corridor_cap_rad=0.3),
+                    reference=ReferenceSpec(residual_acceleration_rad_s2=1.0))
     assert TubeSpec.from_dict(spec.to_dict()) == spec
     assert dataclasses.replace(spec) == spec
+
+
+def test_reference_spec_must_fit_the_limits_and_the_start_box(limits, edges):
+    q_a, q_b = edges[0][0], edges[1][0]
+    slow = TubeSpec(reference=ReferenceSpec(residual_velocity_rad_s=0.1))
+    with pytest.raises(ValueError, match="residual_velocity_rad_s: 0.1 must exceed the start box's velocity"):
+        build_tube(q_a, q_b, limits, slow)
+    big = TubeSpec(reference=ReferenceSpec(residual_acceleration_rad_s2=2.0))
+    with pytest.raises(ValueError, match="tube_spec.reference: residual_acceleration: joint 1 value 2.0"):
+        build_tube(q_a, q_b, limits, big)
 
 
 def test_wam_model_energy_and_torque_headroom():
     """On the project's WAM (chekhov_app.robot): energy via its RNEA, and references well inside torque limits."""
     from chekhov_app.robot import load_robot
-    from chekhov_app.tubes import sample_reference
     from chekhov_app.tubes.measure import random_edges
 
     robot = load_robot()
     lim = robot.limits
-    gen = ReferenceGenerator(lim)
     q_a, q_b = random_edges(lim, 4, np.random.default_rng(2), margin_rad=0.12)
     for e in range(4):
         t = build_tube(q_a[e], q_b[e], lim, rng=e, inverse_dynamics=robot.inverse_dynamics)
         assert t.valid, t.reason
-        traj = gen.trajectory(q_a[e], np.zeros(7), q_b[e], t.nominal_duration_s)
-        times = np.linspace(0, traj.duration, 4001)
-        q, qd, qdd = sample_reference(traj, times)
+        ref = reference(t, np.concatenate([q_a[e], np.zeros(7)]), t.nominal_duration_s)
+        times = np.linspace(0, ref.duration, 4001)
+        q, qd, qdd = sample_reference(ref, times)
         tau = np.array([robot.inverse_dynamics(q[i], qd[i], qdd[i]) for i in range(len(times))])
         assert t.weight("energy") == pytest.approx(np.trapezoid(np.sum(tau**2, axis=1), times), rel=1e-5)
         # the fastest certified reference from the worst vertex still leaves most of the torque for feedback
-        x0 = t.start_region.lo
-        fast = gen.trajectory(x0[:7], x0[7:], q_b[e], t.duration_bounds[0])
+        fast = reference(t, t.start_region.lo, t.duration_bounds[0])
         q, qd, qdd = sample_reference(fast, np.linspace(0, fast.duration, 400))
         tau = np.array([robot.inverse_dynamics(q[i], qd[i], qdd[i]) for i in range(len(q))])
         assert np.all(np.abs(tau) < 0.6 * lim.torque)

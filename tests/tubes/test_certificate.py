@@ -8,43 +8,69 @@ import numpy as np
 import pytest
 
 from chekhov_app.robot.limits import Limits
-from chekhov_app.tubes import (CertificateSpec, ReferenceGenerator, Region, TubeSpec, build_tube, certify,
-                               worst_start)
+from chekhov_app.tubes import (CertificateSpec, ReferenceSpec, Region, SegmentFollower, TubeSpec, build_tube, certify,
+                               evaluate_segments, reference, tube_generator, worst_start)
 from chekhov_app.tubes.measure import corridor_coverage, falsify_worst_case
 
 
-def test_t_lo_bounds_ruckig_at_10k_start_states(limits, edges):
-    """T_lo >= T_min at 10k random states of R_i (interior and vertices), by both solver modes."""
-    gen = ReferenceGenerator(limits)
+@pytest.fixture(scope="module")
+def short_and_long(limits, edges):
+    """One edge whose T_lo comes from the residual (short) and one from the line (long)."""
+    tubes = [build_tube(edges[0][e], edges[1][e], limits, rng=e) for e in range(len(edges[0]))]
+    short = [t for t in tubes if t.residual_time_s > t.t_min_centre_s]
+    long = [t for t in tubes if t.residual_time_s < t.t_min_centre_s]
+    assert short and long
+    return short[0], long[0]
+
+
+def expected_t_lo(tube, spec=TubeSpec()):
+    t_min = max(tube.residual_time_s, tube.t_min_centre_s)
+    return (1 + spec.durations.margin_rel) * t_min + spec.durations.margin_s
+
+
+def test_t_lo_equals_brute_force_over_all_vertices(short_and_long):
+    """The fastest reference from each of the 2^14 vertices, and its maximum, is exactly what T_lo is built from."""
+    for tube in short_and_long:
+        gen = tube_generator(tube)
+        brute = max(reference(tube, x, 0.0, generator=gen).duration for x in tube.start_region.vertices())
+        ws = worst_start(gen, tube.start_region, tube.q_a, tube.q_b)
+        assert ws.t_min_s == pytest.approx(brute, abs=1e-12)
+        assert reference(tube, ws.state, 0.0, generator=gen).duration == pytest.approx(brute, abs=1e-12)
+        assert tube.duration_bounds[0] == pytest.approx(expected_t_lo(tube), abs=1e-12)
+
+
+def test_t_lo_bounds_the_fastest_reference_at_random_start_states(limits, edges):
+    """No interior point of R_i needs longer than the corners (quasi-convexity), on every fixture edge."""
     rng = np.random.default_rng(0)
-    n_each = 10_000 // (2 * len(edges[0])) + 1
     for q_a, q_b in zip(*edges):
         tube = build_tube(q_a, q_b, limits, rng=1)
-        t_lo = tube.duration_bounds[0]
-        region = tube.start_region
-        xs = np.vstack([region.sample(rng, n_each), region.sample_vertices(rng, n_each)])
-        for i, x in enumerate(xs):
-            t_ind = gen.independent_min_durations(x[:7], x[7:], q_b).max()
-            assert t_ind <= t_lo
-            if i % 4 == 0:  # the full synchronised solver on a quarter of them
-                assert gen.trajectory(x[:7], x[7:], q_b).duration <= t_lo
+        gen = tube_generator(tube)
+        ws = worst_start(gen, tube.start_region, q_a, q_b)
+        for x in tube.start_region.sample(rng, 150):
+            ref = reference(tube, x, 0.0, generator=gen)
+            assert ref.mode == "start" and ref.duration <= ws.t_min_s + 1e-12 < tube.duration_bounds[0]
 
 
-def test_worst_corner_equals_brute_force_over_all_vertices(limits, edges):
-    gen = ReferenceGenerator(limits)
-    q_a, q_b = edges[0][0], edges[1][0]
-    region = Region.around(q_a, 0.03, 0.15)
-    brute = max(gen.trajectory(x[:7], x[7:], q_b).duration for x in region.vertices())
-    ws = worst_start(gen, region, q_b)
-    assert ws.t_min_s == pytest.approx(brute, abs=1e-12)
-    assert gen.trajectory(ws.state[:7], ws.state[7:], q_b).duration == pytest.approx(brute, abs=1e-12)
+def test_vertex_patterns_contain_every_vertex_motion(limits, short_and_long):
+    """The sweep's premise: at a fixed T a vertex's joint j moves exactly as joint j of its corner's pattern."""
+    tube = short_and_long[1]
+    gen = tube_generator(tube)
+    T = tube.nominal_duration_s
+    cq, cv = tube.start_region.joint_corners()
+    patterns = [reference(tube, np.concatenate([cq[k], cv[k]]), T, generator=gen) for k in range(4)]
+    rng = np.random.default_rng(4)
+    times = np.linspace(0, T, 97)[None]
+    pattern_q = np.array([evaluate_segments(p.segments, times)[0][0] for p in patterns])  # (4, m, 7)
+    for pick in rng.integers(0, 4, (20, 7)):
+        x = np.concatenate([cq[pick, np.arange(7)], cv[pick, np.arange(7)]])
+        q = evaluate_segments(reference(tube, x, T, generator=gen).segments, times)[0][0]
+        assert np.abs(q - pattern_q[pick, :, np.arange(7)].T).max() < 1e-12
 
 
-def test_falsifier_does_not_beat_the_corners(limits, edges):
+def test_falsifier_does_not_beat_the_corners(limits, short_and_long):
     rng = np.random.default_rng(2)
-    for e in (1, 5):
-        tube = build_tube(edges[0][e], edges[1][e], limits, rng=e)
-        res = falsify_worst_case(tube, limits, rng, n_random=100, n_ascent=2)
+    for tube in short_and_long:
+        res = falsify_worst_case(tube, rng, n_random=60, n_ascent=2)
         assert not res["beaten"], res
         assert res["corner_max_s"] < res["t_lo_s"]
 
@@ -53,7 +79,9 @@ def test_certified_corridor_holds_fresh_samples(limits, edges):
     rng = np.random.default_rng(3)
     for e in (0, 4, 8):
         tube = build_tube(edges[0][e], edges[1][e], limits, rng=e)
-        assert corridor_coverage(tube, limits, rng, n=120)["max_ratio"] <= 1.0
+        cover = corridor_coverage(tube, rng, n=60)
+        assert 0.5 < cover["max_ratio"] <= 1.0
+        assert cover["max_corridor_rad"] <= 0.05
 
 
 def _tube_parts(limits, q_a, q_b, spec=None):
@@ -63,11 +91,15 @@ def _tube_parts(limits, q_a, q_b, spec=None):
     return tube, spec
 
 
+def _follower(limits):
+    return SegmentFollower(limits, *ReferenceSpec().shares())
+
+
 def test_detects_limits_too_tight_for_d(limits, edges):
     tube, spec = _tube_parts(limits, edges[0][2], edges[1][2])
-    slow = Limits(velocity=limits.velocity * 0.5, acceleration=limits.acceleration * 0.5, jerk=limits.jerk * 0.5)
+    slow = Limits(velocity=limits.velocity * 0.7, acceleration=limits.acceleration * 0.7, jerk=limits.jerk * 0.7)
     res = certify(tube.q_a, tube.q_b, tube.start_region, tube.goal_region, tube.duration_bounds, slow,
-                  spec.certificate, np.random.default_rng(0))
+                  spec.certificate, np.random.default_rng(0), follower=_follower(slow))
     assert res.failures.get("vertex_duration", 0) > 0
     assert res.certificate.fail_vertex >= 1 and res.certificate.fail_vertex < res.certificate.n_vertex_dur
     # D's upper end is still feasible under the slower limits: failures sit at the short end
@@ -78,16 +110,18 @@ def test_detects_start_region_wider_than_d_was_built_for(limits, edges):
     tube, spec = _tube_parts(limits, edges[0][3], edges[1][3])
     wide = Region.around(tube.q_a, 0.3, 0.9)
     res = certify(tube.q_a, tube.q_b, wide, tube.goal_region, tube.duration_bounds, limits,
-                  spec.certificate, np.random.default_rng(0))
+                  spec.certificate, np.random.default_rng(0), follower=_follower(limits))
     assert res.failures and res.certificate.fail_vertex > 0
 
 
-def test_detects_t_lo_below_worst_case(limits, edges):
-    tube, spec = _tube_parts(limits, edges[0][6], edges[1][6])
-    d = (tube.t_min_centre_s, tube.duration_bounds[1])  # the centre's minimum is not enough for corners
-    res = certify(tube.q_a, tube.q_b, tube.start_region, tube.goal_region, d, limits, spec.certificate,
-                  np.random.default_rng(0))
-    assert res.failures.get("vertex_duration", 0) > 0
+def test_detects_t_lo_below_worst_case(limits, short_and_long):
+    for tube in short_and_long:
+        t_min = max(tube.residual_time_s, tube.t_min_centre_s)
+        d = (0.97 * t_min, tube.duration_bounds[1])
+        res = certify(tube.q_a, tube.q_b, tube.start_region, tube.goal_region, d, limits, CertificateSpec(),
+                      np.random.default_rng(0), follower=_follower(limits))
+        assert res.failures.get("vertex_duration", 0) > 0
+        assert res.certificate.fail_vertex == 1  # only the shortest duration
 
 
 def test_node_at_joint_limit_fails_on_position(limits):
@@ -105,8 +139,21 @@ def test_corridor_cap_fails_wide_corridors(limits, edges):
     spec = TubeSpec(certificate=CertificateSpec(corridor_cap_rad=0.01))
     tube = build_tube(edges[0][0], edges[1][0], limits, spec, rng=0)
     assert not tube.valid and "corridor_cap" in tube.reason
-    loose = dataclasses.replace(spec, certificate=CertificateSpec(corridor_cap_rad=1.0))
-    assert build_tube(edges[0][0], edges[1][0], limits, loose, rng=0).valid
+    for cap in (0.05, 1.0):  # the segment reference's corridor fits 0.05 rad
+        loose = dataclasses.replace(spec, certificate=CertificateSpec(corridor_cap_rad=cap))
+        assert build_tube(edges[0][0], edges[1][0], limits, loose, rng=0).valid
+
+
+def test_corridor_is_the_residual_peak_and_shrinks_with_a_larger_share(limits, edges):
+    """The corridor is the start offset plus the residual's stopping distance; more R narrows it."""
+    base = build_tube(edges[0][3], edges[1][3], limits, rng=0)
+    a, j, v0 = 0.8, 12.0, 0.15
+    assert base.corridor_radius.max() == pytest.approx(0.03 + v0 * (v0 / a + a / j) / 2, abs=2e-3)
+    assert np.allclose(base.corridor_radius, base.certificate.max_deviation_rad)
+    wide = TubeSpec(reference=ReferenceSpec(residual_acceleration_rad_s2=1.5, residual_jerk_rad_s3=15.0))
+    strong = build_tube(edges[0][3], edges[1][3], limits, wide, rng=0)
+    assert strong.valid and strong.corridor_radius.max() < base.corridor_radius.max() - 0.003
+    assert strong.residual_time_s < base.residual_time_s
 
 
 def test_certificate_counts(limits, edges):
@@ -122,6 +169,7 @@ def test_certificate_counts(limits, edges):
 def test_edge_ruckig_cannot_solve_is_invalid_not_a_crash(acc, jerk):
     """Absurd limits: Ruckig throws (step 1) or returns a code its binding cannot name (-101)."""
     slow = Limits(acceleration=[acc] * 7, jerk=[jerk] * 7)
-    tube = build_tube(np.zeros(7), np.full(7, 0.5), slow, rng=0)
+    spec = TubeSpec(reference=ReferenceSpec(residual_acceleration_rad_s2=acc / 2, residual_jerk_rad_s3=jerk / 2))
+    tube = build_tube(np.zeros(7), np.full(7, 0.5), slow, spec, rng=0)
     assert not tube.valid and tube.reason.startswith("no reference: reference_failed")
     assert tube.weight("duration") == np.inf and tube.duration_bounds == (np.inf, np.inf)

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chekhov_app.tubes import (ReferenceGenerator, corridor_ratio, envelope_radius, evaluate_segments,
-                               profile_segments, segment_extremes)
+from chekhov_app.tubes import ReferenceGenerator, corridor_ratio, evaluate_segments, profile_segments, segment_extremes
 
 
 @pytest.fixture(scope="module")
@@ -86,27 +85,81 @@ def test_corridor_ratio_matches_brute_force(limits):
         assert np.allclose(end[0], np.concatenate([q[0, -1], qd[0, -1]]))
 
 
-def test_envelope_radius_covers_every_combination(limits):
-    """Radius from 4 corner patterns holds all mixed-corner (vertex) trajectories at that duration."""
-    from chekhov_app.tubes import Region
+def _parts(limits, rng):
+    """A random re-seed-like composition solved by hand with Ruckig: a 1-DOF line and a 7-DOF residual."""
+    from ruckig import InputParameter, Ruckig, Synchronization, Trajectory
 
-    gen = ReferenceGenerator(limits)
-    rng = np.random.default_rng(5)
-    q_a = rng.uniform(-1, 1, 7)
-    q_b = q_a + rng.normal(size=7) * 0.7
-    region = Region.around(q_a, 0.03, 0.15)
-    cq, cv = region.joint_corners()
-    T = 1.2 * max(gen.trajectory(cq[k], cv[k], q_b).duration for k in range(4))
-    seg = profile_segments([gen.trajectory(cq[k], cv[k], q_b, T) for k in range(4)], cq, cv)
-    radius, spacing = envelope_radius(seg, 4, q_a, q_b, 0.005)
-    assert spacing <= 0.005
-    picks = rng.integers(0, 4, (40, 7))
-    starts = np.concatenate([cq[picks, np.arange(7)], cv[picks, np.arange(7)]], axis=1)
-    mixed = [gen.trajectory(x[:7], x[7:], q_b, T) for x in starts]
-    ratio, _ = corridor_ratio(profile_segments(mixed, starts[:, :7], starts[:, 7:]), q_a, q_b, radius * 1.01, 400)
-    assert ratio.max() <= 1.0
-    # and the radius is not trivially huge: some vertex comes close to its boundary
-    assert ratio.max() > 0.8
+    line = Trajectory(1)
+    otg, inp = Ruckig(1), InputParameter(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.2], [rng.uniform(0, 0.5)], [0.3]
+    inp.target_position = [1.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [0.8], [1.5], [12.0]
+    inp.minimum_duration = 3.0
+    otg.calculate(inp, line)
+    res = Trajectory(7)
+    otg7, inp7 = Ruckig(7), InputParameter(7)
+    inp7.synchronization = Synchronization.No
+    inp7.current_position = rng.uniform(-0.03, 0.03, 7).tolist()
+    inp7.current_velocity = rng.uniform(-0.15, 0.15, 7).tolist()
+    inp7.current_acceleration = rng.uniform(-0.3, 0.3, 7).tolist()
+    inp7.target_position = [0.0] * 7
+    inp7.max_velocity, inp7.max_acceleration, inp7.max_jerk = [0.3] * 7, [0.8] * 7, [12.0] * 7
+    otg7.calculate(inp7, res)
+    return line, res, inp7
+
+
+def test_composition_matches_ruckig_sampling_of_its_parts(limits):
+    """q = q_a + s(t) d + r(t), composed into one row per joint, against Ruckig's at_time of both parts."""
+    from chekhov_app.tubes import compose_segments
+    from chekhov_app.tubes.generator import profile_rows
+
+    rng = np.random.default_rng(6)
+    for _ in range(4):
+        line, res, inp7 = _parts(limits, rng)
+        q_a, q_b = rng.uniform(-1, 1, 7), rng.uniform(-1, 1, 7)
+        q_b[3] = q_a[3]  # a joint the line does not move
+        (l_dt, l_j), = profile_rows(line)
+        rows = profile_rows(res)
+        r_dt = np.array([r[0] for r in rows])[None]
+        r_j = np.array([r[1] for r in rows])[None]
+        start = np.stack([inp7.current_position, inp7.current_velocity, inp7.current_acceleration], axis=1)[None]
+        total = max(line.duration, res.duration)
+        seg = compose_segments(np.array([l_dt + [0.0] * 9]), np.array([l_j + [0.0] * 9]),
+                               np.array([line.at_time(0.0)]).reshape(1, 3), r_dt, r_j, start, q_a, q_b, [total])
+        times = np.linspace(0, total, 301)
+        q, qd, qdd = (x[0] for x in evaluate_segments(seg, times[None]))
+        d = q_b - q_a
+        for m, t in enumerate(times):
+            s, sd, sdd = (x[0] for x in line.at_time(t))
+            r, rd, rdd = (np.array(x) for x in res.at_time(t))
+            assert np.abs(q[m] - (q_a + s * d + r)).max() < 1e-9
+            assert np.abs(qd[m] - (sd * d + rd)).max() < 1e-9
+            assert np.abs(qdd[m] - (sdd * d + rdd)).max() < 1e-9
+
+
+def test_line_range_and_limit_check_against_dense_sampling(limits):
+    from chekhov_app.tubes import line_range, within_limits
+    from chekhov_app.tubes.generator import profile_rows
+
+    rng = np.random.default_rng(8)
+    line, res, _ = _parts(limits, rng)
+    (l_dt, l_j), = profile_rows(line)
+    lo, hi = line_range(np.array([l_dt]), np.array([l_j]), np.array([line.at_time(0.0)]).reshape(1, 3))
+    dense = np.array([line.at_time(t)[0][0] for t in np.linspace(0, line.duration, 20001)])
+    assert lo[0] == pytest.approx(dense.min(), abs=1e-9) and hi[0] == pytest.approx(dense.max(), abs=1e-9)
+    seg = profile_segments([res])  # unsynchronised: the joints end at different times
+    assert len(set(np.round(res.independent_min_durations, 9))) > 1
+    q, _, _ = evaluate_segments(seg, np.linspace(0, res.duration, 50)[None])
+    ruck = np.array([res.at_time(t)[0] for t in np.linspace(0, res.duration, 50)])
+    assert np.abs(q[0] - ruck).max() < 1e-9
+    peaks = segment_extremes(seg)
+    exact = np.stack([peaks["velocity"][0], peaks["acceleration"][0], peaks["jerk"][0]])
+    assert within_limits(seg, exact * (1 + 1e-6))
+    for row in range(3):  # just below the exact peak of any one row and joint fails
+        tight = exact * (1 + 1e-6)
+        k = int(np.argmax(exact[row]))
+        tight[row, k] = exact[row, k] * (1 - 1e-6)
+        assert not within_limits(seg, tight)
 
 
 def test_kernel_input_errors(wild):
@@ -115,5 +168,3 @@ def test_kernel_input_errors(wild):
         evaluate_segments(seg, np.zeros((3, 5)))
     with pytest.raises(ValueError, match="radius: expected 7 positive"):
         corridor_ratio(seg, np.zeros(7), np.ones(7), np.zeros(7), 5)
-    with pytest.raises(ValueError, match="groups of 5"):
-        envelope_radius(seg, 5, np.zeros(7), np.ones(7), 0.01)
