@@ -110,6 +110,7 @@ class Workbench:
                                          base_dir=scene.path.parent if scene.path else None,
                                          allowed_self_pairs=roadmap.meta.get("allowed_self_pairs"))
         self._obstacles: dict[str, Any] = {}
+        self._dirty: set[str] = set()  # obstacles the validity checker has not caught up with (synced on use)
         self._blocked_by: dict[str, np.ndarray] = {}
         self._seq = 0
         self._active: tuple[int, int] | None = None
@@ -177,18 +178,34 @@ class Workbench:
         Q = self._nodes if Q is None else Q
         return self.robot.fk_batch(Q, "tool")[:, :3, 3]
 
+    def _synced(self):
+        """The validity checker with the current obstacles (updated lazily: an obstacle event does not wait for it)."""
+        if self._dirty:
+            have = set(self._checker.movable)
+            for name in sorted(self._dirty):
+                box = self._obstacles.get(name)
+                if box is None:
+                    if name in have:
+                        self._checker.remove_obstacle(name)
+                elif name in have:
+                    self._checker.move_obstacle(name, box.position, box.wxyz)
+                else:
+                    self._checker.add_obstacle(box)
+            self._dirty.clear()
+        return self._checker
+
     def is_valid(self, q) -> bool:
         """Collision-free with the margin against the static scene and the current obstacles."""
         with self._lock:
-            return bool(self._checker.is_valid(q))
+            return bool(self._synced().is_valid(q))
 
     def is_valid_batch(self, Q) -> np.ndarray:
         with self._lock:
-            return self._checker.is_valid_batch(Q)
+            return self._synced().is_valid_batch(Q)
 
     def clearance(self, q) -> float:
         with self._lock:
-            return float(self._checker.clearance(q))
+            return float(self._synced().clearance(q))
 
     def mujoco_model(self):
         """MjModel of robot, scene and the current obstacles (movable ones as mocap bodies)."""
@@ -216,7 +233,7 @@ class Workbench:
             t0 = time.perf_counter()
             before = self._blocked_by.pop(name)
             del self._obstacles[name]
-            self._checker.remove_obstacle(name)
+            self._dirty.add(name)
             delta = self.graph.change(np.zeros(0, np.int64), before)
             return self._after(t0, "remove", name, delta, 0)
 
@@ -233,11 +250,8 @@ class Workbench:
         entering = np.setdiff1d(now, before, assume_unique=True)
         leaving = np.setdiff1d(before, now, assume_unique=True)
         self._blocked_by[box.name] = now
-        if event == "add":
-            self._checker.add_obstacle(box)
-        else:
-            self._checker.move_obstacle(box.name, box.position, box.wxyz)
         self._obstacles[box.name] = box
+        self._dirty.add(box.name)
         delta = self.graph.change(entering, leaving)
         return self._after(t0, event, box.name, delta, len(now))
 
@@ -270,6 +284,27 @@ class Workbench:
 
     def _edge_path_nodes(self, source: int, edges: list[int]) -> list[int]:
         return [int(source)] + [int(self.graph.edges[e, 1]) for e in edges]
+
+    def checkpoint(self) -> dict[str, Any]:
+        """A copy of the live state (graph, APSP, obstacles, poses) that ``rollback`` returns to (an undo point)."""
+        import copy
+
+        with self._lock:
+            if self.graph.pending:
+                self.graph.restore()
+            return copy.deepcopy({"graph": self.graph, "obstacles": self._obstacles, "blocked_by": self._blocked_by,
+                                  "nodes": self._nodes, "names": self._names, "poses": self._poses,
+                                  "extra": self._extra, "active": self._active})
+
+    def rollback(self, cp: dict[str, Any]) -> None:
+        import copy
+
+        with self._lock:
+            cp = copy.deepcopy(cp)
+            self._dirty |= set(self._obstacles) | set(cp["obstacles"])
+            self.graph, self._obstacles, self._blocked_by = cp["graph"], cp["obstacles"], cp["blocked_by"]
+            self._nodes, self._names, self._poses = cp["nodes"], cp["names"], cp["poses"]
+            self._extra, self._active = cp["extra"], cp["active"]
 
     def set_active(self, start, goal) -> None:
         """The start/goal pair whose exact path every obstacle event recomputes first (None clears it)."""
@@ -327,6 +362,7 @@ class Workbench:
         if not goals:
             raise PlanningError("goals: a route needs at least one goal", reason="bad_input")
         with self._lock:
+            self._synced()
             cur_node, cur_q = self._endpoint(self.current_q if start is None else start, "start", is_start=True)
             cost, nodes, wps, tubes, eids, goal_events = 0.0, [cur_node], [cur_q], [], [], []
             for i, goal in enumerate(goals):
@@ -507,7 +543,7 @@ class Workbench:
         else:
             T[:3, :3] = self.robot.fk(self.current_q if seed_q is None else seed_q)[:3, :3]
         with self._lock:
-            return self.robot.ik(T, self.current_q if seed_q is None else seed_q, check=self._checker.is_valid, restarts=5)
+            return self.robot.ik(T, self.current_q if seed_q is None else seed_q, check=self._synced().is_valid, restarts=5)
 
     def add_pose(self, name: str, q) -> PoseReport:
         """Insert a named pre-grasp pose as a node with checked edges and tubes to its nearest nodes."""

@@ -4,7 +4,9 @@ Protocol (Hofmann et al. 2015, Table 1 and Figs. 5-6): for each cube edge length
 axis-aligned cube at a uniformly random point of the workspace box and then remove it. Each event is split into
 detection (swept-volume index + confirmation), the active goal's exact path (single-pair search on the current
 weights) and the all-pairs restore (dynamic APSP cleanup + fixup). The baseline, in the same run, is a scipy
-all-pairs Dijkstra recompute on the same weights (every ``--baseline-every``-th trial). Lookup queries (no change in
+all-pairs Dijkstra recompute on the same weights (every ``--baseline-every``-th trial). Between trials the
+roadmap returns to its obstacle-free state from a checkpoint; every 10th trial instead removes the cube through
+the normal update path and times that too (``remove_update_s``). Lookup queries (no change in
 the world) are timed too. Results: docs/benchmarks/table1.{csv,json,md,png}.
 """
 
@@ -34,7 +36,8 @@ def _pct(a, q):
     return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
 
 
-def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, active=("home", "above_bin"), progress=True):
+def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, remove_every=10, active=("home", "above_bin"),
+        progress=True):
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
 
@@ -52,6 +55,7 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, active=("home"
     hi = np.asarray(scene.roadmap.workspace_hi, float)
     rng = np.random.default_rng(seed)
     n, m = len(wb.nodes), len(wb.edges)
+    clean = wb.checkpoint()  # trials start from the obstacle-free roadmap, as in the paper
     rows = []
     bar = None
     if progress:
@@ -69,12 +73,16 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, active=("home"
                 t = time.perf_counter()
                 dijkstra(csr_matrix((w[f], (wb.edges[f, 0], wb.edges[f, 1])), shape=(n, n)))
                 base_s = time.perf_counter() - t
-            rem = wb.remove_obstacle("cube")
+            if remove_every and k % remove_every == 0:
+                rem_s = wb.remove_obstacle("cube").total_s  # a real removal (restores the freed edges), timed
+            else:
+                rem_s = float("nan")
+                wb.rollback(clean)  # untimed reset: a removal's restore is measured on every remove_every-th trial
             rows.append({"size_m": size, "trial": k, "x": c[0], "y": c[1], "z": c[2], "candidates": add.candidates,
                          "edges_updated": add.edges_changed, "detection_s": add.detection_s,
                          "active_path_s": add.active_path_s, "restore_s": add.restore_s,
                          "event_to_path_s": add.detection_s + add.active_path_s, "update_s": add.total_s,
-                         "remove_update_s": rem.total_s, "scipy_recompute_s": base_s})
+                         "remove_update_s": rem_s, "scipy_recompute_s": base_s})
             if bar:
                 bar.update()
     if bar:
@@ -99,11 +107,13 @@ def summarize(rows, sizes):
         col = {k: np.array([x[k] for x in r], float) for k in ("detection_s", "active_path_s", "restore_s",
                                                                "event_to_path_s", "update_s", "scipy_recompute_s")}
         base = col["scipy_recompute_s"][np.isfinite(col["scipy_recompute_s"])]
+        rem = np.array([x["remove_update_s"] for x in r], float)
+        rem = rem[np.isfinite(rem)]
         out.append({"size_m": size, "trials": len(r), "edges_mean": e.mean(), "edges_min": int(e.min()), "edges_max": int(e.max()),
                     **{f"{k}_{s}": f(v) for k, v in col.items() if k != "scipy_recompute_s"
                        for s, f in (("mean", np.mean), ("min", np.min), ("max", np.max),
                                     ("p50", lambda a: _pct(a, 50)), ("p99", lambda a: _pct(a, 99)))},
-                    "scipy_p50_s": _pct(base, 50),
+                    "scipy_p50_s": _pct(base, 50), "remove_p50_s": _pct(rem, 50), "remove_max_s": float(rem.max()) if rem.size else float("nan"),
                     "restore_speedup_p50": _pct(base, 50) / max(_pct(col["restore_s"], 50), 1e-12)})
     return out
 
@@ -144,8 +154,8 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
              "point of the roadmap workspace box per trial, added then removed. Times in ms, wall clock, this machine.",
              f"Active goal {info['active'][0]} -> {info['active'][1]}.", "",
              "| cube m | edges mean | min | max | detection p50 / p99 / max | active path p50 / p99 | restore mean / p50 / max | "
-             "event->path p50 / p99 | scipy APSP p50 | restore speed-up | paper edges avg/min/max | paper time avg/min/max s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "event->path p50 / p99 | scipy APSP p50 | restore speed-up | removal p50 / max | paper edges avg/min/max | paper time avg/min/max s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         p = PAPER.get(round(s["size_m"], 2))
         paper = (f"{p[0]} / {p[1]} / {p[2]} | {p[3]} / {p[4]} / {p[5]}" if p else "- | -")
@@ -155,7 +165,7 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
             f"{s['active_path_s_p50'] * 1e3:.3f} / {s['active_path_s_p99'] * 1e3:.3f} | "
             f"{s['restore_s_mean'] * 1e3:.1f} / {s['restore_s_p50'] * 1e3:.1f} / {s['restore_s_max'] * 1e3:.0f} | "
             f"{s['event_to_path_s_p50'] * 1e3:.2f} / {s['event_to_path_s_p99'] * 1e3:.2f} | {s['scipy_p50_s'] * 1e3:.0f} | "
-            f"{s['restore_speedup_p50']:.1f}x | {paper} |")
+            f"{s['restore_speedup_p50']:.1f}x | {s['remove_p50_s'] * 1e3:.0f} / {s['remove_max_s'] * 1e3:.0f} | {paper} |")
     lines += ["", f"All sizes, obstacle event to the active goal's exact path: p50 {_pct(allp, 50) * 1e3:.2f} ms, "
                   f"p99 {_pct(allp, 99) * 1e3:.2f} ms (target p50 <= 1 ms, p99 <= 5 ms).",
               f"Lookup query (no change in the world, APSP path of a random pair): p50 {info['lookup_p50_us']:.1f} us, "

@@ -1,0 +1,905 @@
+"""The browser workbench: a viser page over one ``Workbench`` and one arm ``Driver``.
+
+Three kinds of thread meet here, each with one job:
+
+* viser's callback threads only *submit* jobs (a gizmo drag, a button) to the worker; they never plan;
+* the worker (``worker.Worker``) runs every state change in order, one at a time; drag and IK updates are
+  coalesced per key, so the newest pose wins and a slow replan never builds a queue; between jobs it
+  finishes the deferred all-pairs restore;
+* the frame loop steps the driver and poses the arm at ``frame_hz`` (default 60), and feeds driver events
+  (arrivals, escalations) back to the worker.
+
+Replanning follows the paper's anytime order: an obstacle event updates the blocked edges and the exact
+shortest path of the *active* pair (the node the arm is heading to -> the next goal). When that path or a
+blocked edge says the plan must change, the rest of the task is replanned from that node
+(``Workbench.plan_route``; node-to-node legs use the exact single-pair search while the all-pairs structure
+lags) and spliced in there; the all-pairs restore runs once the obstacles have been still for a moment. Only
+when the segment being flown is itself blocked does it replan from the arm's current state.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import viser
+
+from ..errors import ChekhovError, PlanningError
+from ..robot.limits import NDOF
+from ..scene import Box, Delay, Freeze, Push
+from .driver import Driver, DriverEvent, KinematicPreviewDriver
+from .tasks import TaskRun
+from .views import ARM, GHOST_BAD, GHOST_OK, GHOST_TARGET, ArmView, ObstacleView, PlanView, RoadmapView
+from .worker import Worker
+
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+HISTORY = 200  # points kept per live figure
+NEW_BOX_SIZE_M = (0.12, 0.12, 0.12)
+NEW_BOX_POSITION = (0.45, 0.0, 1.35)
+RESTORE_QUIET_S = 0.3  # obstacle stillness before the deferred all-pairs restore runs
+#: Planning failures that no relaxation of the timing can fix.
+_STRUCTURAL = ("blocked", "disconnected", "unknown_pose", "collision", "bad_input", "limits")
+
+
+@dataclass
+class Metrics:
+    """What the live figures plot and the tests read (plain lists, appended by the worker)."""
+
+    seq: list[int] = field(default_factory=list)
+    update_ms: list[float] = field(default_factory=list)  # detection + active path (UpdateReport.summary)
+    ui_ms: list[float] = field(default_factory=list)  # whole job: event -> plan and views sent
+    edges_changed: list[int] = field(default_factory=list)
+    track_t: deque = field(default_factory=lambda: deque(maxlen=HISTORY))
+    track_err: deque = field(default_factory=lambda: deque(maxlen=HISTORY))
+    arrivals: list[tuple[int, float, float]] = field(default_factory=list)  # (goal #, scheduled, actual)
+
+
+class WorkbenchApp:
+    """Serve the workbench for ``wb`` on ``host:port`` (port 0 = any free port). Call ``start()``/``stop()``."""
+
+    def __init__(self, wb, *, host: str = "127.0.0.1", port: int = 8080, driver: Driver | None = None,
+                 frame_hz: float = 60.0, frame_loop: bool = True, verbose: bool = False):
+        if not (isinstance(frame_hz, (int, float)) and 1.0 <= frame_hz <= 240.0):
+            raise ValueError(f"frame_hz: expected 1..240, got {frame_hz!r}")
+        self.wb = wb
+        self.frame_hz = float(frame_hz)
+        self.driver: Driver = driver or KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
+        self._self_planning = bool(getattr(self.driver, "plans_itself", False))  # the executive plans on its own
+        self._exec_offset = 0  # task goals reached before the executive's current task started
+        self._exec_t0 = self._exec_clock0 = 0.0  # sim time and task clock at that start
+        self._scheduled: dict[int, float] = {}  # executive goal index -> scheduled task-time arrival
+        self._robot = wb.robot.clone()  # FK / Jacobians for the views, off the Workbench's own scratch data
+        self._view_lock = threading.Lock()  # the plan view is rebuilt by the worker and recoloured per frame
+        self.metrics = Metrics()
+        self.events: deque[str] = deque(maxlen=12)
+        self.status_text = ""
+        self.frame_count = 0
+        self.frame_rate_hz = 0.0
+        self.plan = None
+        self.plan_seq = 0
+        self.task: TaskRun | None = None
+        self.loop = False
+        self.paused = False
+        self._rest_node = self._node_at(wb.current_q)
+        self._plan_t0 = 0.0  # task time at which the current plan's clock starts
+        self._ik_q: np.ndarray | None = None
+        self._ik_ok = False
+        self._box_counter = 0
+        self._stop = threading.Event()
+        self._since_track = 0.0
+        self._last_event_t = 0.0
+        self._frame_loop_on = bool(frame_loop)
+        self.server = viser.ViserServer(host=host, port=port, verbose=verbose, label="Chekhov workbench")
+        self.worker = Worker(on_error=self._job_failed, idle=self._idle)
+        self._frame_thread = threading.Thread(target=self._frame_loop, name="chekhov-ui-frames", daemon=True)
+        self._build()
+
+    # ================================================================================ lifecycle
+
+    @property
+    def port(self) -> int:
+        return int(self.server.get_port())
+
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.port}/"
+
+    def start(self) -> "WorkbenchApp":
+        self.worker.start()
+        if self._frame_loop_on:
+            self._frame_thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.worker.stop()
+        if self._frame_thread.is_alive():
+            self._frame_thread.join(2.0)
+        self.server.stop()
+
+    def wait_idle(self, timeout_s: float = 10.0) -> bool:
+        return self.worker.wait_idle(timeout_s)
+
+    # ================================================================================ page
+
+    def _build(self) -> None:
+        wb, s = self.wb, self.server
+        s.scene.set_up_direction("+z")
+        s.scene.configure_fog(10.0, 30.0, enabled=False)  # viser's default fog washes out a 2 m scene
+        # No image-based lighting: under software WebGL (headless Chromium, no GPU) it made every frame several
+        # times slower; a hemisphere light plus viser's default directional lights look much the same.
+        s.scene.configure_environment_map(None)
+        s.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255), ground_color=(120, 110, 100), intensity=1.2)
+        # Looking at the table from the front left, aimed right of the arm so the control panel does not cover it.
+        s.initial_camera.position = (1.45, 1.25, 2.0)
+        s.initial_camera.look_at = (0.2, 0.15, 0.95)
+        # No floor: viser's grid washes the canvas out under software WebGL, and a floor slab filling the view
+        # doubled the frame time there (the table already grounds the scene).
+        scene = wb.scene
+        base_dir = scene.path.parent if scene.path is not None else None
+        self.arm = ArmView(s.scene, "/arm", wb.robot.mujoco_model(), color=ARM)
+        self.ghost_target = ArmView(s.scene, "/ghost/target", wb.robot.mujoco_model(), color=GHOST_TARGET,
+                                    opacity=0.25, visible=False)
+        self.ghost_ik = ArmView(s.scene, "/ghost/ik", wb.robot.mujoco_model(), color=GHOST_OK, opacity=0.45,
+                                visible=False)
+        self.obstacles = ObstacleView(s.scene, scene.static, base_dir, self._on_gizmo)
+        for box in wb.obstacles.values():
+            self.obstacles.add(box)
+        self.roadmap = RoadmapView(s.scene)
+        self._rebuild_roadmap()
+        self.plan_view = PlanView(s.scene)
+        self.arm.set_q(wb.current_q, force=True)
+        tool = self._robot.fk(wb.current_q)
+        self.tool_gizmo = s.scene.add_transform_controls("/author/tool", scale=0.2, position=tool[:3, 3],
+                                                         wxyz=_wxyz(tool[:3, :3]), visible=False)
+
+        async def _tool_update(event) -> None:
+            t = event.target
+            self.request_ik(t.position, t.wxyz)
+
+        self.tool_gizmo.on_update(_tool_update)
+        self._build_gui()
+        self._set_status(f"ready: {int(wb.graph.alive.sum())} nodes, {len(wb.edges)} edges "
+                         "(drag a red box, or press Run)")
+
+    def _build_gui(self) -> None:
+        g = self.server.gui
+        scene = self.wb.scene
+        g.configure_theme(control_width="large")
+        with g.add_folder("Status"):
+            self.status_md = g.add_markdown("…")
+            self.perf_md = g.add_markdown("")
+        with g.add_folder("Task"):
+            tasks = [t.name for t in scene.tasks] or ["(none)"]
+            self.task_dd = g.add_dropdown("task", tasks, initial_value=tasks[0])
+            self.task_md = g.add_markdown(self._task_text(tasks[0]))
+            self.run_btn = g.add_button("Run task", color="green")
+            self.pause_btn = g.add_button("Pause / resume")
+            self.loop_cb = g.add_checkbox("Loop", False)
+            poses = self._pose_names()
+            self.goto_dd = g.add_dropdown("go to pose", poses, initial_value=poses[0] if poses else None)
+            self.goto_btn = g.add_button("Go")
+        with g.add_folder("Disturbances", expand_by_default=False):
+            self.push_link = g.add_slider("push link", 1, NDOF, 1, 4)
+            self.push_force = g.add_number("force y [N]", 60.0, min=-500.0, max=500.0, step=5.0)
+            self.push_btn = g.add_button("Push")
+            self.delay_s = g.add_slider("delay [s]", 0.1, 3.0, 0.1, 1.0)
+            self.delay_btn = g.add_button("Delay dispatch")
+            poses = self._pose_names()
+            self.change_dd = g.add_dropdown("new goal", poses, initial_value=poses[0] if poses else None)
+            self.change_btn = g.add_button("Change current goal")
+            self.events_md = g.add_markdown("_no events yet_")
+        with g.add_folder("Obstacles"):
+            self.add_box_btn = g.add_button("Add box")
+            names = sorted(self.wb.obstacles) or ["(none)"]
+            self.box_dd = g.add_dropdown("box", names, initial_value=names[0])
+            self.remove_box_btn = g.add_button("Remove box")
+        with g.add_folder("Poses", expand_by_default=False):
+            self.author_cb = g.add_checkbox("tool gizmo (live IK)", False)
+            self.ik_md = g.add_markdown("_enable the tool gizmo and drag it_")
+            self.pose_name = g.add_text("new pose name", "pose1")
+            self.add_pose_btn = g.add_button("Add pre-grasp pose")
+            poses = self._pose_names()
+            self.pose_dd = g.add_dropdown("pose", poses, initial_value=poses[0] if poses else None)
+            self.rename_txt = g.add_text("rename to", "")
+            self.rename_btn = g.add_button("Rename")
+            self.delete_btn = g.add_button("Delete")
+            self.save_btn = g.add_button("Save scene")
+            self.save_md = g.add_markdown("")
+        with g.add_folder("Figures"):
+            xs = {"x": {"time": False, "auto": True}}
+            self.fig_latency = g.add_uplot((np.zeros(0), np.zeros(0), np.zeros(0)),
+                                           ({"label": "event"}, {"label": "update ms", "stroke": "#d62728", "width": 2},
+                                            {"label": "to plan ms", "stroke": "#1f77b4", "width": 2}),
+                                           title="update latency per event [ms]", scales=xs, aspect=2.0)
+            self.fig_edges = g.add_uplot((np.zeros(0), np.zeros(0)),
+                                         ({"label": "event"}, {"label": "edges changed", "stroke": "#9467bd", "width": 2}),
+                                         title="edges changed per event", scales=xs, aspect=2.0)
+            self.fig_track = g.add_uplot((np.zeros(0), np.zeros(0)),
+                                         ({"label": "t s"}, {"label": "error rad", "stroke": "#2ca02c", "width": 2}),
+                                         title=f"tracking error ({self.driver.name})", scales=xs, aspect=2.0)
+            self.fig_arrival = g.add_uplot((np.zeros(0), np.zeros(0), np.zeros(0)),
+                                           ({"label": "goal #"}, {"label": "scheduled s", "stroke": "#ff7f0e", "width": 2},
+                                            {"label": "actual s", "stroke": "#17becf", "width": 2}),
+                                           title="arrival: scheduled vs actual [s]", scales=xs, aspect=2.0)
+        with g.add_folder("View", expand_by_default=False):
+            self.show_roadmap = g.add_checkbox("roadmap", True)
+            self.show_free = g.add_checkbox("free edges", bool(self.roadmap.show_free),
+                                            hint="blocked edges are always drawn")
+            self.show_tube = g.add_checkbox("flow tube", True)
+
+        self.task_dd.on_update(lambda _: self._refresh_task_text())
+        self.run_btn.on_click(lambda _: self.request_run(self.task_dd.value))
+        self.pause_btn.on_click(lambda _: self.request_pause())
+        self.loop_cb.on_update(lambda _: self.set_loop(bool(self.loop_cb.value)))
+        self.goto_btn.on_click(lambda _: self.request_goto(self.goto_dd.value))
+        self.push_btn.on_click(lambda _: self.request_push(int(self.push_link.value), (0.0, float(self.push_force.value), 0.0)))
+        self.delay_btn.on_click(lambda _: self.request_delay(float(self.delay_s.value)))
+        self.change_btn.on_click(lambda _: self.request_goal_change(self.change_dd.value))
+        self.add_box_btn.on_click(lambda _: self.request_add_box())
+        self.remove_box_btn.on_click(lambda _: self.request_remove_box(self.box_dd.value))
+        self.author_cb.on_update(lambda _: self.request_authoring(bool(self.author_cb.value)))
+        self.add_pose_btn.on_click(lambda _: self.request_add_pose(self.pose_name.value))
+        self.rename_btn.on_click(lambda _: self.request_rename_pose(self.pose_dd.value, self.rename_txt.value))
+        self.delete_btn.on_click(lambda _: self.request_delete_pose(self.pose_dd.value))
+        self.save_btn.on_click(lambda _: self.request_save())
+        self.show_roadmap.on_update(lambda _: self.worker.submit(self._apply_visibility, key="visibility"))
+        self.show_tube.on_update(lambda _: self.worker.submit(self._apply_visibility, key="visibility"))
+        self.show_free.on_update(lambda _: self.worker.submit(
+            lambda: self.roadmap.set_show_free(bool(self.show_free.value)), key="free-edges"))
+
+    # ================================================================================ requests
+    # Thread-safe and non-blocking: each one submits a worker job. Tests call these directly.
+
+    def request_move(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0), *, from_gizmo: bool = False) -> None:
+        """Move a movable box; coalesced per box. Programmatic moves also put its gizmo there."""
+        p, w = tuple(float(v) for v in position), tuple(float(v) for v in wxyz)
+        t0 = time.perf_counter()
+        self.worker.submit(lambda: self._move(name, p, w, t0, not from_gizmo), key=("move", name))
+
+    def request_add_box(self, size=NEW_BOX_SIZE_M, position=NEW_BOX_POSITION) -> None:
+        self.worker.submit(lambda: self._add_box(tuple(size), tuple(position)))
+
+    def request_remove_box(self, name: str) -> None:
+        self.worker.submit(lambda: self._remove_box(name))
+
+    def request_ik(self, position, wxyz) -> None:
+        p, w = tuple(float(v) for v in position), tuple(float(v) for v in wxyz)
+        self.worker.submit(lambda: self._ik(p, w), key="ik")
+
+    def request_authoring(self, on: bool) -> None:
+        self.worker.submit(lambda: self._authoring(on), key="authoring")
+
+    def request_add_pose(self, name: str) -> None:
+        self.worker.submit(lambda: self._add_pose(str(name).strip()))
+
+    def request_rename_pose(self, old: str, new: str) -> None:
+        self.worker.submit(lambda: self._rename_pose(str(old), str(new).strip()))
+
+    def request_delete_pose(self, name: str) -> None:
+        self.worker.submit(lambda: self._delete_pose(str(name)))
+
+    def request_save(self, path=None) -> None:
+        self.worker.submit(lambda: self._save(path))
+
+    def request_run(self, task_name: str) -> None:
+        self.worker.submit(lambda: self._run(task_name))
+
+    def request_goto(self, pose: str) -> None:
+        self.worker.submit(lambda: self._goto(pose))
+
+    def request_pause(self, paused: bool | None = None) -> None:
+        self.worker.submit(lambda: self._pause(paused))
+
+    def set_loop(self, loop: bool) -> None:
+        self.loop = bool(loop)
+
+    def request_push(self, link: int, force_n, duration_s: float = 0.1) -> None:
+        self.worker.submit(lambda: self._disturb(Push(at_s=0.0, link=int(link), force_n=tuple(force_n),
+                                                      duration_s=duration_s)))
+
+    def request_delay(self, duration_s: float) -> None:
+        self.worker.submit(lambda: self._disturb(Delay(at_s=0.0, duration_s=float(duration_s))))
+
+    def request_freeze(self, duration_s: float) -> None:
+        self.worker.submit(lambda: self._disturb(Freeze(at_s=0.0, duration_s=float(duration_s))))
+
+    def request_goal_change(self, pose: str) -> None:
+        self.worker.submit(lambda: self._goal_change(str(pose)))
+
+    # ================================================================================ worker jobs
+
+    def _on_gizmo(self, name: str, event) -> None:
+        t = event.target
+        self.request_move(name, t.position, t.wxyz, from_gizmo=True)
+
+    def _move(self, name: str, position, wxyz, t_submit: float, sync_gizmo: bool) -> None:
+        box = self.wb.obstacles.get(name)
+        if box is None:
+            return  # removed while the drag was in flight
+        if np.allclose(box.position, position, rtol=0, atol=1e-9) and np.allclose(box.wxyz, wxyz, rtol=0, atol=1e-12):
+            return  # a repeated pose (e.g. the last drag update echoed at drag end): no event
+        self._set_active_pair()
+        report = self.wb.move_obstacle(name, position, wxyz)
+        if sync_gizmo:
+            self.obstacles.set_pose(self.wb.obstacles[name])
+        self._after_obstacle_event(report, t_submit)
+
+    def _add_box(self, size, position) -> None:
+        taken = set(self.wb.obstacles) | {o.name for o in self.wb.scene.static}
+        while True:
+            self._box_counter += 1
+            name = f"box{self._box_counter}"
+            if name not in taken:
+                break
+        box = Box(name, size, position)
+        t0 = time.perf_counter()
+        self._set_active_pair()
+        report = self.wb.add_obstacle(box)
+        self.obstacles.add(box)
+        self._refresh_box_dropdown(select=name)
+        self._after_obstacle_event(report, t0)
+
+    def _remove_box(self, name: str) -> None:
+        if name not in self.wb.obstacles:
+            self._event(f"remove: no movable box named {name!r}")
+            return
+        t0 = time.perf_counter()
+        self._set_active_pair()
+        report = self.wb.remove_obstacle(name)
+        self.obstacles.remove(name)
+        self._refresh_box_dropdown()
+        self._after_obstacle_event(report, t0)
+
+    def _after_obstacle_event(self, report, t_submit: float) -> None:
+        self._last_event_t = time.perf_counter()
+        # One atomic block for the whole event, so the browser gets recolour, plan and status as one batch.
+        with self.server.atomic():
+            changed_plan = self._replan_after(report)
+            self.roadmap.recolor(self.wb.blocked_edges())
+            ui_ms = (time.perf_counter() - t_submit) * 1e3
+            m = self.metrics
+            m.seq.append(report.seq)
+            m.update_ms.append((report.detection_s + report.active_path_s) * 1e3)
+            m.ui_ms.append(ui_ms)
+            m.edges_changed.append(report.edges_changed)
+            self._set_status(report.summary() + self._plan_suffix(changed_plan))
+            self._refresh_figures()
+        self.server.flush()
+
+    def _idle(self) -> bool:
+        """Between jobs: finish the deferred all-pairs restore (the anytime replanner's second half), once the
+        obstacles have been still for RESTORE_QUIET_S, so a restore never delays the next event of a drag."""
+        if self._stop.is_set() or not self.wb.graph.pending:
+            return False
+        if time.perf_counter() - self._last_event_t < RESTORE_QUIET_S:
+            return False
+        self.wb.restore_all_pairs()
+        return True
+
+    def _job_failed(self, err: BaseException) -> None:
+        msg = str(err) if isinstance(err, (ChekhovError, ValueError)) else f"{type(err).__name__}: {err}"
+        self._event(f"error: {msg}")
+        if not isinstance(err, (ChekhovError, ValueError)):
+            print(f"chekhov serve: internal error in a UI job: {type(err).__name__}: {err}", file=sys.stderr)
+
+    # ------------------------------------------------------------------------------ planning
+
+    def _replan_start(self) -> int | None:
+        """Node the next plan starts from: the one the arm is heading to, or the one it rests at."""
+        st = self.driver.state()
+        if st.running and st.upcoming_node >= 0:
+            return st.upcoming_node
+        if not st.running:
+            return self._rest_node
+        return None
+
+    def _set_active_pair(self) -> None:
+        """Make the anytime replanner keep (replan start -> next goal) exact after the coming event."""
+        goal = self.task.next_goal if self.task is not None else None
+        start = self._replan_start()
+        names = self.wb.node_names
+        if goal is None or start is None or goal not in names:
+            self.wb.set_active(None, None)
+        else:
+            self.wb.set_active(start, names[goal])
+
+    def _replan_after(self, report) -> bool:
+        """Bring the plan up to date after an obstacle event; True when the drawn plan changed."""
+        if self._self_planning:
+            self.driver.obstacle_event(report)
+            if self.plan is None and self.task is not None and self.task.next_goal is not None:
+                return self._start_executive()  # no plan existed when the task started: try again now
+            return self._sync_executive_plan()
+        run = self.task
+        if run is None or run.next_goal is None:
+            return False
+        st = self.driver.state()
+        blocked_now = self._blocked_in_plan(st)
+        if blocked_now == "current":
+            return self._plan_task(from_state=True, why="the segment being flown is blocked")
+        if self.plan is not None and not blocked_now:
+            nxt = self._remaining_to_next_goal(st)
+            if report.active_path is None or not report.active_path or nxt == [int(v) for v in report.active_path]:
+                return False  # nothing blocked and still the exact shortest path
+        return self._plan_task(from_state=self._replan_start() is None, why="obstacle event")
+
+    def _blocked_in_plan(self, st) -> str:
+        """"current" if the segment being flown is blocked, "ahead" if a later one is, else ""."""
+        if self.plan is None:
+            return ""
+        w = self.wb.edge_weights()
+        first = st.segment if st.running and st.plan_seq == self.plan_seq else 0
+        for j, e in enumerate(self.plan.edge_ids[first:], start=first):
+            if e >= 0 and not math.isfinite(w[e]):
+                return "current" if j == first and st.running and st.plan_seq == self.plan_seq else "ahead"
+        return ""
+
+    def _remaining_to_next_goal(self, st) -> list[int]:
+        p = self.plan
+        k0 = st.segment + 1 if st.running and st.plan_seq == self.plan_seq else 0
+        ends = [k for k in p.goal_events if k >= k0] if p.goal_events else [len(p.nodes) - 1]
+        k1 = ends[0] if ends else len(p.nodes) - 1
+        return [int(v) for v in p.nodes[k0:k1 + 1]]
+
+    def _plan_task(self, *, from_state: bool = False, why: str = "") -> bool:
+        """(Re)plan the rest of the running task as one route (Workbench.plan_route) and fly it. ``from_state``
+        plans from the arm's configuration itself (off the graph), not from the node it heads to."""
+        run = self.task
+        if run is None or run.next_goal is None:
+            return False
+        if self._self_planning:
+            return self._start_executive()
+        st = self.driver.state()
+        start = None if from_state else self._replan_start()
+        ahead = st.segment_left_s if start is not None and st.running else 0.0
+        route = run.route(run.clock_s + ahead)
+        for msg in route.dropped:
+            self._event(f"escalation: {msg}; planning the rest without it")
+        try:
+            try:
+                plan = self.wb.plan_route(list(route.goals), start=start, duration=route.duration,
+                                          windows=route.windows, windows_by="goal")
+            except PlanningError as err:
+                if route.windows is None and route.duration is None or err.reason in _STRUCTURAL:
+                    raise
+                self._event(f"escalation: {err}; flying the route untimed")
+                plan = self.wb.plan_route(list(route.goals), start=start)
+        except PlanningError as err:
+            self._hold(str(err))
+            return True
+        if from_state and why:
+            self._event(f"escalation: {why}; replanned from the arm's state")
+        self._fly(plan, ahead_s=ahead if start is not None and st.running else 0.0)
+        return True
+
+    def _fly(self, plan, *, ahead_s: float = 0.0) -> None:
+        self.plan_seq += 1
+        self.driver.set_plan(plan, seq=self.plan_seq)
+        self._plan_t0 = (self.task.clock_s if self.task is not None else 0.0) + ahead_s
+        self._rest_node = None
+        self._show_plan(plan)
+        if plan.n_segments == 0:
+            self._rest_node = int(plan.nodes[-1]) if plan.nodes[-1] >= 0 else self._node_at(self.driver.state().q)
+        for _ in range(plan.goal_events.count(0)):  # goals the arm is already at: reached now
+            if self.plan is not plan:
+                break
+            self._reach_goal(plan, 0)
+
+    def _show_plan(self, plan) -> None:
+        self.plan = plan
+        goal = self.task.next_goal if self.task is not None else plan.goal
+        with self._view_lock, self.server.atomic():
+            self.plan_view.show(plan, self._robot)
+            self._apply_visibility()
+            if goal in self.wb.node_names:
+                self.ghost_target.set_q(self.wb.nodes[self.wb.node_names[goal]])
+                self.ghost_target.set_visible(True)
+
+    # ------------------------------------------------------------------------------ executive driver
+
+    def _start_executive(self) -> bool:
+        """Hand the rest of the task to a self-planning driver (the executive): it plans, flies and replans."""
+        run = self.task
+        route = run.route(run.clock_s)
+        for msg in route.dropped:
+            self._event(f"escalation: {msg}; planning the rest without it")
+        self.plan_seq += 1
+        try:
+            try:
+                self.driver.start_task(route.goals, duration=route.duration, windows=route.windows,
+                                       goal_names=list(route.goals), seq=self.plan_seq)
+            except PlanningError as err:
+                if route.windows is None and route.duration is None or err.reason in _STRUCTURAL:
+                    raise
+                self._event(f"escalation: {err}; flying the route untimed")
+                self.driver.start_task(route.goals, goal_names=list(route.goals), seq=self.plan_seq)
+        except PlanningError as err:
+            self._hold(str(err))
+            return True
+        self._exec_offset = run.reached if run.timed else 0
+        self._exec_t0, self._exec_clock0 = self.driver.state().t_s, run.clock_s
+        self._scheduled = {}
+        self._rest_node = None
+        self._sync_executive_plan()
+        return True
+
+    def _sync_executive_plan(self) -> bool:
+        """Draw the executive's current plan if it changed (it replans on its own); True when it did."""
+        plan = self.driver.plan()
+        if plan is None or plan is self.plan:
+            return False
+        if self.task is not None:
+            n = len(self.task.goals) - self._exec_offset if self.task.timed else 1
+            first = n - len(plan.goal_events)  # the executive plans the goals it has not reached yet
+            for j, k in enumerate(plan.goal_events):
+                self._scheduled[first + j] = self._exec_clock0 + float(plan.schedule.times_s[k]) - self._exec_t0
+        self._show_plan(plan)
+        return True
+
+    def _executive_goal(self, ev: DriverEvent) -> None:
+        run = self.task
+        if run is None or ev.plan_seq != self.plan_seq or run.next_goal is None:
+            return
+        goal = run.next_goal
+        if run.timed:
+            scheduled = self._scheduled.get(ev.event, run.clock_s)
+            self.metrics.arrivals.append((len(self.metrics.arrivals) + 1, scheduled, run.clock_s))
+            self._event(f"arrived at {goal!r}: scheduled {scheduled:.2f} s, actual {run.clock_s:.2f} s")
+            self._refresh_figures()
+        was_approach = run.phase == "approach"
+        run.goal_reached()
+        if was_approach:
+            self._event(f"task {run.name!r}: at the start pose; the task clock starts")
+            self._start_executive()
+        elif run.finished:
+            self._finish_task()
+            return
+        elif run.next_goal in self.wb.node_names:
+            self.ghost_target.set_q(self.wb.nodes[self.wb.node_names[run.next_goal]])
+        self._status_plan()
+
+    def _finish_task(self) -> None:
+        run = self.task
+        if self.loop and run.start is not None:
+            run.restart()
+            self._event(f"task {run.name!r}: loop {run.loops}")
+            self._begin()
+            return
+        self._event(f"task {run.name!r}: done")
+        self.task = None
+        self.plan = None
+        self.driver.set_plan(None, seq=self.plan_seq)
+        with self._view_lock, self.server.atomic():
+            self.plan_view.clear()
+            self.ghost_target.set_visible(False)
+        self._status_plan()
+
+    def _hold(self, why: str) -> None:
+        self.driver.set_plan(None, seq=self.plan_seq)
+        self.plan = None
+        self._rest_node = self._node_at(self.driver.state().q)
+        self._event(f"escalation: {why}; holding")
+        with self._view_lock, self.server.atomic():
+            self.plan_view.clear()
+
+    def _plan_suffix(self, changed: bool) -> str:
+        if self.plan is None:
+            return " · no plan" if self.task is not None else ""
+        return f" · plan {len(self.plan.nodes)} nodes, {self.plan.duration_s:.2f} s{' (new)' if changed else ''}"
+
+    # ------------------------------------------------------------------------------ task
+
+    def _task_text(self, name: str) -> str:
+        try:
+            t = self.wb.scene.task(name)
+        except ChekhovError:
+            return "_no task_"
+        goals = " → ".join(f"{g.pose}" + (f" [{g.window[0]:g}, {g.window[1]:g}] s" if g.window else "") for g in t.goals)
+        dur = f"[{t.duration[0]:g}, {t.duration[1]:g}] s" if t.duration else "unbounded"
+        return f"start **{t.start}** → {goals}  \nduration {dur}"
+
+    def _refresh_task_text(self) -> None:
+        self.task_md.content = self._task_text(self.task_dd.value)
+
+    def _run(self, name: str) -> None:
+        self.task = TaskRun.from_task(self.wb.scene.task(name))
+        if self.paused:
+            self._event("paused: press Pause / resume to start moving")
+        self._begin()
+
+    def _goto(self, pose: str) -> None:
+        self.task = TaskRun.go_to(pose)
+        self._begin()
+
+    def _begin(self) -> None:
+        run = self.task
+        if run.phase == "approach" and self._rest_node is not None and self._rest_node == self.wb.node_names.get(run.start):
+            run.goal_reached()  # already at the start pose: the clock starts now
+        else:
+            self._event(f"task {run.name!r}: " + (f"approaching the start pose {run.start!r}" if run.phase == "approach"
+                                                  else f"to {run.next_goal!r}"))
+        self._plan_task(from_state=self._replan_start() is None)
+        self._status_plan()
+
+    def _pause(self, paused: bool | None) -> None:
+        self.paused = (not self.paused) if paused is None else bool(paused)
+        self._event("paused" if self.paused else "resumed")
+
+    def _status_plan(self) -> None:
+        rep = self.wb.last_report
+        head = rep.summary() if rep is not None else "no obstacle events yet"
+        self._set_status(head + self._plan_suffix(True))
+
+    def _on_driver_events(self, events: list[DriverEvent]) -> None:
+        for ev in events:
+            if self._self_planning:
+                if ev.kind == "goal":
+                    self._executive_goal(ev)
+                elif ev.kind == "escalation":
+                    self._event(f"escalation: {ev.message}")
+                    self._sync_executive_plan()
+                continue
+            if ev.kind in ("arrival", "done"):
+                if ev.plan_seq == self.plan_seq and self.plan is not None:
+                    self._arrived(ev)
+            elif ev.kind in ("escalation", "disturbance", "info"):
+                self._event(f"{ev.kind}: {ev.message}")
+
+    def _arrived(self, ev: DriverEvent) -> None:
+        plan = self.plan
+        if ev.kind == "done":
+            self._rest_node = ev.node if ev.node >= 0 else self._node_at(self.driver.state().q)
+        hits = plan.goal_events.count(ev.event) if plan.goal_events else int(ev.kind == "done")
+        for _ in range(hits):
+            if self.plan is not plan:
+                break
+            self._reach_goal(plan, ev.event)
+
+    def _reach_goal(self, plan, event: int) -> None:
+        """The arm reached the task's next goal at ``plan`` event ``event``: log it, advance, plan what follows."""
+        run = self.task
+        if run is None or run.next_goal is None:
+            return
+        goal = run.next_goal
+        if run.timed:
+            scheduled = self._plan_t0 + float(plan.schedule.times_s[event] - plan.schedule.times_s[0])
+            self.metrics.arrivals.append((len(self.metrics.arrivals) + 1, scheduled, run.clock_s))
+            self._event(f"arrived at {goal!r}: scheduled {scheduled:.2f} s, actual {run.clock_s:.2f} s")
+            self._refresh_figures()
+        was_approach = run.phase == "approach"
+        run.goal_reached()
+        if was_approach:
+            self._event(f"task {run.name!r}: at the start pose; the task clock starts")
+            self._plan_task()
+        elif run.finished:
+            self._finish_task()
+            return
+        elif run.next_goal in self.wb.node_names:
+            self.ghost_target.set_q(self.wb.nodes[self.wb.node_names[run.next_goal]])
+        self._status_plan()
+
+    def _disturb(self, d) -> None:
+        ev = self.driver.apply(d)
+        self._event(f"{ev.kind}: {ev.message}")
+        self.driver.poll_events()  # the event is listed above; do not list it twice
+
+    def _goal_change(self, pose: str) -> None:
+        run = self.task
+        if run is None or run.next_goal is None or run.phase != "task":
+            self._event("goal change: no task goal is being flown to")
+            return
+        if pose not in self.wb.node_names:
+            self._event(f"goal change: no pose named {pose!r}")
+            return
+        old = run.goals[run.reached]
+        run.goals[run.reached] = pose
+        self._event(f"goal change: goal {run.reached} {old!r} → {pose!r}")
+        if self._self_planning:
+            self.driver.change_goal(run.reached - self._exec_offset, pose)
+            self._sync_executive_plan()
+        else:
+            self._plan_task(why="goal change")
+        self._status_plan()
+
+    # ------------------------------------------------------------------------------ poses
+
+    def _authoring(self, on: bool) -> None:
+        if on:
+            tool = self._robot.fk(self.driver.state().q)
+            self.tool_gizmo.position = tool[:3, 3]
+            self.tool_gizmo.wxyz = _wxyz(tool[:3, :3])
+            self._ik_q = np.array(self.driver.state().q)
+            self._ik_ok = self.wb.is_valid(self._ik_q)
+            self.ghost_ik.set_q(self._ik_q)
+            self.ghost_ik.set_color(GHOST_OK if self._ik_ok else GHOST_BAD)
+        self.tool_gizmo.visible = on
+        self.ghost_ik.set_visible(on)
+
+    def _ik(self, position, wxyz) -> None:
+        res = self.wb.ik(position, wxyz, seed_q=self._ik_q if self._ik_q is not None else self.wb.current_q)
+        self._ik_ok = bool(res.success)
+        with self.server.atomic():
+            if res.success:
+                self._ik_q = np.array(res.q)
+                self.ghost_ik.set_q(self._ik_q)
+                self.ghost_ik.set_color(GHOST_OK)
+                self.ik_md.content = f"IK ok: q = [{', '.join(f'{v:.2f}' for v in self._ik_q)}]"
+            else:
+                self.ghost_ik.set_color(GHOST_BAD)
+                self.ik_md.content = (f"IK failed: **{res.reason}** (position error {res.position_error_m * 1e3:.0f} mm);"
+                                      " the ghost shows the last valid solution")
+        self.server.flush()
+
+    def _add_pose(self, name: str) -> None:
+        if self._ik_q is None or not self._ik_ok:
+            self._event("add pose: enable the tool gizmo and reach a valid (green) IK solution first")
+            return
+        rep = self.wb.add_pose(name, self._ik_q)
+        self._event(f"pose {name!r} added as node {rep.node} with {len(rep.edges)} edges ({rep.seconds * 1e3:.0f} ms)")
+        self._poses_changed(select=name)
+
+    def _rename_pose(self, old: str, new: str) -> None:
+        self.wb.rename_pose(old, new)
+        if self.task is not None:
+            self.task.rename(old, new)
+        self._event(f"pose {old!r} renamed to {new!r}")
+        self._poses_changed(select=new)
+
+    def _delete_pose(self, name: str) -> None:
+        if self.task is not None and (name in self.task.goals or name == self.task.start):
+            self._event(f"delete: {name!r} is a goal of the running task; let it finish first")
+            return
+        self.wb.remove_pose(name)
+        self._event(f"pose {name!r} deleted")
+        self._poses_changed()
+
+    def _save(self, path) -> None:
+        saved = self.wb.save_scene(path)
+        self.save_md.content = f"saved {saved.path}"
+        self._event(f"scene saved to {saved.path}")
+
+    def _poses_changed(self, select: str | None = None) -> None:
+        poses = self._pose_names()
+        with self.server.atomic():
+            self._rebuild_roadmap()
+            for dd in (self.goto_dd, self.change_dd, self.pose_dd):
+                dd.options = poses or ["(none)"]
+            if select in poses:
+                self.pose_dd.value = select
+            tasks = [t.name for t in self.wb.scene.tasks] or ["(none)"]
+            self.task_dd.options = tasks
+            self._refresh_task_text()
+
+    def _pose_names(self) -> list[str]:
+        return sorted(self.wb.node_names)
+
+    def _rebuild_roadmap(self) -> None:
+        wb = self.wb
+        xyz = self._robot.fk_batch(wb.nodes, "tool")[:, :3, 3]
+        self.roadmap.rebuild(xyz, wb.edges, np.asarray(wb.graph.alive), wb.node_names, wb.blocked_edges())
+
+    def _refresh_box_dropdown(self, select: str | None = None) -> None:
+        names = sorted(self.wb.obstacles) or ["(none)"]
+        self.box_dd.options = names
+        if select in names:
+            self.box_dd.value = select
+
+    def _apply_visibility(self) -> None:
+        on = bool(self.show_roadmap.value)
+        for h in (self.roadmap.points, self.roadmap.pose_points, self.roadmap.segments, *self.roadmap.labels.values()):
+            if h is not None:
+                h.visible = on
+        self.plan_view.set_tube_visible(bool(self.show_tube.value))
+
+    # ------------------------------------------------------------------------------ text and figures
+
+    def _set_status(self, text: str) -> None:
+        self.status_text = text
+        self.status_md.content = text
+
+    def _event(self, text: str) -> None:
+        stamp = time.strftime("%H:%M:%S")
+        self.events.appendleft(f"{stamp} {text}")
+        if hasattr(self, "events_md"):
+            self.events_md.content = "\n".join(f"- {e}" for e in self.events)
+
+    def _refresh_figures(self) -> None:
+        m = self.metrics
+        seq = np.asarray(m.seq[-HISTORY:], float)
+        self.fig_latency.data = (seq, np.asarray(m.update_ms[-HISTORY:]), np.asarray(m.ui_ms[-HISTORY:]))
+        self.fig_edges.data = (seq, np.asarray(m.edges_changed[-HISTORY:], float))
+        if m.arrivals:
+            a = np.asarray(m.arrivals[-HISTORY:], float)
+            self.fig_arrival.data = (a[:, 0], a[:, 1], a[:, 2])
+
+    # ================================================================================ frame loop
+
+    def _frame_loop(self) -> None:
+        period = 1.0 / self.frame_hz
+        last = time.perf_counter()
+        next_t = last
+        window_t, window_n = last, 0
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            dt = min(now - last, 0.25)
+            last = now
+            try:
+                self.tick(dt)
+            except Exception as err:  # keep drawing; the failure is listed with the events
+                self._job_failed(err)
+            window_n += 1
+            if now - window_t >= 1.0:
+                self.frame_rate_hz = window_n / (now - window_t)
+                window_t, window_n = now, 0
+                self.perf_md.content = (f"{self.frame_rate_hz:.0f} frames/s · driver: {self.driver.name} · "
+                                        f"clients: {len(self.server.get_clients())}")
+            next_t += period
+            sleep = next_t - time.perf_counter()
+            if sleep > 0:
+                self._stop.wait(sleep)
+            else:
+                next_t = time.perf_counter()
+
+    def tick(self, dt_s: float) -> np.ndarray:
+        """One frame: step the driver by ``dt_s`` (0 while paused), pose the arm, hand driver events to the
+        worker. The frame thread calls it at ``frame_hz``; with ``frame_loop=False`` the caller does."""
+        run = self.task
+        dt = 0.0 if self.paused else max(float(dt_s), 0.0)
+        q = self.driver.step(dt)
+        if run is not None and run.timed:
+            run.clock_s += dt
+        self.wb.current_q = q
+        st = self.driver.state()
+        self._since_track += dt_s
+        with self.server.atomic():
+            self.arm.set_q(q)
+            if self._view_lock.acquire(blocking=False):
+                try:
+                    self.plan_view.set_active(st.segment if st.running else -1)
+                finally:
+                    self._view_lock.release()
+            if run is not None and dt > 0.0 and st.running and self._since_track >= 0.2:
+                self._since_track = 0.0
+                m = self.metrics
+                m.track_t.append(run.clock_s)
+                m.track_err.append(st.tracking_error_rad)
+                self.fig_track.data = (np.asarray(m.track_t, float), np.asarray(m.track_err, float))
+        self.frame_count += 1
+        events = self.driver.poll_events()
+        if events:
+            self.worker.submit(lambda: self._on_driver_events(events))
+        if self._self_planning and self.plan is not None and self.driver.plan() is not self.plan:
+            self.worker.submit(self._sync_executive_plan, key="sync-plan")  # the executive replanned by itself
+        return q
+
+    # ================================================================================ helpers
+
+    def _node_at(self, q, tol_rad: float = 1e-6) -> int | None:
+        d = np.abs(self.wb.nodes - np.asarray(q, float)).max(axis=1)
+        alive = np.asarray(self.wb.graph.alive)
+        d[~alive[: len(d)]] = np.inf
+        i = int(np.argmin(d))
+        return i if d[i] <= tol_rad else None
+
+
+def _wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
+    import mujoco
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.asarray(R, float).reshape(9))
+    return tuple(float(v) for v in q)
+
+
+def host_warning(host: str) -> str | None:
+    """One line to print when the page is reachable beyond this machine (it has no authentication)."""
+    if host in LOCAL_HOSTS:
+        return None
+    return (f"warning: --host {host} exposes the workbench to the network; anyone who can reach it can move "
+            "obstacles and save the scene (no authentication)")

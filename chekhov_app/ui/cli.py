@@ -1,0 +1,76 @@
+"""``chekhov serve [SCENE] [--host 127.0.0.1] [--port 8080]``: load the scene, open the workbench, block.
+
+``chekhov_app.cli`` parses the arguments and calls ``main(args)``; errors the user can cause come back as
+``ChekhovError`` (one line, exit 2) from there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from ..errors import ChekhovError
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    port = args.port
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ChekhovError(f"--port: {port!r} is not a port number (0..65535; 0 = any free port)")
+    host = str(args.host).strip()
+    if not host or any(c.isspace() for c in host):
+        raise ChekhovError(f"--host: {args.host!r} is not a host name or address")
+
+
+DRIVERS = ("executive", "preview")
+
+
+def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, driver: str = "executive",
+          stop: threading.Event | None = None, progress: bool = True):
+    """Run the workbench until ``stop`` is set (or Ctrl-C); raises ChekhovError on bad input.
+
+    ``driver``: "executive" (the MuJoCo plant under the motion executive) or "preview" (kinematic replay of the
+    UI's plans, no dynamics).
+    """
+    from ..workbench import Workbench
+    from .app import WorkbenchApp, host_warning
+    from .driver import KinematicPreviewDriver
+    from .executive_driver import ExecutiveDriver
+
+    if driver not in DRIVERS:
+        raise ChekhovError(f"driver: {driver!r} is not one of {', '.join(DRIVERS)}")
+
+    warning = host_warning(host)
+    if warning:
+        print(f"chekhov serve: {warning}", file=sys.stderr)
+    t0 = time.perf_counter()
+    wb = Workbench.from_scene(scene, progress=progress, defer_restore=True)
+    print(f"chekhov serve: {scene}: roadmap {wb.roadmap_source}, {len(wb.nodes)} nodes, {len(wb.edges)} edges "
+          f"({time.perf_counter() - t0:.1f} s)")
+    arm = ExecutiveDriver(wb) if driver == "executive" else KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
+    try:
+        app = WorkbenchApp(wb, host=host, port=port, driver=arm)
+    except OSError as err:
+        raise ChekhovError(f"--port: cannot listen on {host}:{port} ({err.strerror or err})") from None
+    app.start()
+    print(f"chekhov serve: open {app.url}  (driver: {arm.name}; Ctrl-C to stop)", flush=True)
+    stop = stop or threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():  # `kill` / a container stop ends it cleanly too
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        app.stop()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def main(args: argparse.Namespace) -> int:
+    _check_args(args)
+    serve(args.scene, host=str(args.host).strip(), port=args.port, driver=getattr(args, "driver", None) or "executive")
+    return 0

@@ -1,0 +1,341 @@
+"""Scene-graph views: the arm (live and ghosts), obstacles, the roadmap, the plan and its flow tube.
+
+Each view owns its viser handles and turns planner values into property updates; none of them decides
+anything. Views that the worker thread updates compute kinematics on their own objects (an MjData per
+arm view, a Robot clone for the tool paths), so the frame loop and the worker never share scratch data.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from ..robot.limits import NDOF
+from .geometry import body_meshes, obstacle_mesh, unit_sphere
+
+RGB = tuple[int, int, int]
+FREE_EDGE: RGB = (228, 233, 240)
+BLOCKED_EDGE: RGB = (225, 40, 40)
+PLAN_PATH: RGB = (235, 85, 0)
+TUBE: RGB = (255, 200, 130)
+TUBE_ACTIVE: RGB = (255, 110, 0)
+STATIC_OBSTACLE: RGB = (150, 125, 100)
+TABLE: RGB = (190, 170, 140)
+MOVABLE: RGB = (215, 65, 50)
+GHOST_OK: RGB = (60, 200, 90)
+GHOST_BAD: RGB = (230, 30, 30)
+GHOST_TARGET: RGB = (90, 150, 255)
+NODE: RGB = (110, 130, 160)
+ARM: RGB = (85, 95, 112)
+POSE_NODE: RGB = (20, 120, 60)
+
+#: Displayed flow-tube radius limits [m]: thin enough to see the path inside, thick enough to see at all.
+TUBE_RADIUS_RANGE_M = (0.008, 0.08)
+
+
+def _f32(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float32)
+
+
+class ArmView:
+    """The WAM drawn from its MuJoCo model: one mesh per body, posed from MjData.xpos / xquat."""
+
+    def __init__(self, scene, prefix: str, model: mujoco.MjModel, *, color: RGB | None = None,
+                 opacity: float | None = None, visible: bool = True):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.prefix = prefix
+        self._bodies = body_meshes(model)
+        self._handles = []
+        for bm in self._bodies:
+            h = scene.add_mesh_simple(f"{prefix}/{bm.name}", bm.vertices, bm.faces, color=color or bm.rgb,
+                                      opacity=opacity, flat_shading=False, cast_shadow=opacity is None,
+                                      receive_shadow=opacity is None, visible=visible)
+            self._handles.append(h)
+        self._q: np.ndarray | None = None
+        self._color = color
+        self._visible = visible
+
+    @property
+    def body_names(self) -> list[str]:
+        return [b.name for b in self._bodies]
+
+    def body_poses(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (B, 3), wxyz (B, 4)) of the drawn bodies at q, from mj_kinematics."""
+        self.data.qpos[:NDOF] = np.asarray(q, float)
+        mujoco.mj_kinematics(self.model, self.data)
+        ids = [b.body_id for b in self._bodies]
+        return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
+
+    def set_q(self, q, *, force: bool = False) -> bool:
+        """Pose the arm at q; returns False (and sends nothing) when q did not change."""
+        q = np.asarray(q, float).reshape(NDOF)
+        if not force and self._q is not None and np.array_equal(q, self._q):
+            return False
+        pos, quat = self.body_poses(q)
+        for h, p, w in zip(self._handles, pos, quat):
+            h.position = p
+            h.wxyz = w
+        self._q = q.copy()
+        return True
+
+    @property
+    def q(self) -> np.ndarray | None:
+        return None if self._q is None else self._q.copy()
+
+    def set_color(self, color: RGB) -> None:
+        if color != self._color:
+            for h in self._handles:
+                h.color = color
+            self._color = color
+
+    def set_visible(self, visible: bool) -> None:
+        if visible != self._visible:
+            for h in self._handles:
+                h.visible = visible
+            self._visible = visible
+
+
+class ObstacleView:
+    """Static obstacles (drawn once) and movable boxes, each under its own transform gizmo."""
+
+    def __init__(self, scene, static, base_dir: Path | None, on_drag: Callable[[str, object], object]):
+        self._scene = scene
+        self._on_drag = on_drag
+        self.static_handles = {}
+        for ob in static:
+            tm = obstacle_mesh(ob, base_dir)
+            color = TABLE if ob.name == "table" else STATIC_OBSTACLE
+            self.static_handles[ob.name] = scene.add_mesh_simple(
+                f"/static/{ob.name}", _f32(tm.vertices), np.asarray(tm.faces, np.uint32), color=color,
+                position=ob.position, wxyz=ob.wxyz, flat_shading=True)
+        self.gizmos: dict[str, object] = {}
+        self._meshes: dict[str, object] = {}
+
+    @staticmethod
+    def gizmo_name(box_name: str) -> str:
+        return f"/movable/{box_name}"
+
+    def add(self, box) -> None:
+        if box.name in self.gizmos:
+            self.remove(box.name)
+        scale = float(max(0.18, 1.6 * max(box.size)))
+        tc = self._scene.add_transform_controls(self.gizmo_name(box.name), scale=scale, position=box.position,
+                                                wxyz=box.wxyz, depth_test=False, line_width=3.0)
+        tm = obstacle_mesh(box)
+        mesh = self._scene.add_mesh_simple(f"{self.gizmo_name(box.name)}/box", _f32(tm.vertices),
+                                           np.asarray(tm.faces, np.uint32), color=MOVABLE, opacity=0.85,
+                                           flat_shading=True)
+        name = box.name
+
+        async def _update(event) -> None:  # async: runs on viser's event loop, in arrival order
+            self._on_drag(name, event)
+
+        tc.on_update(_update)
+        self.gizmos[name] = tc
+        self._meshes[name] = mesh
+
+    def set_pose(self, box) -> None:
+        """Put a gizmo where the planner has the box (after a rejected or scripted move)."""
+        tc = self.gizmos.get(box.name)
+        if tc is not None:
+            tc.position = box.position
+            tc.wxyz = box.wxyz
+
+    def remove(self, name: str) -> None:
+        mesh = self._meshes.pop(name, None)
+        if mesh is not None:
+            mesh.remove()
+        tc = self.gizmos.pop(name, None)
+        if tc is not None:
+            tc.remove()
+
+
+#: Above this many undirected edges the free ones start hidden (they would bury the arm and the plan).
+FREE_EDGES_SHOWN_UP_TO = 1000
+
+
+class RoadmapView:
+    """Nodes as points (tool positions), every undirected edge as one segment of a single batched object.
+
+    Blocked edges are always drawn (red); free ones can be hidden (``show_free``), which collapses their
+    segments to zero length inside the same object, so the count and the ids stay fixed.
+    """
+
+    def __init__(self, scene, *, point_size_m: float = 0.009, thickness_px: float = 1.0):
+        self._scene = scene
+        self._point_size = point_size_m
+        self._thickness = thickness_px
+        self.points = None
+        self.pose_points = None
+        self.segments = None
+        self.labels: dict[str, object] = {}
+        self.pairs = np.zeros((0, 2), np.int64)
+        self.edge_pair = np.zeros(0, np.int64)
+        self.blocked_pairs = np.zeros(0, bool)
+        self.tool_xyz = np.zeros((0, 3))
+        self.show_free: bool | None = None  # None: decide from the roadmap's size at the first rebuild
+
+    def rebuild(self, tool_xyz: np.ndarray, edges: np.ndarray, alive: np.ndarray, names: dict[str, int],
+                blocked_edges: np.ndarray) -> None:
+        """Redraw from scratch (after poses were added / removed); obstacles only recolour."""
+        self.tool_xyz = np.asarray(tool_xyz, float)
+        edges = np.asarray(edges, np.int64).reshape(-1, 2)
+        live = alive[edges[:, 0]] & alive[edges[:, 1]]
+        key = np.sort(edges, axis=1)
+        pairs, inverse = np.unique(key, axis=0, return_inverse=True)
+        inverse = np.asarray(inverse).reshape(-1)
+        pair_live = np.zeros(len(pairs), bool)
+        pair_live[inverse[live]] = True
+        keep = np.flatnonzero(pair_live)
+        remap = np.full(len(pairs), -1, np.int64)
+        remap[keep] = np.arange(len(keep))
+        self.pairs = pairs[keep]
+        self.edge_pair = remap[inverse]
+        if self.show_free is None:
+            self.show_free = len(self.pairs) <= FREE_EDGES_SHOWN_UP_TO
+        named = set(names.values())
+        other = np.array([v for v in np.flatnonzero(alive) if v not in named], np.int64)
+        posed = np.array(sorted(v for v in named if v < len(alive) and alive[v]), np.int64)
+        for h in (self.points, self.pose_points, self.segments):
+            if h is not None:
+                h.remove()
+        for h in self.labels.values():
+            h.remove()
+        self.points = self._scene.add_point_cloud("/roadmap/nodes", _f32(self.tool_xyz[other].reshape(-1, 3)),
+                                                  NODE, point_size=self._point_size, point_shape="circle",
+                                                  precision="float32")
+        self.pose_points = self._scene.add_point_cloud("/roadmap/poses", _f32(self.tool_xyz[posed].reshape(-1, 3)),
+                                                       POSE_NODE, point_size=3.0 * self._point_size,
+                                                       point_shape="circle", precision="float32")
+        self.blocked_pairs = np.zeros(len(self.pairs), bool)
+        self.segments = self._scene.add_line_segments("/roadmap/edges", self._points(), self._colors(),
+                                                      thickness=self._thickness, thickness_units="screen")
+        self.labels = {}
+        for name, v in sorted(names.items()):
+            if v < len(alive) and alive[v]:
+                self.labels[name] = self._scene.add_label(f"/roadmap/labels/{name}", name,
+                                                          position=self.tool_xyz[v] + np.array([0.0, 0.0, 0.03]),
+                                                          font_screen_scale=0.8, anchor="bottom-center")
+        self.recolor(blocked_edges)
+
+    def _colors(self) -> np.ndarray:
+        n = max(len(self.pairs), 1)
+        c = np.empty((n, 2, 3), np.uint8)
+        c[:] = FREE_EDGE
+        if len(self.pairs):
+            c[self.blocked_pairs] = BLOCKED_EDGE
+        return c
+
+    def _points(self) -> np.ndarray:
+        if not len(self.pairs):
+            return np.zeros((1, 2, 3), np.float32)
+        pts = self.tool_xyz[self.pairs]
+        if not self.show_free:
+            free = ~self.blocked_pairs
+            pts[free, 1] = pts[free, 0]
+        return _f32(pts)
+
+    def set_show_free(self, show: bool) -> None:
+        if bool(show) != self.show_free:
+            self.show_free = bool(show)
+            if self.segments is not None:
+                self.segments.points = self._points()
+
+    def recolor(self, blocked_edges: np.ndarray) -> int:
+        """Colour segments whose pair has a blocked direction; returns how many segments changed colour."""
+        blocked = np.zeros(len(self.pairs), bool)
+        ids = np.asarray(blocked_edges, np.int64)
+        ids = ids[(ids >= 0) & (ids < len(self.edge_pair))]
+        p = self.edge_pair[ids]
+        blocked[p[p >= 0]] = True
+        changed = int(np.count_nonzero(blocked != self.blocked_pairs))
+        self.blocked_pairs = blocked
+        if changed and self.segments is not None:
+            self.segments.colors = self._colors()
+            if not self.show_free:
+                self.segments.points = self._points()
+        return changed
+
+
+def tube_radii_m(robot, Q: np.ndarray, corridor_rad: np.ndarray) -> np.ndarray:
+    """Workspace radius of each sample's flow-tube corridor, to first order: Σ_i |J_pos,i(q)| r_i.
+
+    ``corridor_rad`` (m, 7) is the per-joint corridor radius of the segment each sample belongs to; the tool
+    stays within this distance of the reference for small joint deviations inside the corridor.
+    """
+    out = np.empty(len(Q))
+    for k, (q, r) in enumerate(zip(Q, corridor_rad)):
+        J = robot.jacobian(q, "tool")[:3]
+        out[k] = float(np.linalg.norm(J, axis=0) @ r)
+    return np.clip(out, *TUBE_RADIUS_RANGE_M)
+
+
+class PlanView:
+    """The plan's tool path (highlighted), its flow tubes as translucent glyphs, and the active segment.
+
+    The glyph node is created once with a fixed instance count and only its per-instance props change, so a
+    replan sends a few kB of arrays and never makes the browser build (and compile) a new mesh.
+    """
+
+    def __init__(self, scene, *, glyphs: int = 40):
+        self._scene = scene
+        self._n = int(glyphs)
+        sphere = unit_sphere()
+        # Screen-unit lines: world-unit ones get a second, blended antialiasing pass that costs a lot of frame
+        # time under software WebGL.
+        self.path = scene.add_line_segments("/plan/path", np.zeros((1, 2, 3), np.float32), PLAN_PATH,
+                                            thickness=6.0, thickness_units="screen", visible=False)
+        self.tube = scene.add_batched_meshes_simple(
+            "/plan/tube", _f32(sphere.vertices), np.asarray(sphere.faces, np.uint32),
+            batched_wxyzs=np.tile(np.array([1.0, 0.0, 0.0, 0.0], np.float32), (self._n, 1)),
+            batched_positions=np.zeros((self._n, 3), np.float32), batched_scales=np.full(self._n, 0.01, np.float32),
+            batched_colors=np.tile(np.array(TUBE, np.uint8), (self._n, 1)), opacity=0.12, lod="off",
+            cast_shadow=False, receive_shadow=False, visible=False)
+        self.segment_of_glyph = np.zeros(self._n, np.int64)
+        self.active_segment = -1
+        self.tool_path = np.zeros((0, 3))
+        self.shown = False
+
+    def show(self, plan, robot, *, dt_s: float = 0.04) -> None:
+        times, Q = plan.sample(dt_s)
+        X = robot.fk_batch(Q, "tool")[:, :3, 3]
+        self.tool_path = X
+        if len(X) >= 2:
+            self.path.points = _f32(np.stack([X[:-1], X[1:]], axis=1))
+            self.path.colors = np.broadcast_to(np.array(PLAN_PATH, np.uint8), (len(X) - 1, 2, 3)).copy()
+        self.path.visible = len(X) >= 2
+        tg = np.linspace(plan.start_s, plan.end_s, self._n)
+        Qg = plan.at(tg)[0]
+        seg = np.array([plan.segment_at(t) for t in tg], np.int64)
+        corridor = np.array([plan.tubes[j].corridor_radius for j in seg], float) if plan.tubes else np.zeros((self._n, 7))
+        self.segment_of_glyph = seg
+        self.active_segment = -1
+        self.tube.batched_positions = _f32(robot.fk_batch(Qg, "tool")[:, :3, 3])
+        self.tube.batched_scales = _f32(tube_radii_m(robot, Qg, corridor))
+        self.tube.batched_colors = self._glyph_colors(-1)
+        self.shown = True
+
+    def _glyph_colors(self, active: int) -> np.ndarray:
+        c = np.empty((self._n, 3), np.uint8)
+        c[:] = TUBE
+        c[self.segment_of_glyph == active] = TUBE_ACTIVE
+        return c
+
+    def set_active(self, segment: int) -> None:
+        if self.shown and segment != self.active_segment:
+            self.tube.batched_colors = self._glyph_colors(segment)
+            self.active_segment = segment
+
+    def set_tube_visible(self, visible: bool) -> None:
+        self.tube.visible = bool(visible) and self.shown
+
+    def clear(self) -> None:
+        self.path.visible = False
+        self.tube.visible = False
+        self.shown = False
+        self.tool_path = np.zeros((0, 3))
+        self.active_segment = -1

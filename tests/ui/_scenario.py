@@ -1,0 +1,64 @@
+"""A reproducible drag scenario: the arm paused at the start of a plan of >= 2 segments and a box at a spot
+A that leaves the plan free, next to a spot B (mid segment j >= 1, late in the plan) that blocks it. Dragging A <-> B toggles the
+plan between the shortest route and a detour, so every drag event produces a new plan to draw."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GOALS = ("above_bin", "left_drop", "handover", "above_fixture", "fixture_left")
+
+
+@dataclass(frozen=True)
+class Toggle:
+    box: str
+    axis: int
+    a: np.ndarray  # box position that leaves the plan free
+    b: np.ndarray  # box position that blocks segment j >= 1
+    plan_nodes: tuple[int, ...]
+
+    @property
+    def distance_m(self) -> float:
+        return float(self.b[self.axis] - self.a[self.axis])
+
+
+def _settle(app) -> None:
+    assert app.wait_idle(30), "the UI worker did not finish"
+
+
+def prepare_toggle(app, box: str = "crate", offsets=(0.3, -0.3, 0.4, -0.4)) -> Toggle:
+    app.request_pause(True)
+    _settle(app)
+    plan = None
+    for goal in GOALS:
+        if goal not in app.wb.node_names:
+            continue
+        app.request_goto(goal)
+        _settle(app)
+        if app.plan is not None and len(app.plan.nodes) >= 3 and min(app.plan.nodes[1:3]) >= 0:
+            plan = app.plan
+            break
+    assert plan is not None, "no goal with a plan of two or more roadmap segments"
+    times = plan.schedule.times_s
+    j = max(1, plan.n_segments - 2)  # away from the start, where the arm rests: a box there blocks everything
+    q_mid = plan.at([0.5 * (times[j] + times[j + 1])])[0][0]
+    b = app.wb.robot.fk(q_mid)[:3, 3].copy()
+    for axis in (0, 1):
+        for off in offsets:
+            a = b.copy()
+            a[axis] += off
+            app.request_move(box, a)
+            _settle(app)
+            free = app.plan is plan or (app.plan is not None and tuple(app.plan.nodes) == tuple(plan.nodes))
+            if not free:
+                continue
+            app.request_move(box, b)  # check that B really changes the plan, then go back to A
+            _settle(app)
+            changed = app.plan is not None and app.plan is not plan and tuple(app.plan.nodes) != tuple(plan.nodes)
+            app.request_move(box, a)
+            _settle(app)
+            if changed and app.plan is not None:
+                return Toggle(box, axis, a, b, tuple(app.plan.nodes))
+    raise AssertionError("no free spot next to the plan for the toggle scenario")

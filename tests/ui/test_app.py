@@ -1,0 +1,301 @@
+"""UI logic in-process: the handlers the browser callbacks submit, on a real Workbench and viser server,
+with the frame clock stepped by the test (``frame_loop=False``) so every run is deterministic."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from chekhov_app.scene import load_scene
+from chekhov_app.ui import WorkbenchApp
+from chekhov_app.ui.views import GHOST_BAD, GHOST_OK
+
+
+@pytest.fixture
+def ui(wb):
+    a = WorkbenchApp(wb, port=0, frame_loop=False).start()
+    yield a
+    a.stop()
+
+
+def settle(app):
+    assert app.wait_idle(20), "the UI worker did not finish"
+
+
+def fly(app, seconds, dt=0.05):
+    for _ in range(int(math.ceil(seconds / dt))):
+        app.tick(dt)
+        settle(app)
+
+
+def fly_until(app, cond, max_s=40.0, dt=0.05):
+    t = 0.0
+    while not cond():
+        assert t < max_s, "condition not reached in simulated time"
+        app.tick(dt)
+        settle(app)
+        t += dt
+
+
+def segment_midpoint(app, plan, j):
+    """Tool position halfway along segment j of ``plan`` (where a box blocks that edge)."""
+    t = 0.5 * (plan.schedule.times_s[j] + plan.schedule.times_s[j + 1])
+    q = plan.at([t])[0][0]
+    return app.wb.robot.fk(q)[:3, 3]
+
+
+def plan_edges_free(app):
+    w = app.wb.edge_weights()
+    return all(e < 0 or math.isfinite(w[e]) for e in app.plan.edge_ids)
+
+
+def test_page_draws_scene_roadmap_and_arm(ui, wb):
+    scene = wb.scene
+    assert set(ui.obstacles.static_handles) == {o.name for o in scene.static}
+    assert set(ui.obstacles.gizmos) == {b.name for b in scene.movable}
+    undirected = {tuple(sorted(e)) for e in wb.edges.tolist()}
+    assert len(ui.roadmap.pairs) == len(undirected)
+    assert ui.roadmap.segments.points.shape == (len(undirected), 2, 3)
+    assert set(ui.roadmap.labels) == set(wb.node_names)
+    # segments join the tool positions of their nodes
+    xyz = wb.tool_positions()
+    p = ui.roadmap.pairs[5]
+    np.testing.assert_allclose(ui.roadmap.segments.points[5], xyz[p], atol=1e-5)
+    assert ui.status_text.startswith("ready: ")
+    # the live arm is posed at the current configuration: its hand body sits at pinocchio's hand frame
+    names = ui.arm.body_names
+    pos, _ = ui.arm.body_poses(wb.current_q)
+    np.testing.assert_allclose(pos[names.index("hand")], wb.robot.fk(wb.current_q, "hand")[:3, 3], atol=1e-9)
+
+
+def test_run_task_flies_every_goal_on_schedule(ui, wb):
+    ui.request_run("pick_and_place")
+    settle(ui)
+    assert ui.plan is not None and ui.task.phase == "approach"
+    fly_until(ui, lambda: ui.task is None, max_s=40)
+    goals = [g.pose for g in wb.scene.task("pick_and_place").goals]
+    assert len(ui.metrics.arrivals) == len(goals)
+    for _, scheduled, actual in ui.metrics.arrivals:
+        assert actual == pytest.approx(scheduled, abs=0.06)  # one frame of 50 ms
+    np.testing.assert_allclose(wb.current_q, wb.nodes[wb.node_names[goals[-1]]], atol=1e-9)
+    assert any("done" in e for e in ui.events)
+
+
+def test_dragging_a_box_onto_the_plan_replans_and_recolours(ui, wb):
+    ui.request_pause(True)
+    ui.request_goto("above_bin")
+    settle(ui)
+    plan0 = ui.plan
+    assert plan0 is not None and len(plan0.nodes) >= 3
+    before_path = ui.plan_view.tool_path.copy()
+    ui.request_move("crate", segment_midpoint(ui, plan0, 1))
+    settle(ui)
+    rep = wb.last_report
+    assert rep.seq >= 1 and rep.blocked.size > 0
+    assert ui.status_text.startswith(rep.summary())
+    # the edge being approached was blocked: a new plan that avoids every blocked edge, or a hold
+    assert ui.plan is not plan0
+    if ui.plan is not None:
+        assert plan_edges_free(ui)
+        assert ui.plan.nodes[0] == plan0.nodes[1]  # spliced at the node the arm is heading to
+        assert ui.plan_view.tool_path.shape != before_path.shape or not np.allclose(ui.plan_view.tool_path, before_path)
+    else:
+        assert any("escalation" in e for e in ui.events)
+    # recolouring: exactly the pairs with a blocked direction are red
+    blocked = set(wb.blocked_edges().tolist())
+    want = np.zeros(len(ui.roadmap.pairs), bool)
+    for e in blocked:
+        want[ui.roadmap.edge_pair[e]] = True
+    np.testing.assert_array_equal(ui.roadmap.blocked_pairs, want)
+    colors = ui.roadmap.segments.colors
+    assert (colors[want] == (225, 40, 40)).all() and (colors[~want] != (225, 40, 40)).any(axis=-1).all()
+    assert ui.metrics.seq[-1] == rep.seq and ui.metrics.edges_changed[-1] == rep.edges_changed
+
+
+def test_a_drag_burst_coalesces_to_the_newest_pose(ui, wb):
+    gate = threading.Event()
+    ui.worker.submit(gate.wait)
+    start = np.array(wb.obstacles["crate"].position)
+    targets = [start + np.array([0.0, -0.004 * k, 0.0]) for k in range(1, 101)]
+    executed0, seq0 = ui.worker.executed, wb.last_report.seq
+    for p in targets:
+        ui.request_move("crate", p)
+    gate.set()
+    settle(ui)
+    assert ui.worker.executed - executed0 <= 3  # the gate job, the newest move, maybe an idle restore
+    np.testing.assert_allclose(wb.obstacles["crate"].position, targets[-1])
+    assert wb.last_report.seq == seq0 + 1  # one obstacle event for the whole burst
+
+
+def test_add_and_remove_box(ui, wb):
+    n0 = len(wb.obstacles)
+    ui.request_add_box(position=(0.5, 0.0, 1.2))
+    settle(ui)
+    (new,) = set(wb.obstacles) - {"crate", "parcel"}
+    assert len(wb.obstacles) == n0 + 1 and new in ui.obstacles.gizmos
+    assert new in ui.box_dd.options and wb.last_report.event == "add"
+    ui.request_remove_box(new)
+    settle(ui)
+    assert new not in wb.obstacles and new not in ui.obstacles.gizmos and new not in ui.box_dd.options
+    assert wb.last_report.event == "remove"
+    ui.request_remove_box("nonexistent")
+    settle(ui)
+    assert "no movable box named 'nonexistent'" in ui.events[0]
+
+
+def test_tool_gizmo_ik_ghost_and_reasons(ui, wb):
+    ui.request_authoring(True)
+    settle(ui)
+    assert ui.tool_gizmo.visible
+    q_ready = wb.nodes[wb.node_names["ready"]]
+    T = wb.robot.fk(q_ready)
+    from chekhov_app.ui.app import _wxyz
+
+    ui.request_ik(T[:3, 3], _wxyz(T[:3, :3]))
+    settle(ui)
+    assert ui._ik_ok and ui.ghost_ik._color == GHOST_OK
+    np.testing.assert_allclose(wb.robot.fk(ui.ghost_ik.q)[:3, 3], T[:3, 3], atol=2e-3)
+    ui.request_ik((3.0, 3.0, 3.0), (1.0, 0.0, 0.0, 0.0))
+    settle(ui)
+    assert not ui._ik_ok and ui.ghost_ik._color == GHOST_BAD and "unreachable" in ui.ik_md.content
+    ui.request_ik((0.55, 0.18, 0.80), _wxyz(T[:3, :3]))  # inside the fixture block
+    settle(ui)
+    assert not ui._ik_ok and ("collision" in ui.ik_md.content or "unreachable" in ui.ik_md.content)
+
+
+def test_author_rename_save_and_delete_a_pose(ui, wb, tmp_path):
+    ui.request_authoring(True)
+    settle(ui)
+    from chekhov_app.ui.app import _wxyz
+
+    T = wb.robot.fk(wb.nodes[wb.node_names["ready"]])
+    T[:3, 3] += (0.0, 0.15, 0.0)
+    ui.request_ik(T[:3, 3], _wxyz(T[:3, :3]))
+    ui.request_add_pose("probe")
+    settle(ui)
+    assert "probe" in wb.node_names and "probe" in ui.roadmap.labels and "probe" in ui.goto_dd.options
+    ui.request_rename_pose("probe", "probe2")
+    settle(ui)
+    assert "probe2" in wb.node_names and "probe" not in ui.roadmap.labels and "probe2" in ui.roadmap.labels
+    out = tmp_path / "saved.toml"
+    ui.request_save(out)
+    settle(ui)
+    saved = load_scene(out, resolve=False)
+    np.testing.assert_allclose(saved.pose_q("probe2"), ui._ik_q, atol=1e-12)
+    assert str(out) in ui.save_md.content
+    ui.request_delete_pose("probe2")
+    settle(ui)
+    assert "probe2" not in wb.node_names and "probe2" not in ui.roadmap.labels
+    ui.request_delete_pose("ready")  # used by tasks: refused with the scene's reason, state unchanged
+    settle(ui)
+    assert "ready" in wb.node_names and ui.events[0].split(" ", 1)[1].startswith("error:")
+
+
+def test_adding_a_pose_needs_a_valid_ik_solution(ui, wb):
+    ui.request_add_pose("nowhere")
+    settle(ui)
+    assert "nowhere" not in wb.node_names and "valid (green) IK solution" in ui.events[0]
+
+
+def test_delay_makes_the_next_arrival_late_by_the_delay(ui, wb):
+    ui.request_run("pick_and_place")
+    settle(ui)
+    fly_until(ui, lambda: ui.task.phase == "task")
+    ui.request_delay(0.5)
+    settle(ui)
+    fly_until(ui, lambda: len(ui.metrics.arrivals) >= 1)
+    _, scheduled, actual = ui.metrics.arrivals[0]
+    assert actual - scheduled == pytest.approx(0.5, abs=0.06)
+    assert any("delay 0.5 s" in e for e in ui.events)
+
+
+def test_push_is_forwarded_to_the_driver_and_listed(ui):
+    ui.request_push(4, (0.0, 60.0, 0.0))
+    settle(ui)
+    assert "push: ignored by the kinematic preview" in ui.events[0]
+
+
+def test_goal_change_replans_to_the_new_goal(ui, wb):
+    ui.request_run("pick_and_place")
+    settle(ui)
+    fly_until(ui, lambda: ui.task.phase == "task")
+    fly(ui, 0.3)
+    ui.request_goal_change("left_drop")
+    settle(ui)
+    assert ui.task.goals[0] == "left_drop"
+    first_goal_event = ui.plan.goal_events[0]
+    assert ui.plan.nodes[first_goal_event] == wb.node_names["left_drop"]
+
+
+def test_no_path_holds_then_recovers_when_the_box_leaves(ui, wb):
+    ui.request_pause(True)
+    ui.request_goto("above_bin")
+    settle(ui)
+    for box, pos in (("crate", wb.robot.fk(wb.nodes[wb.node_names["above_bin"]])[:3, 3]),):
+        ui.request_move(box, pos)  # on the goal itself: every route is blocked
+    settle(ui)
+    assert ui.plan is None and "no plan" in ui.status_text
+    assert any("escalation" in e and "blocked" in e for e in ui.events)
+    ui.request_move("crate", (0.3, 0.45, 0.81))
+    settle(ui)
+    assert ui.plan is not None and plan_edges_free(ui)
+
+
+def test_callbacks_from_many_threads_leave_a_consistent_state(ui, wb):
+    rng = np.random.default_rng(1)
+    moves = [(name, rng.uniform((0.2, -0.6, 0.8), (0.8, 0.6, 1.4))) for name in ("crate", "parcel") for _ in range(40)]
+
+    def client(k):
+        for i, (name, p) in enumerate(moves[k::4]):
+            ui.request_move(name, p)
+            if i % 10 == 0:
+                ui.request_add_box(position=tuple(p))
+
+    threads = [threading.Thread(target=client, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    settle(ui)
+    assert set(wb.obstacles) == set(ui.obstacles.gizmos)
+    np.testing.assert_array_equal(ui.roadmap.blocked_pairs,
+                                  np.isin(np.arange(len(ui.roadmap.pairs)), ui.roadmap.edge_pair[wb.blocked_edges()]))
+    assert not any(e.split(" ", 1)[1].startswith("error") for e in ui.events)
+    deadline = time.monotonic() + 5.0  # the idle hook restores once the obstacles were still for a moment
+    while wb.graph.pending and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not wb.graph.pending
+
+
+def test_going_to_the_pose_the_arm_rests_at_finishes_at_once(ui, wb):
+    ui.request_goto("home")  # the arm starts at home
+    settle(ui)
+    assert ui.task is None and any("done" in e for e in ui.events)
+
+
+def test_loop_restarts_the_task_after_its_last_goal(ui, wb):
+    ui.set_loop(True)
+    ui.request_run("pick_and_place")
+    settle(ui)
+    n_goals = len(wb.scene.task("pick_and_place").goals)
+    fly_until(ui, lambda: ui.task is not None and ui.task.loops >= 1 and ui.task.phase == "task", max_s=60)
+    assert len(ui.metrics.arrivals) == n_goals and ui.plan is not None
+
+
+def test_free_edges_can_be_hidden_while_blocked_ones_stay_drawn(ui, wb):
+    ui.request_move("crate", wb.robot.fk(wb.nodes[wb.node_names["above_bin"]])[:3, 3])
+    ui.worker.submit(lambda: ui.roadmap.set_show_free(False))
+    settle(ui)
+    rm = ui.roadmap
+    pts = rm.segments.points
+    length = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
+    assert rm.blocked_pairs.any() and (length[~rm.blocked_pairs] == 0).all()
+    np.testing.assert_allclose(pts[rm.blocked_pairs], rm.tool_xyz[rm.pairs[rm.blocked_pairs]], atol=1e-5)
+    ui.request_move("crate", (0.3, 0.45, 0.81))  # recolouring keeps the free ones collapsed
+    settle(ui)
+    length = np.linalg.norm(rm.segments.points[:, 1] - rm.segments.points[:, 0], axis=1)
+    assert (length[~rm.blocked_pairs] == 0).all()
