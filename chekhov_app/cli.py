@@ -55,15 +55,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
-    try:
-        mod = import_module("chekhov_app.ui.cli")
-    except ModuleNotFoundError:
-        from .scene import check_scene
-
-        print(f"chekhov: the browser workbench is not built yet (issue 7); headless check of {args.scene}:")
-        print(f"ok   {args.scene}: {check_scene(args.scene)}")
-        return 0
-    return mod.main(args)
+    return import_module("chekhov_app.ui.cli").main(args)
 
 
 def _cmd_bench(args: argparse.Namespace, rest: list[str]) -> int:
@@ -107,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scene", type=Path, nargs="?", default=DEFAULT_SCENE)
     sp.add_argument("--host", default="127.0.0.1")
     sp.add_argument("--port", type=int, default=8080)
+    sp.add_argument("--driver", choices=("executive", "preview"), default="executive",
+                    help="what moves the arm: the MuJoCo plant under the executive, or a kinematic plan preview")
     sp.set_defaults(func=_cmd_serve)
 
     bp = sub.add_parser("bench", help="benchmarks (results under docs/benchmarks/)", add_help=False)

@@ -103,6 +103,7 @@ class Workbench:
         self.graph = ReactiveGraph(len(self._nodes), roadmap.edges, roadmap.weights, seed=scene.roadmap.seed)
         self._m_compiled = len(roadmap.edges)
         self._extra = _Extra()
+        self._tubes: dict[int, Any] = {}
         self._static = CollisionChecker(self.robot, scene.static, (), margin_m=self.margin_m,
                                         base_dir=scene.path.parent if scene.path else None,
                                         allowed_self_pairs=roadmap.meta.get("allowed_self_pairs"))
@@ -169,9 +170,12 @@ class Workbench:
 
     def tube(self, e: int):
         e = int(e)
-        if e < self._m_compiled:
-            return self.roadmap.tubes[e]
-        return self._extra.tubes[e]
+        if e >= self._m_compiled:
+            return self._extra.tubes[e]
+        t = self._tubes.get(e)
+        if t is None:  # FlowTube objects are built from the table's columns on first use and kept
+            t = self._tubes[e] = self.roadmap.tubes[e]
+        return t
 
     def tool_positions(self, Q: np.ndarray | None = None) -> np.ndarray:
         """(N, 3) world tool positions of the nodes (or of Q): how the UI draws the roadmap."""
@@ -388,10 +392,10 @@ class Workbench:
             return replace(plan, goal_events=tuple(goal_events))
 
     def _name_of(self, v: int) -> str:
-        for k, i in self._names.items():
-            if i == v:
-                return k
-        return ""
+        if getattr(self, "_names_rev_src", None) != self._names:
+            self._names_rev = {i: k for k, i in self._names.items()}
+            self._names_rev_src = dict(self._names)
+        return self._names_rev.get(v, "")
 
     def _endpoint(self, ref, field_name: str, is_start: bool = False) -> tuple[int, np.ndarray]:
         """(node id, configuration); node id -1 for an off-graph configuration.
@@ -469,8 +473,11 @@ class Workbench:
         starts = [(s_node, 0.0, None)] if s_node >= 0 else self._local_tubes(s_q, True, k)
         goals = [(g_node, 0.0, None)] if g_node >= 0 else self._local_tubes(g_q, False, k)
         best = (math.inf, None, None)
+        known: dict[tuple[int, int], list[int]] = {}
         if len(starts) == 1 and len(goals) == 1:  # node to node: no restore needed (single-pair when pending)
-            dist = lambda a, b: self.graph.shortest(a, b)[0]  # noqa: E731
+            def dist(a, b):
+                c, known[(a, b)] = self.graph.shortest(a, b)
+                return c
         else:
             dist = self.graph.distance
         for a, wa, _ in starts:
@@ -489,8 +496,7 @@ class Workbench:
         if a is None:
             tube = direct[1]
             return cost, [s_node, g_node], np.array([s_q, g_q]), [tube], [-1]
-        edges = [] if a == b else (self.graph.shortest(a, b)[1] if len(starts) == 1 and len(goals) == 1
-                                   else self.graph.apsp.path_edges(a, b))
+        edges = [] if a == b else (known[(a, b)] if (a, b) in known else self.graph.apsp.path_edges(a, b))
         nodes = [a] + [int(self.graph.edges[e, 1]) for e in edges]
         tubes = [self.tube(e) for e in edges]
         eids = list(edges)

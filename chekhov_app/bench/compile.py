@@ -1,7 +1,8 @@
 """``chekhov bench compile``: roadmap compile time per stage, memory, cache size and load, index queries.
 
-The index query is compared in the same run against the brute-force coal check of every edge configuration
-(the baseline it replaces), so the ratio holds on a shared, noisy machine.
+The index query (``blocked_by`` on random cubes of 0.2-0.6 m) is compared in the same run against the brute-force
+coal check of every edge configuration (the baseline it replaces, and the oracle its result must equal), so the
+ratio holds on a shared, noisy machine.
 """
 
 from __future__ import annotations
@@ -27,11 +28,9 @@ def _peak_rss_mb() -> float:
 
 
 def run_one(scene, samples: int, workers: int | None, n_boxes: int, seed: int) -> dict:
-    from ..collision import ObstacleProbe
     from ..robot import load_robot
     from ..roadmap import Roadmap
     from ..roadmap.executor import local_pool
-    from ..scene import Box
 
     sc = replace(scene, roadmap=replace(scene.roadmap, samples=samples))
     robot = load_robot(sc)
@@ -52,31 +51,68 @@ def run_one(scene, samples: int, workers: int | None, n_boxes: int, seed: int) -
             Roadmap.load(stem, rm.key)
             loads.append(time.perf_counter() - t)
     rm.attach_robot(robot)
-    rng = np.random.default_rng(seed)
-    tips = robot.fk_batch(rm.nodes, "tool")[:, :3, 3]
-    lo, hi = tips.min(axis=0), tips.max(axis=0)
-    fast, brute, blocked = [], [], []
-    for i in range(n_boxes):
-        box = Box("b", (float(rng.uniform(0.2, 0.6)),) * 3, tuple(rng.uniform(lo, hi)))
-        t = time.perf_counter()
-        pairs = rm.blocked_pairs(box, robot)
-        fast.append(time.perf_counter() - t)
-        if i < max(3, n_boxes // 10):
-            t = time.perf_counter()
-            ObstacleProbe(robot, box, rm.margin_m).collides(rm.sample_q)
-            brute.append(time.perf_counter() - t)
-        blocked.append(len(pairs))
     st = rm.stats
     return {
         "samples": samples, "nodes": len(rm.nodes), "directed_edges": len(rm.edges), "check_configs": st["check_configs"],
         "index_entries": st["index_entries"], "tubes_invalid": st["tubes_invalid"], "compile_s": total,
         **{f"stage_{k}_s": v for k, v in st["seconds"].items() if k != "total"},
         "peak_rss_mb": _peak_rss_mb(), "cache_mb": size_mb, "cache_load_s_median": float(np.median(loads)),
-        "query_p50_ms": 1e3 * float(np.percentile(fast, 50)), "query_p95_ms": 1e3 * float(np.percentile(fast, 95)),
-        "brute_force_ms_median": 1e3 * float(np.median(brute)),
-        "speedup_vs_brute_p50": float(np.median(brute) / np.percentile(fast, 50)),
-        "pairs_blocked_mean": float(np.mean(blocked)),
+        **index_queries(rm, robot, sc, n_boxes, seed),
     }
+
+
+EDGES_M = (0.2, 0.3, 0.4, 0.5, 0.6)
+BRUTE_BOXES = 4
+
+
+def index_queries(rm, robot, scene, n_per_edge: int, seed: int) -> dict:
+    """Wall time of ``blocked_by`` (end to end, box in -> sorted edge ids out) on random cubes.
+
+    ``n_per_edge`` cubes per edge length in ``EDGES_M``, uniformly placed in the scene's workspace box (the
+    sampler's region of interest) with uniformly random orientation. A few are also checked by brute-force coal
+    over every check configuration: the sets must be equal, and the time is the baseline the index replaces.
+    """
+    from ..collision import ObstacleProbe
+    from ..scene import Box
+
+    rp = scene.roadmap
+    if rp.workspace_lo is not None:
+        lo, hi = np.asarray(rp.workspace_lo, float), np.asarray(rp.workspace_hi, float)
+    else:
+        tips = robot.fk_batch(rm.nodes, "tool")[:, :3, 3]
+        lo, hi = tips.min(axis=0), tips.max(axis=0)
+    rng = np.random.default_rng(seed)
+    pair_of = np.searchsorted(rm.sample_offsets, np.arange(len(rm.sample_q)), side="right") - 1
+    rm.blocked_by(Box("warm", (0.3,) * 3, tuple((lo + hi) / 2)), robot)  # numba dispatch, first-call costs
+    times: dict[float, list[float]] = {}
+    blocked, brute, mismatches, coal_queries = [], [], 0, 0
+    for edge in EDGES_M:
+        times[edge] = []
+        for i in range(n_per_edge):
+            w = rng.normal(size=4)
+            box = Box("b", (edge,) * 3, tuple(rng.uniform(lo, hi)), tuple(w / np.linalg.norm(w)))
+            t = time.perf_counter()
+            edges = rm.blocked_by(box, robot)
+            times[edge].append(time.perf_counter() - t)
+            blocked.append(len(edges))
+            res = rm.index.query(box.position, box.wxyz, box.size, rm.margin_m)
+            coal_queries += bool(len(res.undecided)) or res.fixed == 2
+            if i < BRUTE_BOXES:
+                t = time.perf_counter()
+                hit = ObstacleProbe(robot, box, rm.margin_m).collides(rm.sample_q)
+                brute.append(time.perf_counter() - t)
+                mismatches += not np.array_equal(np.unique(pair_of[hit]), rm.blocked_pairs(box, robot))
+    every = np.concatenate([np.asarray(v) for v in times.values()])
+    ms = lambda a, q: 1e3 * float(np.percentile(a, q))  # noqa: E731
+    out = {"query_p50_ms": ms(every, 50), "query_p95_ms": ms(every, 95), "query_p99_ms": ms(every, 99),
+           "query_max_ms": 1e3 * float(every.max()), "queries": len(every),
+           "queries_needing_coal": coal_queries, "brute_force_ms_median": 1e3 * float(np.median(brute)),
+           "brute_force_mismatches": mismatches, "speedup_vs_brute_p50": float(np.median(brute) / np.percentile(every, 50)),
+           "edges_blocked_mean": float(np.mean(blocked))}
+    for edge, v in times.items():
+        out[f"query_{edge:.1f}m_p50_ms"] = ms(v, 50)
+        out[f"query_{edge:.1f}m_p99_ms"] = ms(v, 99)
+    return out
 
 
 def main(argv: list[str]) -> int:
@@ -87,7 +123,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("scene", nargs="?", type=Path, default=DEFAULT_SCENE)
     ap.add_argument("--samples", default=None, help="comma-separated sampled-node counts (default: the scene's, and 1000)")
     ap.add_argument("--workers", type=int, default=None)
-    ap.add_argument("--boxes", type=int, default=100, help="random boxes for the index query timing")
+    ap.add_argument("--boxes", type=int, default=300, help="random cubes per edge length (0.2-0.6 m) for the index query timing")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--quick", action="store_true", help="one small roadmap, few boxes (smoke run)")
     a = ap.parse_args(argv)
@@ -102,13 +138,23 @@ def main(argv: list[str]) -> int:
     (a.out / "compile.json").write_text(json.dumps({"scene": str(a.scene), "rows": rows}, indent=1))
     lines = [f"# Roadmap compile benchmark ({a.scene.name})", "",
              "Rerun: `chekhov bench compile` (2 local workers by default). Times are wall-clock on the machine it ran on.", "",
-             "| sampled | nodes | directed edges | configs | compile s | sampling | edge checks | tubes | index | peak RSS MB | cache MB | cache load s | query p50 ms | p95 ms | brute force ms | speedup |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| sampled | nodes | directed edges | configs | compile s | sampling | edge checks | tubes | index | peak RSS MB | cache MB | cache load s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['samples']} | {r['nodes']} | {r['directed_edges']} | {r['check_configs']} | {r['compile_s']:.1f} | "
                      f"{r['stage_sampling_s']:.1f} | {r['stage_edge_checks_s']:.1f} | {r['stage_tubes_s']:.1f} | {r['stage_index_s']:.1f} | "
-                     f"{r['peak_rss_mb']:.0f} | {r['cache_mb']:.1f} | {r['cache_load_s_median']:.2f} | {r['query_p50_ms']:.1f} | "
-                     f"{r['query_p95_ms']:.1f} | {r['brute_force_ms_median']:.0f} | {r['speedup_vs_brute_p50']:.1f}x |")
+                     f"{r['peak_rss_mb']:.0f} | {r['cache_mb']:.1f} | {r['cache_load_s_median']:.2f} |")
+    lines += ["", f"`Roadmap.blocked_by(box)` end to end, {rows[0]['queries']} random cubes per roadmap (edge "
+              f"{', '.join(f'{e:g}' for e in EDGES_M)} m, random orientation, in the workspace box); brute force = "
+              "coal on every check configuration, which the result must equal (mismatches).", "",
+              "| sampled | p50 ms | p95 ms | p99 ms | max ms | " + " | ".join(f"{e:g} m p50/p99" for e in EDGES_M)
+              + " | needing coal | brute force ms | mismatches | speedup p50 |",
+              "|---|---|---|---|---|" + "---|" * len(EDGES_M) + "---|---|---|---|"]
+    for r in rows:
+        per = " | ".join(f"{r[f'query_{e:.1f}m_p50_ms']:.2f}/{r[f'query_{e:.1f}m_p99_ms']:.2f}" for e in EDGES_M)
+        lines.append(f"| {r['samples']} | {r['query_p50_ms']:.2f} | {r['query_p95_ms']:.2f} | {r['query_p99_ms']:.2f} | "
+                     f"{r['query_max_ms']:.1f} | {per} | {r['queries_needing_coal']} | {r['brute_force_ms_median']:.0f} | "
+                     f"{r['brute_force_mismatches']} | {r['speedup_vs_brute_p50']:.0f}x |")
     (a.out / "compile.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

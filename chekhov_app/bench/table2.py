@@ -71,6 +71,7 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
     lo = np.asarray(scene.roadmap.workspace_lo, float)
     hi = np.asarray(scene.roadmap.workspace_hi, float)
     probs = _problems(wb, rng, problems, 0.1, 0.3, lo, hi)
+    clean = wb.checkpoint()
     spec = wb._tube_spec()
     limits = wb.robot.limits
     checker = CollisionChecker(wb.robot, scene.static, (), margin_m=wb.margin_m,
@@ -100,7 +101,6 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
             row.update(waypoints=len(plan.waypoints), path_length_rad=_path_length(plan.waypoints),
                        executed_s=plan.duration_s)
         rows.append(row)
-        wb.restore_all_pairs()  # outside the timed section, as the workbench does while idle
         checker.add_obstacle(box)
         for p, op in omplers.items():
             res = op.solve(wb.nodes[a], wb.nodes[b], time_limit_s=time_limit_s, seed=k)
@@ -112,8 +112,7 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
                          executed_s=_executed_duration(res.path, limits, spec))
             rows.append(r)
         checker.remove_obstacle("obstacle")
-        wb.remove_obstacle("obstacle")
-        wb.restore_all_pairs()
+        wb.rollback(clean)  # back to the obstacle-free roadmap (untimed; the restore is table 1's subject)
         if bar:
             bar.update()
     if bar:

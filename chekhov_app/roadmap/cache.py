@@ -1,10 +1,14 @@
 """Roadmap cache: one ``.npz`` of arrays and one ``.json`` of metadata, never a pickle.
 
 The key is a sha256 over everything the compiled roadmap depends on (robot model text and limits, the static
-scene, pre-grasp poses, roadmap parameters, tube settings, the code version). The json records the key and
-the sha256 of the npz bytes; ``load`` rebuilds (returns None) when either file is missing, truncated, of
-another format version, stale (key differs) or corrupt (digest differs). Both files are written to temporary
-names and renamed into place, npz first, so a killed writer leaves the previous cache intact.
+scene, pre-grasp poses, roadmap parameters, tube settings, the code version). The json records the key, the
+sha256 of the npz bytes and the sha256 of its own metadata; ``load`` rebuilds (returns None) when either file
+is missing, truncated, of another format version, stale (key differs) or corrupt (a digest differs).
+
+Both files are fully written and fsynced under temporary names before either is renamed into place (npz,
+then json), so a killed writer leaves the previous cache, or the new one, or -- killed between the two
+renames -- a pair whose digests disagree, which ``load`` reports as corrupt (rebuilt, never half-used).
+Temp files of writers killed mid-write are removed by the next save (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -13,13 +17,14 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
-FORMAT_VERSION = 1
+from ..scene.save import remove_stale_temps, temp_path
+
+FORMAT_VERSION = 3  # 3: metadata digest
 
 
 def _p(stem: Path, suffix: str) -> Path:
@@ -46,30 +51,39 @@ def _jsonable(v: Any) -> Any:
     raise TypeError(f"cannot hash {type(v).__name__}")
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+def _write_temp(path: Path, data: bytes, staged: list[Path]) -> None:
+    """Write ``data`` to a fresh temp file next to ``path`` (appended to ``staged`` before any byte)."""
+    staged.append(temp_path(path))
+    with open(staged[-1], "xb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def save(stem: Path, key: str, arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> None:
     buf = io.BytesIO()
     np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
     blob = buf.getvalue()
-    head = {"format": FORMAT_VERSION, "key": key, "npz_sha256": hashlib.sha256(blob).hexdigest(), "meta": meta}
-    _atomic_write(_p(stem, ".npz"), blob)
-    _atomic_write(_p(stem, ".json"), json.dumps(head, indent=1, default=_jsonable).encode())
+    meta = json.loads(json.dumps(meta, default=_jsonable))  # exactly what load will read back
+    head = {"format": FORMAT_VERSION, "key": key, "npz_sha256": hashlib.sha256(blob).hexdigest(),
+            "meta_sha256": digest(meta), "meta": meta}
+    npath, jpath = _p(stem, ".npz"), _p(stem, ".json")
+    npath.parent.mkdir(parents=True, exist_ok=True)
+    for path in (npath, jpath):
+        remove_stale_temps(path)
+    staged: list[Path] = []
+    try:
+        _write_temp(npath, blob, staged)
+        _write_temp(jpath, json.dumps(head, indent=1).encode(), staged)
+        os.replace(staged[0], npath)
+        os.replace(staged[1], jpath)
+    except BaseException:
+        for tmp in staged:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        raise
 
 
 def load(stem: Path, key: str) -> tuple[dict[str, np.ndarray], dict[str, Any]] | tuple[None, str]:
@@ -88,9 +102,12 @@ def load(stem: Path, key: str) -> tuple[dict[str, np.ndarray], dict[str, Any]] |
         return None, "stale"
     if hashlib.sha256(blob).hexdigest() != head.get("npz_sha256"):
         return None, "corrupt"
+    meta = head.get("meta")
+    if not isinstance(meta, dict) or digest(meta) != head.get("meta_sha256"):
+        return None, "corrupt (metadata)"
     try:
         with np.load(io.BytesIO(blob), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except (ValueError, OSError, EOFError) as err:
         return None, f"corrupt ({type(err).__name__})"
-    return arrays, head.get("meta", {})
+    return arrays, meta

@@ -17,12 +17,13 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import __version__
+from ..collision.checker import MIN_SECURITY_MARGIN_M
 from ..errors import CompileError
 from . import cache
 from .cache import _p
 from .edges import edge_sample_table, knn_pairs, select_pairs
 from .executor import Executor, SerialExecutor, local_pool, run_all
-from .index import SweptIndex, box_world_aabb
+from .index import HIT, UNDECIDED, GeomTable, SweptIndex, fixed_geoms_collide
 from .sampling import sample_nodes
 from .worker import capsule_chunk, check_chunk, make_recipe, obstacle_to_dict, world
 
@@ -102,6 +103,10 @@ class Roadmap:
         self._pair_edges = np.full((len(self.pairs), 2), -1, np.int64)
         for e, p in enumerate(self.edge_pair):
             self._pair_edges[p, 0 if self._pair_edges[p, 0] < 0 else 1] = e
+        n_p = len(self.pairs)
+        # compile lays edges out as [pairs, reversed pairs]: then pair p's edges are p and p + P, already sorted
+        self._edges_split = bool(len(self.edges) == 2 * n_p and np.array_equal(
+            self._pair_edges, np.stack([np.arange(n_p), np.arange(n_p) + n_p], axis=1)))
         self._robot = None
 
     # ------------------------------------------------------------------------------------ compile
@@ -194,11 +199,12 @@ class Roadmap:
             t = time.perf_counter()
             samples, offsets = select_pairs(samples, offsets, keep_pair)
             chunks = [{"recipe": recipe, "Q": samples[s:s + CHUNK_CONFIGS]} for s in range(0, len(samples), CHUNK_CONFIGS)]
+            table = GeomTable.of(robot)
             with _progress(progress, len(chunks), "swept index") as bar:
-                aabbs = np.concatenate(run_all(executor, capsule_chunk, chunks, bar)) if chunks else np.zeros((0, 1, 7))
-            index = SweptIndex.build(aabbs, rp.margin_m) if len(aabbs) else SweptIndex.build(np.zeros((1, 1, 7)), rp.margin_m)
+                caps = np.concatenate(run_all(executor, capsule_chunk, chunks, bar)) if chunks else np.zeros((0, len(table.names), 9))
+            index = SweptIndex.build(caps, offsets, table, rp.margin_m)
             stats.check_configs = len(samples)
-            stats.index_entries = len(index.samples)
+            stats.index_entries = len(index.voxel_segs)
             stats.seconds["index"] = time.perf_counter() - t
         finally:
             if own_pool is not None:
@@ -263,25 +269,39 @@ class Roadmap:
     def pair_samples(self, p: int) -> np.ndarray:
         return self.sample_q[self.sample_offsets[p]:self.sample_offsets[p + 1]]
 
-    def blocked_pairs(self, box, robot, margin_m: float | None = None) -> np.ndarray:
-        """Undirected pair ids whose checked motion comes within the margin of ``box`` (index, then coal)."""
-        from ..collision import ObstacleProbe
+    def blocked_pairs(self, box, robot=None, margin_m: float | None = None) -> np.ndarray:
+        """Undirected pair ids (ascending) whose checked motion comes within the margin of ``box``.
 
-        margin = self.margin_m if margin_m is None else margin_m
-        if margin > self.index.margin_m + 1e-12:
-            raise ValueError(f"margin_m: {margin} exceeds the index's margin {self.index.margin_m}")
-        lo, hi = box_world_aabb(box.position, box.wxyz, box.size)
-        cands = self.index.candidate_samples(lo, hi)
-        if len(cands) == 0:
-            return np.zeros(0, np.int64)
-        hit = ObstacleProbe(robot, box, margin).collides(self.sample_q[cands])
-        pair_of = np.searchsorted(self.sample_offsets, cands[hit], side="right") - 1
-        return np.unique(pair_of)
+        Equal to coal on every check configuration; the index decides almost all of them, coal only the few
+        it leaves undecided (robot: rebuilt from the cache when omitted and needed).
+        """
+        margin = self.margin_m if margin_m is None else float(margin_m)
+        if not (0.0 <= margin <= self.index.margin_m):
+            raise ValueError(f"margin_m: {margin} must be >= 0 and at most the index's margin {self.index.margin_m}")
+        # coal never tests below MIN_SECURITY_MARGIN_M (see collision.checker); the index covers margin + BAND_M
+        res = self.index.query(box.position, box.wxyz, box.size, max(margin, MIN_SECURITY_MARGIN_M))
+        if res.fixed == HIT:
+            return res.blocked
+        if res.fixed == UNDECIDED or len(res.undecided):
+            from ..collision import ObstacleProbe
+
+            robot = robot or self.robot()
+            if res.fixed == UNDECIDED and fixed_geoms_collide(robot, self.index.fixed_ids, box, margin):
+                return np.arange(len(self.pairs), dtype=np.int64)
+            if len(res.undecided):
+                und = res.undecided
+                hit = ObstacleProbe(robot, box, margin).collides(self.sample_q[und])
+                if hit.any():
+                    extra = np.searchsorted(self.sample_offsets, und[hit], side="right") - 1
+                    return np.union1d(res.blocked, extra)
+        return res.blocked
 
     def blocked_by(self, box, robot=None, margin_m: float | None = None) -> np.ndarray:
-        """Directed edge ids blocked by ``box``."""
-        robot = robot or self.robot()
-        pe = self._pair_edges[self.blocked_pairs(box, robot, margin_m)]
+        """Directed edge ids (ascending) blocked by ``box``: cheap enough to call on every obstacle move."""
+        pairs = self.blocked_pairs(box, robot, margin_m)
+        if self._edges_split:
+            return np.concatenate((pairs, pairs + len(self.pairs)))
+        pe = self._pair_edges[pairs].ravel()
         return np.sort(pe[pe >= 0])
 
     def robot(self):

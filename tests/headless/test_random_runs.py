@@ -1,7 +1,7 @@
 """Seeded randomized headless runs inside the documented disturbance envelope (docs/reliability.md).
 
 Each run: a random two-goal task from ``ready`` with windows sized from its own undisturbed plan (+3 s slack
-per goal), plus a random mix of one push (<= 40 N on links 2-6, 0.1 s), a dispatch delay (<= 0.5 s), a goal
+per goal), plus a random mix of one push (0.1 s; <= 40 N on links 2-4, <= 10 N on the wrist links 5-6), a dispatch delay (<= 0.5 s), a goal
 change to another pose, and a movable box carried somewhere away from the task's poses. Judged by MuJoCo: no
 robot-obstacle contact in any run; windows met in >= 99 % of runs; every miss is explained by an escalation.
 The quick variant runs 20 seeds; ``-m slow`` runs 200.
@@ -18,6 +18,9 @@ from chekhov_app.workbench import Workbench
 
 POSES = ("above_fixture", "fixture_left", "above_bin", "left_drop", "handover")
 SLACK_S = 3.0
+# Sideways 0.1 s pushes the tube absorbs (bench executive: link 4 absorbs up to 40 N); the light wrist links move
+# far more per newton, so their envelope is smaller.
+PUSH_ENVELOPE_N = {2: 40.0, 3: 40.0, 4: 40.0, 5: 10.0, 6: 10.0}
 
 
 @pytest.fixture(scope="module")
@@ -38,9 +41,9 @@ def _random_run(scene, wb, clean, seed):
     ds = []
     kinds = rng.random(4) < (0.7, 0.4, 0.3, 0.5)
     if kinds[0]:
-        f = rng.uniform(5.0, 40.0) * rng.choice([-1.0, 1.0])
-        ds.append(Push(at_s=float(rng.uniform(0.3, arrive[0])), link=int(rng.integers(2, 7)),
-                       force_n=(0.0, float(f), 0.0), duration_s=0.1))
+        link = int(rng.integers(2, 7))
+        f = rng.uniform(5.0, PUSH_ENVELOPE_N[link]) * rng.choice([-1.0, 1.0])
+        ds.append(Push(at_s=float(rng.uniform(0.3, arrive[0])), link=link, force_n=(0.0, float(f), 0.0), duration_s=0.1))
     if kinds[1]:
         ds.append(Delay(at_s=float(rng.uniform(0.2, arrive[0])), duration_s=float(rng.uniform(0.1, 0.5))))
     if kinds[2]:

@@ -1,28 +1,203 @@
-"""Swept-volume index against a brute-force coal check of every edge at the same configurations."""
+"""Swept-volume index against coal: the blocked set on random boxes, and each geometric kernel on its own."""
 
 from __future__ import annotations
 
+import coal
 import numpy as np
+import pinocchio as pin
+import pytest
 
 from chekhov_app.collision import ObstacleProbe
+from chekhov_app.roadmap.index import (BAND_M, BOX, CAPSULE, CYLINDER, FREE, HIT, UNDECIDED, GeomTable, SweptIndex,
+                                       _box_tuple, _capsule_state, _chunk_table, _geom_state, _outer_capsules,
+                                       _rotation, geom_capsules, seg_box_dist2)
 from chekhov_app.scene import Box
 
 
-def test_blocked_set_equals_brute_force_on_random_boxes(roadmap, robot):
-    rng = np.random.default_rng(5)
-    probe_margin = roadmap.margin_m
-    tip = np.array([robot.fk(q, frame="tool")[:3, 3] for q in roadmap.nodes])
-    lo, hi = tip.min(axis=0) - 0.3, tip.max(axis=0) + 0.3
+def _unit(rng, n=4):
+    v = rng.normal(size=n)
+    return v / np.linalg.norm(v)
+
+
+def _capsule_pose(a, b):
+    """coal transform of a capsule (z axis) running from a to b."""
+    R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0, 1]), (b - a) / np.linalg.norm(b - a)).matrix()
+    return coal.Transform3s(R, (a + b) / 2)
+
+
+def _coal_hit(shape, tf, half, R, c, margin):
+    req, res = coal.CollisionRequest(), coal.CollisionResult()
+    req.security_margin = margin
+    return bool(coal.collide(shape, tf, coal.Box(*(2 * half)), coal.Transform3s(R, c), req, res))
+
+
+@pytest.fixture(scope="module")
+def brute(roadmap, robot):
     pair_of_sample = np.searchsorted(roadmap.sample_offsets, np.arange(len(roadmap.sample_q)), side="right") - 1
-    n_hit = 0
-    for trial in range(200):
-        size = tuple(rng.uniform(0.1, 0.6, 3))
-        wxyz = rng.normal(size=4)
-        box = Box("probe", size, tuple(rng.uniform(lo, hi)), tuple(wxyz / np.linalg.norm(wxyz)))
-        brute = np.unique(pair_of_sample[ObstacleProbe(robot, box, probe_margin).collides(roadmap.sample_q)])
-        fast = roadmap.blocked_pairs(box, robot)
-        assert np.array_equal(fast, brute), f"trial {trial}: index {len(fast)} vs brute force {len(brute)}"
-        n_hit += len(brute) > 0
+
+    def blocked(box, margin):
+        return np.unique(pair_of_sample[ObstacleProbe(robot, box, margin).collides(roadmap.sample_q)])
+
+    return blocked
+
+
+def test_blocked_set_equals_brute_force_on_random_boxes(roadmap, robot, brute):
+    rng = np.random.default_rng(5)
+    tip = robot.fk_batch(roadmap.nodes, "tool")[:, :3, 3]
+    lo, hi = tip.min(axis=0) - 0.3, tip.max(axis=0) + 0.3
+    n_hit = n_partial = undecided = 0
+    for trial in range(240):
+        box = Box("probe", tuple(rng.uniform(0.1, 0.6, 3)), tuple(rng.uniform(lo, hi)), tuple(_unit(rng)))
+        want = brute(box, roadmap.margin_m)
+        got = roadmap.blocked_pairs(box, robot)
+        assert np.array_equal(got, want), f"trial {trial}: index {len(got)} vs brute force {len(want)}: {box}"
+        n_hit += len(want) > 0
+        n_partial += 0 < len(want) < len(roadmap.pairs)
         edges = roadmap.blocked_by(box)
-        assert set(roadmap.edge_pair[edges].tolist()) == set(brute.tolist())
-    assert n_hit > 50  # the boxes really hit the roadmap
+        assert np.all(np.diff(edges) > 0) and set(roadmap.edge_pair[edges].tolist()) == set(want.tolist())
+        undecided += len(roadmap.index.query(box.position, box.wxyz, box.size, roadmap.margin_m).undecided)
+    assert n_hit > 80 and n_partial > 60  # the boxes really cut the roadmap
+    assert undecided < 1e-3 * 240 * len(roadmap.sample_q)  # coal confirms only a sliver of the configurations
+
+
+def test_boxes_at_the_base_thin_plates_and_smaller_margins(roadmap, robot, brute):
+    """Near the fixed base (decided once per query), slabs thinner than a voxel, and margins below the index's."""
+    rng = np.random.default_rng(11)
+    base = np.array([0.0, 0.0, 0.8])
+    boxes = [Box("b", tuple(rng.uniform(0.05, 0.3, 3)), tuple(base + rng.uniform(-0.25, 0.25, 3)), tuple(_unit(rng)))
+             for _ in range(25)]
+    tip = robot.fk_batch(roadmap.nodes, "tool")[:, :3, 3]
+    for _ in range(25):
+        size = (rng.uniform(0.3, 0.8), rng.uniform(0.3, 0.8), 0.01)
+        boxes.append(Box("plate", size, tuple(rng.choice(tip) + rng.normal(0, 0.05, 3)), tuple(_unit(rng))))
+    all_blocked = 0
+    for k, box in enumerate(boxes):
+        for margin in (roadmap.margin_m, 0.007, 0.0):
+            want = brute(box, margin)
+            got = roadmap.blocked_pairs(box, robot, margin_m=margin)
+            assert np.array_equal(got, want), f"box {k} margin {margin}: {len(got)} vs {len(want)}: {box}"
+            all_blocked += len(want) == len(roadmap.pairs)
+    assert all_blocked > 5  # some boxes do touch the base (every pair blocked)
+
+
+def test_margin_above_the_index_margin_is_rejected(roadmap):
+    box = Box("b", (0.1, 0.1, 0.1), (0.5, 0.0, 1.0))
+    with pytest.raises(ValueError, match="margin_m"):
+        roadmap.blocked_pairs(box, margin_m=roadmap.index.margin_m * 2)
+    with pytest.raises(ValueError, match="margin_m"):
+        roadmap.blocked_by(box, margin_m=float("nan"))
+
+
+def test_segment_box_distance_matches_coal():
+    """seg_box_dist2 against coal's capsule-box distance (capsule radius subtracted back out)."""
+    rng = np.random.default_rng(2)
+    r = 0.01
+    checked = 0
+    for _ in range(3000):
+        half = rng.uniform(0.01, 0.4, 3)
+        R, c = _rotation(*_unit(rng)), rng.normal(0, 0.2, 3)
+        a = c + rng.normal(0, 0.45, 3)
+        d = rng.normal(0, 0.3, 3) * rng.choice([0.0, 0.02, 1.0, 2.0])
+        if np.linalg.norm(d) < 1e-9:
+            d = np.array([0.0, 0.0, 1e-9])
+        ours = np.sqrt(seg_box_dist2(*(R.T @ (a - c)), *(R.T @ d), *half))  # the segment in the box frame
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        dist = coal.distance(coal.Capsule(r, float(np.linalg.norm(d))), _capsule_pose(a, a + d), coal.Box(*(2 * half)),
+                             coal.Transform3s(R, c), req, res)
+        if dist > 1e-4:
+            assert ours - r == pytest.approx(dist, abs=2e-6)
+            checked += 1
+        else:
+            assert ours < r + 1e-4
+    assert checked > 1000
+
+
+def test_capsule_state_agrees_with_coal_collide():
+    """FREE / HIT decisions of the per-geom test equal coal's collide with the same security margin."""
+    rng = np.random.default_rng(3)
+    margin = 0.02
+    counts = {FREE: 0, HIT: 0, UNDECIDED: 0}
+    for _ in range(3000):
+        half = rng.uniform(0.05, 0.3, 3)
+        R, c = _rotation(*_unit(rng)), rng.normal(0, 0.05, 3)
+        r, hl = rng.uniform(0.01, 0.09), rng.uniform(1e-3, 0.2)
+        axis = _unit(rng, 3)
+        mid = c + _unit(rng, 3) * rng.uniform(0, 0.6)
+        a, b = mid - hl * axis, mid + hl * axis
+        st = _capsule_state(*a, *b, _box_tuple(c, R, half), r + margin, True, BAND_M)
+        counts[st] += 1
+        if st != UNDECIDED:
+            assert (st == HIT) == _coal_hit(coal.Capsule(r, 2 * hl), _capsule_pose(a, b), half, R, c, margin)
+    assert counts[FREE] > 500 and counts[HIT] > 500 and counts[UNDECIDED] < 30
+
+
+def test_robot_geom_states_agree_with_coal(robot):
+    """Every robot geom (capsules, the palm box, the flange and base cylinders) at random configurations near
+    random boxes: each decision equals coal's collide with the same margin, and almost none stay undecided."""
+    rng = np.random.default_rng(4)
+    table = GeomTable.of(robot)
+    assert {CAPSULE, CYLINDER, BOX} <= set(table.kind.tolist()) and table.fixed.sum() >= 1
+    gm = robot.geometry_model()
+    gd = pin.GeometryData(gm)
+    data = robot.model.createData()
+    lim = robot.limits
+    decided = {(k, hit): 0 for k in (CAPSULE, CYLINDER, BOX) for hit in (False, True)}
+    undecided = 0
+    for trial in range(1500):
+        q = rng.uniform(lim.position_lower, lim.position_upper)
+        geo = geom_capsules(robot, q[None])[0]
+        geo[:, 0:6] = geo[:, 0:6].astype(np.float32)  # as stored in the index
+        pin.forwardKinematics(robot.model, data, q)
+        pin.updateGeometryPlacements(robot.model, data, gm, gd)
+        g = int(rng.choice(np.flatnonzero(table.kind != CAPSULE))) if trial % 3 else int(rng.integers(len(table.names)))
+        M = gd.oMg[g]
+        half = rng.uniform(0.01, 0.3, 3)
+        R, c = _rotation(*_unit(rng)), M.translation + _unit(rng, 3) * rng.uniform(0.0, 0.45)
+        margin = float(rng.choice([0.02, 0.005, 1e-5]))
+        st = _geom_state(*geo[g, 0:9], int(table.kind[g]), table.radius[g], *table.half[g], table.inner_scale[g],
+                         table.inner_radius[g], _box_tuple(c, R, half), margin, BAND_M)
+        hit = _coal_hit(gm.geometryObjects[g].geometry, coal.Transform3s(M.rotation, M.translation), half, R, c, margin)
+        if st == UNDECIDED:
+            undecided += 1
+        else:
+            assert (st == HIT) == hit, (trial, table.names[g], st, hit)
+            decided[int(table.kind[g]), hit] += 1
+    assert min(decided.values()) > 40, decided
+    assert undecided <= 3
+
+
+def _dist_to_segment(p, A, B):
+    ab = B - A
+    t = np.clip(np.dot(p - A, ab) / max(np.dot(ab, ab), 1e-300), 0, 1)
+    return np.linalg.norm(p - A - t * ab)
+
+
+def test_chunks_segments_and_chunk_capsules(roadmap, robot):
+    """Chunks cut each pair's configurations, segments group <= 32 chunks of one pair, and each chunk capsule
+    contains the capsule of its geom at every configuration of the chunk."""
+    table = GeomTable.of(robot)
+    offsets = roadmap.sample_offsets[:13]
+    Q = roadmap.sample_q[: offsets[-1]]
+    caps = geom_capsules(robot, Q)
+    index = SweptIndex.build(caps, offsets, table, roadmap.margin_m)
+    moving = np.flatnonzero(~table.fixed)
+    assert np.array_equal(index.moving, moving)
+    offs, pair = _chunk_table(offsets, 4)
+    assert offs[0] == 0 and offs[-1] == len(Q) and np.all(np.diff(offs) >= 1) and np.all(np.diff(offs) <= 4)
+    assert np.array_equal(np.searchsorted(offsets, offs[:-1], side="right") - 1, pair)
+    assert np.array_equal(index.chunk_offsets, offs)
+    sc, sp, ps = index.seg_chunks, index.seg_pair, index.pair_segs
+    assert sc[0] == 0 and sc[-1] == len(pair) and np.all(np.diff(sc) >= 1) and np.all(np.diff(sc) <= 32)
+    assert np.array_equal(np.repeat(sp, np.diff(sc)), pair)
+    assert np.array_equal(np.repeat(np.arange(12), np.diff(ps)), sp)
+    radius = np.broadcast_to(table.radius[moving][None, :, None], (len(Q), len(moving), 1))
+    own = np.concatenate([caps[:, moving, 0:6], radius], axis=2).astype(np.float32)
+    cc = index.chunk_caps.transpose(1, 0, 2)  # stored geom-major
+    assert np.array_equal(_outer_capsules(own, offs), cc)
+    cc = cc.astype(float)
+    for ch in range(len(pair)):
+        for s in range(offs[ch], offs[ch + 1]):
+            for gi, g in enumerate(moving):
+                for p in (caps[s, g, 0:3], caps[s, g, 3:6]):
+                    inside = _dist_to_segment(p, cc[ch, gi, 0:3], cc[ch, gi, 3:6]) + table.radius[g]
+                    assert inside <= cc[ch, gi, 6] + 1e-6
