@@ -28,13 +28,20 @@ MAX_TIME_S = 3600.0  # any time stamp, window or duration
 JOINT_ABS_MAX_RAD = 2 * math.pi  # sanity bound before the (robot-specific) joint limits are applied
 
 NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
-CTRL_RE = re.compile(r"[\x00-\x1f\x7f\u2028\u2029\x85]")
+CTRL_RE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")  # C0, DEL, C1 (e.g. CSI \x9b), line breaks
 _SHOW_MAX = 60
 
 
 def one_line(text: str) -> str:
     """Escape every line break / control character so a message can never span lines."""
     return CTRL_RE.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), text)
+
+
+def key_text(key: str) -> str:
+    """A key as messages name it: bare when TOML allows, else quoted; a long key is shortened."""
+    if len(key) > _SHOW_MAX:
+        key = key[: _SHOW_MAX - 3] + "..."
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else '"' + key + '"'
 
 
 def show(value: Any) -> str:

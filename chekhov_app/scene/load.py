@@ -27,10 +27,6 @@ _BOX_KEYS = ("name", "size", "position", "wxyz")
 _AT_RE = re.compile(r"\s*\(at (line (\d+), column (\d+)|end of document)\)\s*$")
 
 
-def _key_text(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else '"' + key + '"'
-
-
 def _check_keys(table: dict, where: str | None, required: Iterable[str], optional: Iterable[str] = ()) -> None:
     required, optional = list(required), list(optional)
     allowed = required + optional
@@ -38,7 +34,7 @@ def _check_keys(table: dict, where: str | None, required: Iterable[str], optiona
         if key not in allowed:
             hint = difflib.get_close_matches(key, allowed, n=1, cutoff=0.75)
             why = f"did you mean '{hint[0]}'?" if hint else f"expected one of: {', '.join(allowed)}"
-            c.fail(c.join_field(where, _key_text(key)), f"unknown key ({why})")
+            c.fail(c.join_field(where, c.key_text(key)), f"unknown key ({why})")
     for key in required:
         if key not in table:
             c.fail(c.join_field(where, key), "missing (required)")
@@ -167,6 +163,8 @@ def scene_from_dict(doc: dict, *, base_dir: Path | None = None, path: Path | Non
 
 def parse_toml(text: str, file: str | None = None) -> dict:
     """tomllib with its errors turned into one SceneError line (field = line and column)."""
+    if not isinstance(text, str):
+        raise c.error(f"expected TOML text (a str), got {c.kind_of(text)}", "text", file)
     if text.startswith("\ufeff"):
         text = text[1:]
     try:

@@ -13,6 +13,7 @@ or in what ``save_scene`` writes.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
@@ -60,6 +61,15 @@ def _items(value: Any, field_name: str, cls: type | tuple[type, ...], max_n: int
         if not isinstance(item, cls):
             c.fail(f"{field_name}[{i}]", f"expected {what}, got {c.kind_of(item)}")
     return items
+
+
+def _as_tuple(value: Any) -> Any:
+    """An array or other iterable of numbers as a tuple; anything else unchanged, for the checks to reject."""
+    if isinstance(value, np.ndarray):
+        return tuple(value.tolist()) if value.ndim == 1 else value
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Iterable):
+        return value
+    return tuple(value)
 
 
 def _known(names: Iterable[str]) -> str:
@@ -127,7 +137,7 @@ def limits_from_overrides(overrides: Mapping[str, Any]) -> Limits:
     values: dict[str, tuple[float, ...]] = {}
     for key, value in overrides.items():
         if key not in FIELD_NAMES:
-            c.fail(f"limits.{key}", f"unknown key (expected one of: {', '.join(FIELD_NAMES)})")
+            c.fail(f"limits.{c.key_text(key)}", f"unknown key (expected one of: {', '.join(FIELD_NAMES)})")
         positive = key not in ("position_lower", "position_upper")
         values[key] = c.vector(value, f"limits.{key}", NDOF, lo=0.0 if positive else -c.JOINT_ABS_MAX_RAD,
                                hi=1e9 if positive else c.JOINT_ABS_MAX_RAD, lo_open=positive)
@@ -190,11 +200,11 @@ class Pose:
 
     @classmethod
     def joints(cls, name: str, q: Iterable[float]) -> "Pose":
-        return cls(name, q=tuple(np.asarray(q, dtype=float).tolist()))
+        return cls(name, q=_as_tuple(q))
 
     @classmethod
     def tool(cls, name: str, position: Iterable[float], wxyz: Iterable[float], seed: Iterable[float] | None = None) -> "Pose":
-        return cls(name, tool_position=tuple(position), tool_wxyz=tuple(wxyz), seed=None if seed is None else tuple(seed))
+        return cls(name, tool_position=_as_tuple(position), tool_wxyz=_as_tuple(wxyz), seed=None if seed is None else _as_tuple(seed))
 
     @property
     def is_tool_pose(self) -> bool:
@@ -376,6 +386,8 @@ class Scene:
         _set(self, "tasks", _items(self.tasks, "task", Task, MAX_TASKS, "tasks"))
         _set(self, "scenarios", _items(self.scenarios, "scenario", Scenario, MAX_SCENARIOS, "scenarios"))
         if self.path is not None and not isinstance(self.path, Path):
+            if not isinstance(self.path, (str, os.PathLike)):
+                c.fail("path", f"expected a file path, got {c.kind_of(self.path)}")
             _set(self, "path", Path(self.path))
         self._check_references()
         current = {(p, self.robot) for p in self.poses if p.is_tool_pose}
@@ -460,7 +472,13 @@ class Scene:
 
     # ----------------------------------------------------------------------------- look-ups
 
+    def _name_arg(self, name: Any, field_name: str) -> str:
+        if not isinstance(name, str):
+            raise c.error(f"expected a name, got {c.kind_of(name)}", field_name, str(self.path) if self.path else None)
+        return name
+
     def _lookup(self, attr: str, name: str, what: str) -> Any:
+        self._name_arg(name, self._SECTIONS[attr])
         for item in getattr(self, attr):
             if item.name == name:
                 return item
@@ -477,6 +495,7 @@ class Scene:
         return self._lookup("scenarios", name, "scenario")
 
     def obstacle(self, name: str) -> Obstacle:
+        self._name_arg(name, "obstacle")
         for o in (*self.static, *self.movable):
             if o.name == name:
                 return o
@@ -506,6 +525,8 @@ class Scene:
     def with_pose(self, pose: Pose, *, q: Iterable[float] | None = None) -> "Scene":
         """Add ``pose``, or replace the pose of the same name in place. For a tool pose, ``q`` may give
         its already-known IK solution (e.g. from the UI's live IK); it is checked against the limits."""
+        if not isinstance(pose, Pose):
+            raise c.error(f"expected a Pose, got {c.kind_of(pose)}", "pose")
         poses = list(self.poses)
         names = [p.name for p in poses]
         if pose.name in names:
@@ -516,7 +537,7 @@ class Scene:
         if q is not None:
             if not pose.is_tool_pose:
                 raise c.error("q is only for tool poses; a joint pose carries its own q", f"pose {pose.name!r}")
-            solved[(pose, self.robot)] = tuple(np.asarray(q, dtype=float).tolist())
+            solved[(pose, self.robot)] = _as_tuple(q)  # checked (7 finite numbers within the limits) on construction
         return self._edited(poses=tuple(poses), solved=solved)
 
     def without_pose(self, name: str) -> "Scene":
@@ -544,6 +565,9 @@ class Scene:
         return self._edited(poses=poses, tasks=tasks, scenarios=scenarios, solved=solved)
 
     def _with_obstacle(self, attr: str, obstacle: Obstacle) -> "Scene":
+        allowed = Box if attr == "movable" else tuple(OBSTACLE_TYPES.values())
+        if not isinstance(obstacle, allowed):
+            raise c.error(f"expected {'a Box' if attr == 'movable' else 'an obstacle'}, got {c.kind_of(obstacle)}", attr)
         items = list(getattr(self, attr))
         names = [o.name for o in items]
         if obstacle.name in names:
@@ -557,7 +581,7 @@ class Scene:
         return self._with_obstacle("movable", box)
 
     def without_movable(self, name: str) -> "Scene":
-        if name not in {b.name for b in self.movable}:
+        if self._name_arg(name, "movable") not in {b.name for b in self.movable}:
             raise c.error(f"no movable obstacle named {c.show(name)}", "movable")
         return self._edited(movable=tuple(b for b in self.movable if b.name != name))
 
@@ -565,6 +589,6 @@ class Scene:
         return self._with_obstacle("static", obstacle)
 
     def without_static(self, name: str) -> "Scene":
-        if name not in {o.name for o in self.static}:
+        if self._name_arg(name, "static") not in {o.name for o in self.static}:
             raise c.error(f"no static obstacle named {c.show(name)}", "static")
         return self._edited(static=tuple(o for o in self.static if o.name != name))

@@ -121,16 +121,59 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+def temp_path(target: Path) -> Path:
+    """Where a writer stages a new ``target``: hidden, in the same folder, tagged with the writer's pid."""
+    return target.parent / f".{target.name}.{os.getpid()}-{secrets.token_hex(6)}.tmp"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (OSError, OverflowError):  # another user's process (EPERM), or not a pid at all: keep its file
+        return True
+    return True
+
+
+def remove_stale_temps(target: Path) -> int:
+    """Delete the temp files of ``target`` whose writer is gone (SIGKILL, power loss); returns how many.
+
+    A killed writer cannot clean up after itself, so each writer sweeps before it stages its own file.
+    Temp files of live processes (a concurrent writer) and of other naming schemes are left alone.
+    """
+    prefix, removed = f".{target.name}.", 0
+    try:
+        entries = list(os.scandir(target.parent))
+    except OSError:
+        return 0
+    for entry in entries:
+        name = entry.name
+        if not (name.startswith(prefix) and name.endswith(".tmp")):
+            continue
+        pid, _, token = name[len(prefix):-4].partition("-")
+        if not (pid.isascii() and pid.isdigit() and token) or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        try:
+            os.unlink(entry.path)
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Replace ``path`` with ``data`` all at once: temp file in the same folder, fsync, os.replace.
 
-    On any failure the old file is untouched and the temp file removed. A symlinked target keeps its
-    link (the file it points to is replaced). New files get the usual 0666 & ~umask permissions; an
-    existing file keeps its mode.
+    On any failure the old file is untouched and the temp file removed; temp files of writers that were
+    killed before they could remove theirs are swept first. A symlinked target keeps its link (the file
+    it points to is replaced). New files get the usual 0666 & ~umask permissions; an existing file keeps
+    its mode.
     """
     target = Path(os.path.realpath(path))
     directory = target.parent
-    tmp = directory / f".{target.name}.{secrets.token_hex(6)}.tmp"
+    remove_stale_temps(target)
+    tmp = temp_path(target)
     file = str(path)
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
