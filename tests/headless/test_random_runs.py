@@ -70,6 +70,11 @@ def _random_run(scene, wb, clean, seed):
 
 
 def _check(results):
+    esc = {k: sum(r["escalations"][k] for _, r, _ in results) for k in ("absorb", "reschedule", "replan", "stop")}
+    met = sum(all(g["met"] for g in r["goals"]) for _, r, _ in results)
+    print(f"\n{len(results)} runs: windows met in {met}; escalations {esc}; "
+          f"contacts {sum(r['contact_count'] for _, r, _ in results)}; "
+          f"disturbances {sum(len(d) for _, _, d in results)}")
     contacts = [(s, r["contact_count"]) for s, r, _ in results if r["contact_count"]]
     assert not contacts, f"robot-obstacle contacts in runs {contacts}"
     missed = [(s, r) for s, r, _ in results if not all(g["met"] for g in r["goals"])]
