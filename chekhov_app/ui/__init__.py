@@ -7,8 +7,9 @@ dynamics, deterministic, used by most tests). ``chekhov_app.ui.cli.serve`` is wh
 """
 
 from .app import WorkbenchApp, host_warning
+from .bounds import InputBounds
 from .driver import Driver, DriverEvent, DriverState, KinematicPreviewDriver
 from .executive_driver import ExecutiveDriver
 
-__all__ = ["Driver", "DriverEvent", "DriverState", "ExecutiveDriver", "KinematicPreviewDriver", "WorkbenchApp",
-           "host_warning"]
+__all__ = ["Driver", "DriverEvent", "DriverState", "ExecutiveDriver", "InputBounds", "KinematicPreviewDriver",
+           "WorkbenchApp", "host_warning"]

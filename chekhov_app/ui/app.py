@@ -19,12 +19,14 @@ when the segment being flown is itself blocked does it replan from the arm's cur
 
 from __future__ import annotations
 
+import ipaddress
 import math
 import sys
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import viser
@@ -32,6 +34,7 @@ import viser
 from ..errors import ChekhovError, PlanningError
 from ..robot.limits import NDOF
 from ..scene import Box, Delay, Freeze, Push
+from .bounds import InputBounds, check_bindable, one_line, save_target
 from .driver import Driver, DriverEvent, KinematicPreviewDriver
 from .tasks import TaskRun
 from .views import ARM, GHOST_BAD, GHOST_OK, GHOST_TARGET, ArmView, ObstacleView, PlanView, RoadmapView
@@ -63,10 +66,15 @@ class WorkbenchApp:
     """Serve the workbench for ``wb`` on ``host:port`` (port 0 = any free port). Call ``start()``/``stop()``."""
 
     def __init__(self, wb, *, host: str = "127.0.0.1", port: int = 8080, driver: Driver | None = None,
-                 frame_hz: float = 60.0, frame_loop: bool = True, verbose: bool = False):
+                 frame_hz: float = 60.0, frame_loop: bool = True, verbose: bool = False,
+                 bounds: InputBounds | None = None):
         if not (isinstance(frame_hz, (int, float)) and 1.0 <= frame_hz <= 240.0):
             raise ValueError(f"frame_hz: expected 1..240, got {frame_hz!r}")
         self.wb = wb
+        #: What the browser may create, move and name (the page has no authentication; see bounds.py).
+        self.bounds = bounds or InputBounds.around(wb.scene.robot.mount_position)
+        path = wb.scene.path
+        self.scene_dir = Path(path).resolve().parent if path is not None else None  # the only folder saves go to
         self.frame_hz = float(frame_hz)
         self.driver: Driver = driver or KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
         self._self_planning = bool(getattr(self.driver, "plans_itself", False))  # the executive plans on its own
@@ -94,6 +102,7 @@ class WorkbenchApp:
         self._since_track = 0.0
         self._last_event_t = 0.0
         self._frame_loop_on = bool(frame_loop)
+        check_bindable(host)  # OSError now: viser would wait forever on an address this machine does not have
         self.server = viser.ViserServer(host=host, port=port, verbose=verbose, label="Chekhov workbench")
         self.worker = Worker(on_error=self._job_failed, idle=self._idle)
         self._frame_thread = threading.Thread(target=self._frame_loop, name="chekhov-ui-frames", daemon=True)
@@ -245,6 +254,8 @@ class WorkbenchApp:
         self.add_box_btn.on_click(lambda _: self.request_add_box())
         self.remove_box_btn.on_click(lambda _: self.request_remove_box(self.box_dd.value))
         self.author_cb.on_update(lambda _: self.request_authoring(bool(self.author_cb.value)))
+        for text in (self.pose_name, self.rename_txt):
+            self._bound_text(text)
         self.add_pose_btn.on_click(lambda _: self.request_add_pose(self.pose_name.value))
         self.rename_btn.on_click(lambda _: self.request_rename_pose(self.pose_dd.value, self.rename_txt.value))
         self.delete_btn.on_click(lambda _: self.request_delete_pose(self.pose_dd.value))
@@ -253,6 +264,20 @@ class WorkbenchApp:
         self.show_tube.on_update(lambda _: self.worker.submit(self._apply_visibility, key="visibility"))
         self.show_free.on_update(lambda _: self.worker.submit(
             lambda: self.roadmap.set_show_free(bool(self.show_free.value)), key="free-edges"))
+
+    def _bound_text(self, handle) -> None:
+        """Clear a text field as soon as a browser sets it longer than a name may be: viser keeps a field's value
+        and replays it to every client that connects, so an unbounded value would be served to all of them.
+        (Cleared, not cut: a silently shortened name is not the name the user meant.)"""
+        limit = self.bounds.max_name_len
+
+        async def _clamp(_) -> None:  # async: on viser's event loop, in order with the field's own updates
+            value = handle.value
+            if len(value) > limit:
+                handle.value = ""
+                self._set_status(f"error: {handle.label}: at most {limit} characters (got {len(value)}); cleared")
+
+        handle.on_update(_clamp)
 
     # ================================================================================ requests
     # Thread-safe and non-blocking: each one submits a worker job. Tests call these directly.
@@ -264,7 +289,7 @@ class WorkbenchApp:
         self.worker.submit(lambda: self._move(name, p, w, t0, not from_gizmo), key=("move", name))
 
     def request_add_box(self, size=NEW_BOX_SIZE_M, position=NEW_BOX_POSITION) -> None:
-        self.worker.submit(lambda: self._add_box(tuple(size), tuple(position)))
+        self.worker.submit(lambda: self._add_box(size, position))
 
     def request_remove_box(self, name: str) -> None:
         self.worker.submit(lambda: self._remove_box(name))
@@ -277,10 +302,10 @@ class WorkbenchApp:
         self.worker.submit(lambda: self._authoring(on), key="authoring")
 
     def request_add_pose(self, name: str) -> None:
-        self.worker.submit(lambda: self._add_pose(str(name).strip()))
+        self.worker.submit(lambda: self._add_pose(name))
 
     def request_rename_pose(self, old: str, new: str) -> None:
-        self.worker.submit(lambda: self._rename_pose(str(old), str(new).strip()))
+        self.worker.submit(lambda: self._rename_pose(str(old), new))
 
     def request_delete_pose(self, name: str) -> None:
         self.worker.submit(lambda: self._delete_pose(str(name)))
@@ -323,6 +348,12 @@ class WorkbenchApp:
         box = self.wb.obstacles.get(name)
         if box is None:
             return  # removed while the drag was in flight
+        try:
+            position = self.bounds.check_position(f"move {name}", position)
+            wxyz = self.bounds.check_wxyz(f"move {name}", wxyz)
+        except ChekhovError:
+            self.obstacles.set_pose(box)  # the gizmo goes back to where the planner has the box
+            raise
         if np.allclose(box.position, position, rtol=0, atol=1e-9) and np.allclose(box.wxyz, wxyz, rtol=0, atol=1e-12):
             return  # a repeated pose (e.g. the last drag update echoed at drag end): no event
         self._set_active_pair()
@@ -332,6 +363,9 @@ class WorkbenchApp:
         self._after_obstacle_event(report, t_submit)
 
     def _add_box(self, size, position) -> None:
+        self.bounds.check_box_count(len(self.wb.obstacles))
+        size = self.bounds.check_size("add box", size)
+        position = self.bounds.check_position("add box", position)
         taken = set(self.wb.obstacles) | {o.name for o in self.wb.scene.static}
         while True:
             self._box_counter += 1
@@ -359,9 +393,11 @@ class WorkbenchApp:
 
     def _after_obstacle_event(self, report, t_submit: float) -> None:
         self._last_event_t = time.perf_counter()
-        # One atomic block for the whole event, so the browser gets recolour, plan and status as one batch.
+        # Replanning runs outside the atomic block: while a block is open viser sends nothing to any client,
+        # and with the executive a replan takes ~0.1 s, so back-to-back drag events starved every websocket.
+        # The new plan is drawn in its own batch (_show_plan); recolour, status and figures go as one batch.
+        changed_plan = self._replan_after(report)
         with self.server.atomic():
-            changed_plan = self._replan_after(report)
             self.roadmap.recolor(self.wb.blocked_edges())
             ui_ms = (time.perf_counter() - t_submit) * 1e3
             m = self.metrics
@@ -384,9 +420,12 @@ class WorkbenchApp:
         return True
 
     def _job_failed(self, err: BaseException) -> None:
-        msg = str(err) if isinstance(err, (ChekhovError, ValueError)) else f"{type(err).__name__}: {err}"
+        user = isinstance(err, (ChekhovError, ValueError))
+        msg = one_line(str(err) if user else f"{type(err).__name__}: {err}")
         self._event(f"error: {msg}")
-        if not isinstance(err, (ChekhovError, ValueError)):
+        if user:  # a refused request: say why where the user looks (the state did not change)
+            self._set_status(f"error: {msg}")
+        else:
             print(f"chekhov serve: internal error in a UI job: {type(err).__name__}: {err}", file=sys.stderr)
 
     # ------------------------------------------------------------------------------ planning
@@ -738,6 +777,8 @@ class WorkbenchApp:
         self.server.flush()
 
     def _add_pose(self, name: str) -> None:
+        name = self.bounds.check_name("add pose", name)
+        self.bounds.check_pose_count(len(self.wb.node_names))
         if self._ik_q is None or not self._ik_ok:
             self._event("add pose: enable the tool gizmo and reach a valid (green) IK solution first")
             return
@@ -746,6 +787,7 @@ class WorkbenchApp:
         self._poses_changed(select=name)
 
     def _rename_pose(self, old: str, new: str) -> None:
+        new = self.bounds.check_name("rename", new)
         self.wb.rename_pose(old, new)
         if self.task is not None:
             self.task.rename(old, new)
@@ -761,7 +803,8 @@ class WorkbenchApp:
         self._poses_changed()
 
     def _save(self, path) -> None:
-        saved = self.wb.save_scene(path)
+        target = save_target(path, self.scene_dir, self.wb.scene.path)
+        saved = self.wb.save_scene(target)
         self.save_md.content = f"saved {saved.path}"
         self._event(f"scene saved to {saved.path}")
 
@@ -901,5 +944,10 @@ def host_warning(host: str) -> str | None:
     """One line to print when the page is reachable beyond this machine (it has no authentication)."""
     if host in LOCAL_HOSTS:
         return None
+    try:
+        if ipaddress.ip_address(host).is_loopback:  # 127.0.0.0/8, ::1
+            return None
+    except ValueError:  # a host name other than localhost: it may resolve to any interface
+        pass
     return (f"warning: --host {host} exposes the workbench to the network; anyone who can reach it can move "
             "obstacles and save the scene (no authentication)")

@@ -37,6 +37,7 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
     """
     from ..workbench import Workbench
     from .app import WorkbenchApp, host_warning
+    from .bounds import check_bindable
     from .driver import KinematicPreviewDriver
     from .executive_driver import ExecutiveDriver
 
@@ -46,6 +47,10 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
     warning = host_warning(host)
     if warning:
         print(f"chekhov serve: {warning}", file=sys.stderr)
+    try:  # before the scene loads: a host this machine cannot listen on fails at once, in one line
+        check_bindable(host)
+    except OSError as err:
+        raise ChekhovError(f"--host: cannot listen on {host!r} ({err.strerror or err})") from None
     t0 = time.perf_counter()
     wb = Workbench.from_scene(scene, progress=progress, defer_restore=True)
     print(f"chekhov serve: {scene}: roadmap {wb.roadmap_source}, {len(wb.nodes)} nodes, {len(wb.edges)} edges "

@@ -47,3 +47,13 @@ def app(wb):
     a = WorkbenchApp(wb, port=0).start()
     yield a
     a.stop()
+
+
+@pytest.fixture
+def ui(wb):
+    """A started WorkbenchApp without its frame loop (tests drive it), stopped afterwards."""
+    from chekhov_app.ui import WorkbenchApp
+
+    a = WorkbenchApp(wb, port=0, frame_loop=False).start()
+    yield a
+    a.stop()

@@ -15,11 +15,6 @@ from chekhov_app.ui import WorkbenchApp
 from chekhov_app.ui.views import GHOST_BAD, GHOST_OK
 
 
-@pytest.fixture
-def ui(wb):
-    a = WorkbenchApp(wb, port=0, frame_loop=False).start()
-    yield a
-    a.stop()
 
 
 def settle(app):
@@ -167,7 +162,7 @@ def test_tool_gizmo_ik_ghost_and_reasons(ui, wb):
     assert not ui._ik_ok and ("collision" in ui.ik_md.content or "unreachable" in ui.ik_md.content)
 
 
-def test_author_rename_save_and_delete_a_pose(ui, wb, tmp_path):
+def test_author_rename_save_and_delete_a_pose(ui, wb):
     ui.request_authoring(True)
     settle(ui)
     from chekhov_app.ui.app import _wxyz
@@ -181,7 +176,7 @@ def test_author_rename_save_and_delete_a_pose(ui, wb, tmp_path):
     ui.request_rename_pose("probe", "probe2")
     settle(ui)
     assert "probe2" in wb.node_names and "probe" not in ui.roadmap.labels and "probe2" in ui.roadmap.labels
-    out = tmp_path / "saved.toml"
+    out = wb.scene.path.parent / "saved.toml"  # saves are confined to the loaded scene's folder
     ui.request_save(out)
     settle(ui)
     saved = load_scene(out, resolve=False)
