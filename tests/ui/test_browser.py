@@ -57,11 +57,16 @@ def test_page_renders_the_arm_where_the_server_poses_it(app, browser):
         assert app.frame_rate_hz > 20 and rate > 1
         app.request_pause(True)
         assert app.wait_idle(10)
-        time.sleep(0.3)
-        q = app.wb.current_q
+        q = app.arm.q  # the pose the server last sent (the arm may have moved until the pause took effect)
         pos, _ = app.arm.body_poses(q)
         want = pos[app.arm.body_names.index("link4")]
-        np.testing.assert_allclose(br.node_world_position(page, "/arm/link4"), want, atol=1e-4)
+        deadline = time.monotonic() + 5.0  # software WebGL renders a few frames per second under load
+        while True:
+            got = br.node_world_position(page, "/arm/link4")
+            if np.allclose(got, want, atol=1e-4) or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        np.testing.assert_allclose(got, want, atol=1e-4)
         triangles = page.evaluate("() => window.__viserTestpoints.rendererInfo.render.triangles")
         assert triangles > 5000
         _not_blank(_shot(page, "workbench_loaded.png"))
