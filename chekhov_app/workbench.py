@@ -536,9 +536,8 @@ class Workbench:
     # ----------------------------------------------------------------------------------- poses
 
     def ik(self, position, wxyz=None, seed_q=None):
-        """IK for the tool at a world position (and orientation), rejecting collisions with the margin."""
-        from .robot.ik import IKResult  # noqa: F401  (the return type)
-
+        """IK (``robot.ik.IKResult``) for the tool at a world position (and orientation), rejecting collisions
+        with the margin; without ``wxyz`` the tool keeps its current orientation."""
         T = np.eye(4)
         T[:3, 3] = np.asarray(position, float).reshape(3)
         if wxyz is not None:
