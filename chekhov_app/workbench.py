@@ -104,12 +104,13 @@ class Workbench:
         self._m_compiled = len(roadmap.edges)
         self._extra = _Extra()
         self._tubes: dict[int, Any] = {}
-        self._static = CollisionChecker(self.robot, scene.static, (), margin_m=self.margin_m,
-                                        base_dir=scene.path.parent if scene.path else None,
-                                        allowed_self_pairs=roadmap.meta.get("allowed_self_pairs"))
-        self._checker = CollisionChecker(self.robot, scene.static, (), margin_m=self.margin_m,
-                                         base_dir=scene.path.parent if scene.path else None,
-                                         allowed_self_pairs=roadmap.meta.get("allowed_self_pairs"))
+        def static_checker():
+            return CollisionChecker(self.robot, scene.static, (), margin_m=self.margin_m,
+                                    base_dir=scene.path.parent if scene.path else None,
+                                    allowed_self_pairs=roadmap.meta.get("allowed_self_pairs"))
+
+        self._static = static_checker()  # compiled edges and authored poses: the static scene only
+        self._checker = static_checker()  # plans and is_valid: plus the movable obstacles (synced lazily)
         self._obstacles: dict[str, Any] = {}
         self._dirty: set[str] = set()  # obstacles the validity checker has not caught up with (synced on use)
         self._blocked_by: dict[str, np.ndarray] = {}
@@ -382,7 +383,8 @@ class Workbench:
                 eids += e_i
                 goal_events.append(len(nodes) - 1)
                 cur_node, cur_q = g_node, g_q
-            names = [self._name_of(v) for v in nodes]
+            by_id = {i: k for k, i in self._names.items()}
+            names = [by_id.get(v, "") for v in nodes]
             if windows and windows_by == "goal":
                 windows = {goal_events[int(k)] if not isinstance(k, str) else k: v for k, v in windows.items()}
             last = goals[-1]
@@ -390,12 +392,6 @@ class Workbench:
             plan = make_plan(nodes, np.array(wps), tubes, eids, cost, objective=self.objective, goal=goal_name,
                              names=names, duration=duration, windows=windows, start_s=start_s)
             return replace(plan, goal_events=tuple(goal_events))
-
-    def _name_of(self, v: int) -> str:
-        if getattr(self, "_names_rev_src", None) != self._names:
-            self._names_rev = {i: k for k, i in self._names.items()}
-            self._names_rev_src = dict(self._names)
-        return self._names_rev.get(v, "")
 
     def _endpoint(self, ref, field_name: str, is_start: bool = False) -> tuple[int, np.ndarray]:
         """(node id, configuration); node id -1 for an off-graph configuration.

@@ -23,8 +23,8 @@ from ._common import DEFAULT_OUT
 LEVELS = ["none", "absorb", "reschedule", "replan", "stop"]
 
 
-def _timed_run(scene, wb, scenario_name):
-    """Like headless.run, but times each control cycle (the benchmark's own loop, same calls)."""
+def _run_scenario(scene, wb, scenario_name):
+    """A headless run without traces (the report carries the real-time factor)."""
     from ..headless.runner import RunSpec, run
 
     report, ex = run(scene, RunSpec(scenario=scenario_name, trace_every=0), workbench=wb)
@@ -59,7 +59,7 @@ def run(scene, *, repeats, forces, cache_dir):
     rm = wb.roadmap
     rtf = []
     for _ in range(repeats):
-        r, _ = _timed_run(scene, Workbench(scene, roadmap=rm), "nominal")
+        r, _ = _run_scenario(scene, Workbench(scene, roadmap=rm), "nominal")
         rtf.append(r["real_time_factor"])
     costs = _cycle_costs(scene, Workbench(scene, roadmap=rm))
     rows = []
@@ -67,7 +67,7 @@ def run(scene, *, repeats, forces, cache_dir):
         ds = (Push(at_s=0.8, link=4, force_n=(0.0, float(f), 0.0), duration_s=0.1),) if f > 0 else ()
         sc = Scenario(f"push_{f:g}", "pick_and_place", "", ds)
         s2 = replace(scene, scenarios=(*scene.scenarios, sc))
-        r, _ = _timed_run(s2, Workbench(s2, roadmap=rm), sc.name)
+        r, _ = _run_scenario(s2, Workbench(s2, roadmap=rm), sc.name)
         e = r["escalations"]
         level = max([0] + [LEVELS.index(k) for k in ("absorb", "reschedule", "replan", "stop") if e[k] > 0])
         rows.append({"force_n": f, "highest_level": LEVELS[level], "absorb": e["absorb"], "reschedule": e["reschedule"],

@@ -21,14 +21,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numba as nb
 import numpy as np
 
 from ..errors import PlanningError
-from ..planner import reschedule
+from ..planner import SegmentBounds, Windows, reschedule
 from ..robot.limits import NDOF
 from ..tubes import reference, sample_reference
 
@@ -37,8 +37,6 @@ MONITOR_HOLDOFF_S = 0.05  # hysteresis: at most one escalation per 50 ms
 RETRY_S = 0.25  # retry period while stopped without a plan
 CONTACT_EVERY = 10  # cycles between MuJoCo contact samples (100 Hz)
 CLEARANCE_EVERY = 50  # cycles between clearance samples (20 Hz; a distance query costs ~30-70 us)
-OBSTACLE_EVERY = 20  # cycles between obstacle pose syncs while an obstacle moves
-ARRIVAL_TOL_S = 1e-6
 RESEED_CHECK_S = 1.0  # > the residual's decay time (0.754 s, docs/tubes.md)
 RESEED_CHECK_DT_S = 0.02
 REF_CHUNK = 200  # reference instants sampled per batch (200 ms)
@@ -356,8 +354,6 @@ class Executive:
         j = self._seg
         lo = np.array([t.duration_bounds[0] for t in plan.tubes])
         hi = np.array([t.duration_bounds[1] for t in plan.tubes])
-        from ..planner import SegmentBounds, Windows
-
         windows = None
         if self._windows:
             w = {plan.goal_events[i - self._next_goal]: (self._t_start + a, self._t_start + b)
@@ -376,8 +372,6 @@ class Executive:
         except PlanningError as err:
             self.log.events.append({"t_s": now, "event": "reschedule_failed", "reason": str(err)})
             return False
-        from dataclasses import replace
-
         self.plan = replace(plan, schedule=sched, _refs=[])
         if x is not None:
             traj = reference(plan.tubes[j], x, self._target(j) - now, a0=a0)

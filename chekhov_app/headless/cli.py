@@ -21,10 +21,14 @@ def main(args: argparse.Namespace) -> int:
     except PlanningError as err:
         print(f"chekhov run: {err}", file=sys.stderr)
         return 2
-    if args.report:
-        write_report(report, args.report)
-    if args.plot and ex is not None:
-        plot_run(ex, report, args.plot)
+    try:
+        if args.report:
+            write_report(report, args.report)
+        if args.plot and ex is not None:
+            plot_run(ex, report, args.plot)
+    except OSError as err:
+        print(f"chekhov run: cannot write {err.filename or args.report}: {err.strerror or err}", file=sys.stderr)
+        return 2
     goals = ", ".join(f"{g['name']} {'met' if g['met'] else 'MISSED'}"
                       + (f" @ {g['arrival_s']:.2f} s" if g["arrival_s"] is not None else "") for g in report["goals"])
     esc = report["escalations"]

@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import PlanningError
-from ..executive.executive import OBSTACLE_EVERY, Executive
+from ..executive.executive import Executive
 
+OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the planner while one moves (50 Hz)
 SETTLE_S = 0.5  # simulated after the last arrival, so a late overshoot would still be seen
 TIMEOUT_PAD_S = 20.0
 

@@ -586,9 +586,14 @@ class WorkbenchApp:
         run = self.task
         if run is None or ev.plan_seq != self.plan_seq or run.next_goal is None:
             return
+        self._goal_reached(run, lambda: self._scheduled.get(ev.event, run.clock_s), self._start_executive)
+
+    def _goal_reached(self, run, scheduled_s, after_approach) -> None:
+        """Log the arrival at ``run.next_goal`` (against ``scheduled_s()`` when timed) and advance the task;
+        ``after_approach`` starts the task proper once the arm is at its start pose."""
         goal = run.next_goal
         if run.timed:
-            scheduled = self._scheduled.get(ev.event, run.clock_s)
+            scheduled = scheduled_s()
             self.metrics.arrivals.append((len(self.metrics.arrivals) + 1, scheduled, run.clock_s))
             self._event(f"arrived at {goal!r}: scheduled {scheduled:.2f} s, actual {run.clock_s:.2f} s")
             self._refresh_figures()
@@ -596,7 +601,7 @@ class WorkbenchApp:
         run.goal_reached()
         if was_approach:
             self._event(f"task {run.name!r}: at the start pose; the task clock starts")
-            self._start_executive()
+            after_approach()
         elif run.finished:
             self._finish_task()
             return
@@ -706,23 +711,8 @@ class WorkbenchApp:
         run = self.task
         if run is None or run.next_goal is None:
             return
-        goal = run.next_goal
-        if run.timed:
-            scheduled = self._plan_t0 + float(plan.schedule.times_s[event] - plan.schedule.times_s[0])
-            self.metrics.arrivals.append((len(self.metrics.arrivals) + 1, scheduled, run.clock_s))
-            self._event(f"arrived at {goal!r}: scheduled {scheduled:.2f} s, actual {run.clock_s:.2f} s")
-            self._refresh_figures()
-        was_approach = run.phase == "approach"
-        run.goal_reached()
-        if was_approach:
-            self._event(f"task {run.name!r}: at the start pose; the task clock starts")
-            self._plan_task()
-        elif run.finished:
-            self._finish_task()
-            return
-        elif run.next_goal in self.wb.node_names:
-            self.ghost_target.set_q(self.wb.nodes[self.wb.node_names[run.next_goal]])
-        self._status_plan()
+        self._goal_reached(run, lambda: self._plan_t0 + float(plan.schedule.times_s[event] - plan.schedule.times_s[0]),
+                           self._plan_task)
 
     def _disturb(self, d) -> None:
         ev = self.driver.apply(d)
