@@ -6,6 +6,9 @@ so the CLI can print ``str(err)`` and exit without a traceback.
 
 from __future__ import annotations
 
+import re
+import reprlib
+
 
 class ChekhovError(Exception):
     """Base of every error the package raises on purpose."""
@@ -31,3 +34,34 @@ class PlanningError(ChekhovError):
     def __init__(self, message: str, *, reason: str):
         self.reason = reason
         super().__init__(f"{reason}: {message}")
+
+
+def _bounded_repr() -> reprlib.Repr:
+    r = reprlib.Repr()  # keyword arguments need Python 3.12
+    r.maxlevel, r.maxstring, r.maxlong, r.maxother = 3, 60, 40, 200
+    r.maxtuple = r.maxlist = r.maxarray = r.maxset = r.maxfrozenset = r.maxdeque = 8
+    r.maxdict = 4
+    return r
+
+
+_REPR = _bounded_repr()
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def brief(value: object, limit: int = 80) -> str:
+    """``value`` as an error message may echo it: a repr on one line of at most ``limit`` characters.
+
+    A user value can be anything (a numpy array prints over several lines, a nested list or a string can be
+    megabytes, a repr can hold control characters), and a message must stay one short line. The repr is bounded
+    while it is built (``reprlib``), runs of whitespace (line breaks included) become one space, any other
+    control character is escaped, and what is still too long ends in ``...``.
+    """
+    if limit < 4:
+        raise ValueError(f"limit: must be >= 4, got {limit}")
+    try:
+        text = _REPR.repr(value)
+    except Exception:  # noqa: BLE001 -- a broken __repr__ must not hide the error being reported
+        text = f"<{type(value).__name__}>"
+    text = " ".join(text.split())
+    text = _CONTROL.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -10,7 +10,9 @@ counter-based hash of (seed, edge id). Paths are ordered by (sum of fixed weight
 integers and additive, so the order is strict with high probability (two distinct paths collide with probability
 <= 2**-40) and consistent under extension: shortest paths are unique and every subpath of a shortest path is the
 shortest path of its pair. A fresh build and any update sequence reaching the same weights give the same paths.
-Distances are the fixed-point sums divided by ``scale``.
+Distances are the fixed-point sums divided by ``scale``, which is at most ``MAX_SCALE`` (10**9, a nanosecond per
+second): a weight may then still be up to 2**46 / 10**9 ~ 7.0e4, and the weight and tie-break sums of a path of up
+to MAX_VERTICES edges (< 2**62 and < 2**56) both fit int64.
 
 Edge ids are stable: ``add_vertex`` appends its out-edges, then its in-edges, in the order given (their ids are
 ``m_before, m_before + 1, ...``; ``edge_id(tail, head)`` looks any edge up), and ``remove_vertex`` sets the
@@ -31,6 +33,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..errors import brief
 from . import _kernels as K
 from . import _store
 from ._store import CREATED, NCAP, NHIST, NPATHS, NSP, R, SP, TOP, W, X, ZHEAD, ZTAIL
@@ -40,6 +43,9 @@ DEFAULT_SCALE = 1_000_000
 MAX_VERTICES = 1 << 16
 # A finite fixed-point weight stays below 2**46 so a path of up to MAX_VERTICES edges sums below 2**62.
 MAX_FIXED_WEIGHT = 1 << 46
+# Fixed-point units per weight unit at most: 1 ns per second. A larger scale leaves no room for the weights (at
+# 10**9 they may reach 2**46 / 10**9 ~ 7.0e4 s) and buys nothing a float64 weight resolves.
+MAX_SCALE = 10**9
 _TIE_BITS = 40
 # Measured crossover (docs/apsp.md): an update predicted to delete and re-create more than this fraction of the
 # stored paths costs more than a rebuild, so ``update`` rebuilds; a batch changing more than the edge fraction
@@ -91,14 +97,17 @@ def _as_index(name: str, value: object, n: int) -> int:
     try:
         i = operator.index(value)  # type: ignore[arg-type]
     except TypeError:
-        raise ValueError(f"{name}: expected an integer vertex id, got {value!r}") from None
+        raise ValueError(f"{name}: expected an integer vertex id, got {brief(value)}") from None
     if not 0 <= i < n:
-        raise ValueError(f"{name}: vertex {i} out of range [0, {n})")
+        raise ValueError(f"{name}: vertex {brief(i)} out of range [0, {n})")
     return i
 
 
 def _int_array(name: str, value: object, length: int | None = None) -> np.ndarray:
-    a = np.asarray(value)
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):  # ragged nests, str and bytes mixed, ...
+        raise ValueError(f"{name}: expected a 1-D array of integers, got {brief(value)}") from None
     if a.ndim != 1:
         raise ValueError(f"{name}: expected a 1-D array, got shape {a.shape}")
     if a.size and a.dtype.kind not in "iu":
@@ -133,23 +142,33 @@ class DynamicAPSP:
         try:
             n = operator.index(n)
         except TypeError:
-            raise ValueError(f"n: expected an integer vertex count, got {n!r}") from None
+            raise ValueError(f"n: expected an integer vertex count, got {brief(n)}") from None
         if not 0 <= n <= MAX_VERTICES:
-            raise ValueError(f"n: vertex count {n} outside [0, {MAX_VERTICES}]")
+            raise ValueError(f"n: vertex count {brief(n)} outside [0, {MAX_VERTICES}]")
         try:
             scale = operator.index(scale)
         except TypeError:
-            raise ValueError(f"scale: expected an integer, got {scale!r}") from None
+            raise ValueError(f"scale: expected an integer, got {brief(scale)}") from None
         if scale < 1:
-            raise ValueError(f"scale: must be >= 1, got {scale}")
+            raise ValueError(f"scale: must be >= 1, got {brief(scale)}")
+        if scale > MAX_SCALE:
+            raise ValueError(f"scale: must be <= MAX_SCALE = {MAX_SCALE} units per weight unit, got {brief(scale)}")
         if not (isinstance(rebuild_fraction, (int, float)) and 0.0 < rebuild_fraction):
-            raise ValueError(f"rebuild_fraction: must be a number > 0, got {rebuild_fraction!r}")
+            raise ValueError(f"rebuild_fraction: must be a number > 0, got {brief(rebuild_fraction)}")
         if not (isinstance(rebuild_threshold, (int, float)) and 0.0 < rebuild_threshold):
-            raise ValueError(f"rebuild_threshold: must be a number > 0, got {rebuild_threshold!r}")
+            raise ValueError(f"rebuild_threshold: must be a number > 0, got {brief(rebuild_threshold)}")
         if not (isinstance(zombie_limit, (int, float)) and 0.0 <= zombie_limit):
-            raise ValueError(f"zombie_limit: must be a number >= 0, got {zombie_limit!r}")
+            raise ValueError(f"zombie_limit: must be a number >= 0, got {brief(zombie_limit)}")
+        if isinstance(seed, (bool, np.bool_)):
+            raise ValueError(f"seed: expected an integer, got {seed}")
+        try:
+            seed = operator.index(seed)
+        except TypeError:
+            raise ValueError(f"seed: expected an integer, got {brief(seed)}") from None
+        if not 0 <= seed < 1 << 64:
+            raise ValueError(f"seed: must be in [0, 2**64), got {brief(seed)}")
         self._scale = scale
-        self._seed = int(seed)
+        self._seed = seed
         self._rebuild_fraction = float(rebuild_fraction)
         self._rebuild_threshold = float(rebuild_threshold)
         self._zombie_limit = float(zombie_limit)
@@ -326,7 +345,7 @@ class DynamicAPSP:
         bad = np.flatnonzero((ids < 0) | (ids >= self._m))
         if bad.size:
             raise ValueError(f"edge_ids: edge id {ids[bad[0]]} out of range [0, {self._m})")
-        if np.ndim(new_weights) == 0 and _is_real(new_weights):
+        if _is_real(new_weights) and np.ndim(new_weights) == 0:  # _is_real first: ndim of a ragged nest raises
             new_weights = np.full(len(ids), float(new_weights))  # type: ignore[arg-type]
         w, fixed = self._weights_checked("new_weights", new_weights, len(ids))
         if len(np.unique(ids)) != len(ids):
@@ -350,13 +369,15 @@ class DynamicAPSP:
         """
         if self._n >= MAX_VERTICES:
             raise ValueError(f"add_vertex: vertex limit {MAX_VERTICES} reached")
-        outs = list(out_edges)
-        ins = list(in_edges)
+        outs = _pairs("out_edges", out_edges)
+        ins = _pairs("in_edges", in_edges)
         ends = []
         for name, items in (("out_edges", outs), ("in_edges", ins)):
             for i, item in enumerate(items):
-                if not isinstance(item, (tuple, list, np.ndarray)) or len(item) != 2:
-                    raise ValueError(f"{name}[{i}]: expected a (vertex, weight) pair, got {item!r}")
+                pair = (isinstance(item, (tuple, list)) and len(item) == 2
+                        or isinstance(item, np.ndarray) and item.shape == (2,))
+                if not pair:
+                    raise ValueError(f"{name}[{i}]: expected a (vertex, weight) pair, got {brief(item)}")
                 u = _as_index(f"{name}[{i}]", item[0], self._n)
                 if not self._alive[u]:
                     raise ValueError(f"{name}[{i}]: vertex {u} was removed")
@@ -364,8 +385,8 @@ class DynamicAPSP:
             k = len(ends) - len(items)
             if len(set(ends[k:])) != len(items):
                 raise ValueError(f"{name}: duplicate vertex (parallel edges)")
-        w_out, f_out = self._weights_checked("out_edges weights", np.array([it[1] for it in outs], object), len(outs))
-        w_in, f_in = self._weights_checked("in_edges weights", np.array([it[1] for it in ins], object), len(ins))
+        w_out, f_out = self._weights_checked("out_edges weights", _pair_weights(outs), len(outs))
+        w_in, f_in = self._weights_checked("in_edges weights", _pair_weights(ins), len(ins))
         w, fixed = np.concatenate([w_out, w_in]), np.concatenate([f_out, f_in])
         v = self._n
         n_new = v + 1
@@ -436,8 +457,8 @@ class DynamicAPSP:
     def _weights_checked(self, name: str, value: object, length: int) -> tuple[np.ndarray, np.ndarray]:
         try:
             w = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: expected real numbers") from None
+        except (TypeError, ValueError, OverflowError):  # ragged nests, str and bytes mixed, ...
+            raise ValueError(f"{name}: expected real numbers, got {brief(value)}") from None
         if w.ndim != 1 or len(w) != length:
             raise ValueError(f"{name}: expected shape ({length},), got {w.shape}")
         bad = np.flatnonzero(np.isnan(w) | (w < 0))
@@ -593,6 +614,21 @@ class DynamicAPSP:
             purge_s=p_s,
             total_s=time.perf_counter() - t0,
         )
+
+
+def _pairs(name: str, value: object) -> list:
+    try:
+        return list(value)  # type: ignore[call-overload]
+    except TypeError:  # not iterable, or a 0-d array
+        raise ValueError(f"{name}: expected an iterable of (vertex, weight) pairs, got {brief(value)}") from None
+
+
+def _pair_weights(pairs: list) -> np.ndarray:
+    """The weights of checked pairs as a 1-D object array (``np.array`` of the list would broadcast nested ones)."""
+    out = np.empty(len(pairs), object)
+    for i, item in enumerate(pairs):
+        out[i] = item[1]
+    return out
 
 
 def _is_real(x: object) -> bool:

@@ -18,12 +18,14 @@ raises ``PlanningError`` with reason ``deadline_too_short``, ``deadline_too_long
 from __future__ import annotations
 
 import math
+import numbers
+import operator
 from dataclasses import dataclass
 from typing import Callable, Iterable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from chekhov_app.errors import PlanningError
+from chekhov_app.errors import PlanningError, brief
 
 #: Preferred duration = ALPHA * T_min. A segment run at T_min is the bang-bang extreme of its tube:
 #: the controller is saturated, has no authority left, and any disturbance makes the goal time
@@ -31,16 +33,63 @@ from chekhov_app.errors import PlanningError
 DEFAULT_ALPHA = 1.5
 #: Windows narrower than this (from float rounding) count as a single point, not as empty.
 TOL_S = 1e-9
+#: Most events ``minimal_network`` takes: its n x n table is 8 MiB there and Floyd-Warshall about a second. It is
+#: the oracle for small DAGs (tests use a few dozen events); chain plans go through ``propagate``, which is O(n).
+MAX_EVENTS = 1024
+#: Most events ``Windows.from_mapping`` / ``unconstrained`` lay out: far above any plan (a scene's task has at most
+#: 64 goals on a roadmap of at most 5000 nodes), low enough that a mistaken count cannot allocate gigabytes.
+MAX_CHAIN_EVENTS = 1 << 20
 
 
 def _readonly(values: object, name: str, n: int | None = None) -> np.ndarray:
-    arr = np.array(values, dtype=float).reshape(-1)
+    try:
+        arr = np.array(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):  # ragged nests, dicts, complex, text
+        raise ValueError(f"{name}: expected real numbers, got {brief(values)}") from None
     if n is not None and arr.shape != (n,):
         raise ValueError(f"{name}: expected {n} values, got {arr.size}")
     if np.any(np.isnan(arr)):
-        raise ValueError(f"{name}: values must not be NaN ({arr.tolist()})")
+        raise ValueError(f"{name}: values must not be NaN ({brief(arr.tolist())})")
     arr.setflags(write=False)
     return arr
+
+
+def _real(value: object, name: str) -> float:
+    """A real number (Python or numpy scalar, or a 0-d array; not a bool) as a float."""
+    if type(value) is float:  # the common case, on the executive's reschedule path
+        return value
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name}: expected a real number, got {brief(value)}")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):  # e.g. an int beyond the float range
+        raise ValueError(f"{name}: {brief(value)} is not representable as a float") from None
+
+
+def _pair(value: object, name: str) -> tuple[float, float]:
+    """A (lower, upper) pair of real numbers, as a tuple, list or 2-vector."""
+    if not (isinstance(value, (tuple, list)) and len(value) == 2
+            or isinstance(value, np.ndarray) and value.shape == (2,)):
+        raise ValueError(f"{name}: expected a pair (lower, upper), got {brief(value)}")
+    return _real(value[0], f"{name}[0]"), _real(value[1], f"{name}[1]")
+
+
+def _index(value: object, name: str) -> int:
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name}: expected an integer, got {value}")
+    try:
+        return operator.index(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ValueError(f"{name}: expected an integer, got {brief(value)}") from None
+
+
+def _event_count(value: object, name: str) -> int:
+    n = _index(value, name)
+    if not 0 <= n <= MAX_CHAIN_EVENTS:
+        raise ValueError(f"{name}: must be in [0, {MAX_CHAIN_EVENTS}], got {brief(n)}")
+    return n
 
 
 def _fmt(x: float) -> str:
@@ -87,7 +136,7 @@ class Windows:
     def __post_init__(self) -> None:
         lo = _readonly(self.lower_s, "windows.lower_s")
         hi = _readonly(self.upper_s, "windows.upper_s", lo.size)
-        names = tuple(str(s) for s in self.names)
+        names = _names(self.names)
         if names and len(names) != lo.size:
             raise ValueError(f"windows.names: expected {lo.size} names, got {len(names)}")
         for k in range(lo.size):
@@ -99,6 +148,7 @@ class Windows:
 
     @classmethod
     def unconstrained(cls, n_events: int) -> "Windows":
+        n_events = _event_count(n_events, "n_events")
         return cls(np.full(n_events, -np.inf), np.full(n_events, np.inf))
 
     @classmethod
@@ -109,15 +159,22 @@ class Windows:
         names: Mapping[int, str] | None = None,
     ) -> "Windows":
         """Windows on a few events, e.g. ``{1: (2.0, 4.0)}`` with ``names={1: "pregrasp"}``."""
+        n_events = _event_count(n_events, "n_events")
+        if not isinstance(windows, (dict, Mapping)):
+            raise ValueError(f"windows: expected a mapping event index -> (lower_s, upper_s), got {brief(windows)}")
+        if names is not None and not isinstance(names, (dict, Mapping)):
+            raise ValueError(f"windows.names: expected a mapping event index -> name, got {brief(names)}")
         lo, hi = np.full(n_events, -np.inf), np.full(n_events, np.inf)
-        for k, (a, b) in windows.items():
+        for key, window in windows.items():
+            k = _index(key, "windows")
             if not 0 <= k < n_events:
-                raise ValueError(f"windows: event index {k} is outside 0..{n_events - 1}")
-            lo[k], hi[k] = a, b
+                raise ValueError(f"windows: event index {brief(k)} is outside 0..{n_events - 1}")
+            lo[k], hi[k] = _pair(window, f"windows[{k}]")
         label = [""] * n_events
-        for k, s in (names or {}).items():
+        for key, s in (names or {}).items():
+            k = _index(key, "windows.names")
             if not 0 <= k < n_events:
-                raise ValueError(f"windows.names: event index {k} is outside 0..{n_events - 1}")
+                raise ValueError(f"windows.names: event index {brief(k)} is outside 0..{n_events - 1}")
             label[k] = s
         return cls(lo, hi, tuple(label) if names else ())
 
@@ -128,7 +185,22 @@ class Windows:
     def label(self, k: int) -> str:
         """``event 1 ('pregrasp')`` or ``event 1``: how messages name event k."""
         name = self.names[k] if self.names else ""
-        return f"event {k} ('{name}')" if name else f"event {k}"
+        return f"event {k} ({brief(name)})" if name else f"event {k}"
+
+
+def _names(value: object) -> tuple[str, ...]:
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"windows.names: expected a sequence of names, got {brief(value)}")
+    try:
+        names = tuple(value)  # type: ignore[arg-type]
+    except TypeError:  # not iterable, or a 0-d array
+        raise ValueError(f"windows.names: expected a sequence of names, got {brief(value)}") from None
+    if not all(type(s) is str for s in names):
+        for k, s in enumerate(names):
+            if not isinstance(s, str):
+                raise ValueError(f"windows.names[{k}]: expected a str, got {brief(s)}")
+        names = tuple(str(s) for s in names)  # np.str_ and other str subclasses: plain str
+    return names
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,14 +271,17 @@ def _build(
 ) -> _Chain:
     _check_durations(durations)
     n_ev = durations.n_segments + 1
+    start_s = _real(start_s, "start_s")
     if not math.isfinite(start_s):
         raise ValueError(f"start_s: must be finite (got {start_s})")
     if windows is None:
         windows = Windows.unconstrained(n_ev)
+    elif not isinstance(windows, Windows):
+        raise ValueError(f"windows: expected Windows or None, got {type(windows).__name__}")
     elif windows.n_events != n_ev:
         raise ValueError(f"windows: expected {n_ev} events for {n_ev - 1} segments, got {windows.n_events}")
     if total_s is not None:
-        d_min, d_max = (float(v) for v in total_s)
+        d_min, d_max = _pair(total_s, "total_s")
         if not (math.isfinite(d_min) and 0.0 <= d_min <= d_max):
             raise ValueError(f"total_s: need finite 0 <= d_min <= d_max (got [{d_min}, {d_max}])")
         total_s = (d_min, d_max)
@@ -334,13 +409,15 @@ def _dispatch(ch: _Chain, n_fixed: int, target_of: Callable[[int, list[float]], 
 
 
 def _preferences(durations: SegmentBounds, preferred_s: object, alpha: float) -> list[float]:
+    _check_durations(durations)
+    alpha = _real(alpha, "alpha")
     if not (math.isfinite(alpha) and alpha >= 1.0):
         raise ValueError(f"alpha: must be finite and >= 1 (a preference below T_min is unreachable), got {alpha}")
     if preferred_s is None:
         return (alpha * durations.lower_s).tolist()
     pref = _readonly(preferred_s, "preferred_s", durations.n_segments)
     if not np.all(np.isfinite(pref)) or np.any(pref < 0):
-        raise ValueError(f"preferred_s: durations must be finite and >= 0 ({pref.tolist()})")
+        raise ValueError(f"preferred_s: durations must be finite and >= 0 ({brief(pref.tolist())})")
     return pref.tolist()
 
 
@@ -411,7 +488,12 @@ def reschedule(
     if not 1 <= k <= n:
         raise ValueError(f"executed_s: need 1..{n} executed events (t_0 first) for {n} segments, got {k}")
     if not np.all(np.isfinite(done)) or np.any(np.diff(done) < 0):
-        raise ValueError(f"executed_s: times must be finite and non-decreasing ({done.tolist()})")
+        raise ValueError(f"executed_s: times must be finite and non-decreasing ({brief(done.tolist())})")
+    now_s = _real(now_s, "now_s")
+    remaining_min_s = _real(remaining_min_s, "remaining_min_s")
+    if remaining_max_s is not None:
+        remaining_max_s = _real(remaining_max_s, "remaining_max_s")
+    alpha = _real(alpha, "alpha")
     if not (math.isfinite(now_s) and now_s >= done[-1]):
         raise ValueError(f"now_s: must be finite and >= the last executed event {done[-1]} s (got {now_s})")
     if not (math.isfinite(remaining_min_s) and remaining_min_s >= 0):
@@ -421,7 +503,7 @@ def reschedule(
     pref = _preferences(durations, preferred_s, alpha)
     if current_target_s is None:
         current_target_s = now_s + alpha * remaining_min_s
-    elif not math.isfinite(current_target_s):
+    elif not math.isfinite(current_target_s := _real(current_target_s, "current_target_s")):
         raise ValueError(f"current_target_s: must be finite (got {current_target_s})")
 
     ch = _build(durations, float(done[0]), windows, total_s, skip_windows_before=k)
@@ -455,17 +537,27 @@ def minimal_network(n_events: int, constraints: Iterable[tuple[int, int, float, 
     i == j allowed). Returns ``d`` with ``d[i, j]`` the tightest upper bound on t_j - t_i, so the
     minimal interval of t_j - t_i is [-d[j, i], d[i, j]]. Absolute windows are constraints
     against a reference event (e.g. t_0). Raises ``PlanningError(reason="stn_inconsistent")``
-    on a negative cycle. O(n^3) in numpy: meant for a few dozen events.
+    on a negative cycle. O(n^3) in numpy: meant for a few dozen events, at most ``MAX_EVENTS``.
     """
-    n = int(n_events)
-    if n < 1:
-        raise ValueError(f"n_events: must be >= 1 (got {n_events})")
+    n = _index(n_events, "n_events")
+    if not 1 <= n <= MAX_EVENTS:
+        raise ValueError(f"n_events: must be in [1, {MAX_EVENTS}] (an n x n table), got {brief(n)}")
+    if isinstance(constraints, (str, bytes)):
+        raise ValueError(f"constraints: expected (i, j, lo, hi) tuples, got {brief(constraints)}")
+    try:
+        items = iter(constraints)
+    except TypeError:
+        raise ValueError(f"constraints: expected an iterable of (i, j, lo, hi), got {brief(constraints)}") from None
     d = np.full((n, n), np.inf)
     np.fill_diagonal(d, 0.0)
-    for c, (i, j, lo, hi) in enumerate(constraints):
+    for c, item in enumerate(items):
+        if not (isinstance(item, (tuple, list)) and len(item) == 4
+                or isinstance(item, np.ndarray) and item.shape == (4,)):
+            raise ValueError(f"constraints[{c}]: expected (i, j, lo, hi), got {brief(item)}")
+        i, j = _index(item[0], f"constraints[{c}][0]"), _index(item[1], f"constraints[{c}][1]")
         if not (0 <= i < n and 0 <= j < n):
-            raise ValueError(f"constraints[{c}]: event index ({i}, {j}) outside 0..{n - 1}")
-        lo, hi = float(lo), float(hi)
+            raise ValueError(f"constraints[{c}]: event index ({brief(i)}, {brief(j)}) outside 0..{n - 1}")
+        lo, hi = _real(item[2], f"constraints[{c}][2]"), _real(item[3], f"constraints[{c}][3]")
         if math.isnan(lo) or math.isnan(hi) or lo == math.inf or hi == -math.inf:
             raise ValueError(f"constraints[{c}]: bounds [{lo}, {hi}] must be numbers with lo < inf and hi > -inf")
         d[i, j] = min(d[i, j], hi)

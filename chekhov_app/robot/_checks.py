@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import brief
+
 NDOF = 7
 
 
@@ -12,7 +14,7 @@ def joint_vector(value: object, name: str) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected {NDOF} numbers, got {value!r}") from None
+        raise ValueError(f"{name}: expected {NDOF} numbers, got {brief(value)}") from None
     if arr.shape != (NDOF,):
         raise ValueError(f"{name}: expected shape ({NDOF},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -41,7 +43,7 @@ def pose_matrix(value: object, name: str) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a 4x4 homogeneous transform, got {value!r}") from None
+        raise ValueError(f"{name}: expected a 4x4 homogeneous transform, got {brief(value)}") from None
     if arr.shape != (4, 4):
         raise ValueError(f"{name}: expected shape (4, 4), got {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from ..errors import SceneError
+from ..errors import SceneError, brief
 from ._checks import NDOF, joint_matrix, joint_vector, pose_matrix
 from .dynamics import TorqueAccelerationBound, torque_acceleration_bound
 from .ik import POSITION_TOLERANCE_M, ROTATION_TOLERANCE_RAD, IKResult, IKSolver
@@ -145,7 +145,7 @@ class Robot:
         try:
             return self._frame_ids[frame]
         except (KeyError, TypeError):
-            raise ValueError(f"frame: unknown frame {frame!r}; expected one of {sorted(self._frame_ids)}") from None
+            raise ValueError(f"frame: unknown frame {brief(frame)}; expected one of {sorted(self._frame_ids)}") from None
 
     def mjspec(self) -> mujoco.MjSpec:
         """A fresh MjSpec of the robot alone, for the world builder to add scene geometry to."""
@@ -223,7 +223,7 @@ class Robot:
         """
         tau = None if torque_nm is None else joint_vector(torque_nm, "torque_nm")
         if isinstance(payload_kg, bool) or not isinstance(payload_kg, (int, float)) or not payload_kg >= 0 or not math.isfinite(payload_kg):
-            raise ValueError(f"payload_kg: expected a finite mass >= 0, got {payload_kg!r}")
+            raise ValueError(f"payload_kg: expected a finite mass >= 0, got {brief(payload_kg)}")
         model, data = self.model, self.data
         if payload_kg > 0:
             model = self.model.copy()
@@ -260,12 +260,12 @@ class Robot:
         target = pin.SE3(pose_matrix(pose, "pose"))
         seeds = [NEUTRAL_Q if seed is None else joint_vector(seed, "seed")]
         if not isinstance(restarts, (int, np.integer)) or restarts < 0:
-            raise ValueError(f"restarts: expected a non-negative integer, got {restarts!r}")
+            raise ValueError(f"restarts: expected a non-negative integer, got {brief(restarts)}")
         if not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
-            raise ValueError(f"max_iterations: expected a positive integer, got {max_iterations!r}")
+            raise ValueError(f"max_iterations: expected a positive integer, got {brief(max_iterations)}")
         for name, tol in (("position_tolerance_m", position_tolerance_m), ("rotation_tolerance_rad", rotation_tolerance_rad)):
             if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-                raise ValueError(f"{name}: expected a positive number, got {tol!r}")
+                raise ValueError(f"{name}: expected a positive number, got {brief(tol)}")
         if check is not None and not callable(check):
             raise ValueError(f"check: expected a callable q -> bool, got {type(check).__name__}")
         if rng is None:
@@ -311,12 +311,12 @@ def load_robot(scene: Any = None, *, mjcf_path: str | Path | None = None) -> Rob
         try:
             position = np.array(position, dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            raise SceneError(f"expected 3 numbers, got {position!r}", field="robot.mount_position") from None
+            raise SceneError(f"expected 3 numbers, got {brief(position)}", field="robot.mount_position") from None
         if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise SceneError(f"expected 3 finite numbers, got {position.tolist()}", field="robot.mount_position")
+            raise SceneError(f"expected 3 finite numbers, got {brief(position.tolist())}", field="robot.mount_position")
     if yaw is not None:
         if isinstance(yaw, bool) or not isinstance(yaw, (int, float, np.floating, np.integer)) or not math.isfinite(yaw):
-            raise SceneError(f"expected a finite angle in rad, got {yaw!r}", field="robot.mount_yaw")
+            raise SceneError(f"expected a finite angle in rad, got {brief(yaw)}", field="robot.mount_yaw")
         yaw = float(yaw)
     if limits is None:
         limits = Limits()

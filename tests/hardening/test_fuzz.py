@@ -8,9 +8,10 @@ touched; an accepted scene survives save_scene/load_scene unchanged and its text
 
 API arguments: each public entry gets junk (wrong types, shapes, NaN/inf, huge numbers, ragged nests) in
 one argument, from a pool drawn once by hypothesis; only ValueError (SceneError included) or ChekhovError
-may come out, as one line starting with the argument's name. Escapes in code outside this area are listed
-in ``KNOWN`` with a reproduction each (``test_known_escape_still_happens`` fails once one is fixed, so the
-list cannot go stale). The CLI: ``chekhov scene check`` prints one line per bad file and exits 2.
+may come out, as one line starting with the argument's name. Every entry passes: the escapes this found in
+robot/, apsp/ and planner/ are fixed. One found later in code outside this area can be tolerated meanwhile
+in ``KNOWN`` with a reproduction (``test_known_escape_still_happens`` fails once it is fixed, so the list
+cannot go stale). The CLI: ``chekhov scene check`` prints one line per bad file and exits 2.
 
 Reproduce a failure: every hypothesis run here is derandomized (fixed seed per test, no database), so the
 failing example is the same on every machine for the same test selection (hypothesis also draws literal
@@ -331,92 +332,54 @@ def _scene_entries() -> list[Entry]:
     return out
 
 
-# Escapes in code this area may not change (robot/, apsp/, planner/): reproduced, reported, tolerated.
-KNOWN: dict[str, Known] = {
-    "repr-multiline": Known(
-        "chekhov_app/robot/_checks.py:15,44 (also robot/model.py:148,226,263-268,314,319 and "
-        "apsp/dynamic.py:94,136-150,359): 'got {value!r}' prints a numpy array over several lines",
-        r"^not one line: .*array\(",
-        lambda: robot().fk([np.zeros((2, 2)), 1.0])),
-    "apsp-seed": Known(
-        "chekhov_app/apsp/dynamic.py:152: int(seed) unguarded (TypeError/OverflowError, or an unnamed ValueError)",
-        r"^(TypeError|OverflowError): |does not start with 'seed'",
-        lambda: _apsp(seed=None)),
-    "apsp-asarray": Known(
-        "chekhov_app/apsp/dynamic.py:101,438: np.asarray of a ragged list (or of str and bytes mixed) raises "
-        "numpy's own ValueError, which does not name the argument",
-        r"does not start with '[\w/]+': (setting an array element with a sequence|'ascii' codec can't decode)",
-        lambda: _apsp(tails=[[0, 1], [2]])),
-    "apsp-scale": Known(
-        "chekhov_app/apsp/dynamic.py:138-144: scale has no upper bound; a huge scale is blamed on the weights",
-        r"does not start with 'scale': weights: weight",
-        lambda: _apsp(scale=2**70)),
-    "apsp-add-vertex": Known(
-        "chekhov_app/apsp/dynamic.py:353-358: list(out_edges) and len(item) unguarded (TypeError for a "
-        "non-iterable, a 0-d array, or a 0-d array as a pair)",
-        r"^TypeError: (.* is not iterable|len\(\) of unsized object|iteration over a 0-d array)",
-        lambda: _apsp().add_vertex(5)),
-    "planner-types": Known(
-        "chekhov_app/planner/schedule.py:37,193-215,336-425,460-468: math.isfinite / float() / np.array(dtype=float) "
-        "/ unpacking on unchecked arguments",
-        r"^(TypeError|AttributeError|OverflowError|IndexError): |does not start with '[\w.]+': "
-        r"(could not convert|setting an array element|too many values|not enough values|invalid literal|"
-        r"cannot convert float|only \d|The truth value|.*argument must be)",
-        lambda: _sched("schedule", start_s="0")),
-    "planner-unbounded": Known(
-        "chekhov_app/planner/schedule.py:460-463: minimal_network(n_events) has no upper bound; it allocates "
-        "n_events^2 floats (70000 -> 36.5 GiB: MemoryError here, the OOM killer where memory is overcommitted)",
-        r"^MemoryError: |does not start with 'n_events': (array is too big|Maximum allowed dimension)",
-        lambda: __import__("chekhov_app.planner.schedule", fromlist=["minimal_network"]).minimal_network(10**7, [])),
-    "planner-names": Known(
-        "chekhov_app/planner/schedule.py:90: Windows(names=...) iterates without a check",
-        r"^TypeError: .* is not iterable",
-        lambda: __import__("chekhov_app.planner", fromlist=["Windows"]).Windows([0, 0], [1, 1], 5)),
-}
+# Escapes found in code this area may not change, reproduced and tolerated until fixed: id -> Known, with the
+# entries that show one naming it in ``known=``. Empty: the repr-multiline, apsp-seed, apsp-asarray, apsp-scale,
+# apsp-add-vertex, planner-types, planner-unbounded and planner-names escapes are fixed (docs/reliability.md).
+KNOWN: dict[str, Known] = {}
 
 
 def _robot_entries() -> list[Entry]:
     from chekhov_app.robot import load_robot
 
-    rm = ("repr-multiline",)
     mount = lambda **kw: load_robot(SimpleNamespace(robot=SimpleNamespace(**{"mount_position": None, "mount_yaw": None, "limits": None, **kw})))  # noqa: E731
     return [
-        Entry("Robot.fk(q)", "q", lambda v: robot().fk(v), junk(7), known=rm),
-        Entry("Robot.fk(frame)", "frame", lambda v: robot().fk(Q0, v), known=rm),
-        Entry("Robot.fk_batch(Q)", "Q", lambda v: robot().fk_batch(v), junk(7), known=rm),
-        Entry("Robot.jacobian(q)", "q", lambda v: robot().jacobian(v), junk(7), known=rm),
-        Entry("Robot.mass_matrix(q)", "q", lambda v: robot().mass_matrix(v), junk(7), known=rm),
-        Entry("Robot.inverse_dynamics(v)", "v", lambda v: robot().inverse_dynamics(Q0, v, np.zeros(7)), junk(7), known=rm),
-        Entry("Robot.ik(pose)", "pose", lambda v: _ik(pose=v), (JUNK, near(4), near(16)), known=rm),
-        Entry("Robot.ik(seed)", "seed", lambda v: _ik(seed=v), junk(7), known=rm),
-        Entry("Robot.ik(restarts)", "restarts", lambda v: _ik(restarts=v), known=rm),
-        Entry("Robot.ik(max_iterations)", "max_iterations", lambda v: _ik(max_iterations=v), known=rm),
-        Entry("Robot.ik(position_tolerance_m)", "position_tolerance_m", lambda v: _ik(position_tolerance_m=v), known=rm),
+        Entry("Robot.fk(q)", "q", lambda v: robot().fk(v), junk(7)),
+        Entry("Robot.fk(frame)", "frame", lambda v: robot().fk(Q0, v)),
+        Entry("Robot.fk_batch(Q)", "Q", lambda v: robot().fk_batch(v), junk(7)),
+        Entry("Robot.jacobian(q)", "q", lambda v: robot().jacobian(v), junk(7)),
+        Entry("Robot.mass_matrix(q)", "q", lambda v: robot().mass_matrix(v), junk(7)),
+        Entry("Robot.inverse_dynamics(v)", "v", lambda v: robot().inverse_dynamics(Q0, v, np.zeros(7)), junk(7)),
+        Entry("Robot.ik(pose)", "pose", lambda v: _ik(pose=v), (JUNK, near(4), near(16))),
+        Entry("Robot.ik(seed)", "seed", lambda v: _ik(seed=v), junk(7)),
+        Entry("Robot.ik(restarts)", "restarts", lambda v: _ik(restarts=v)),
+        Entry("Robot.ik(max_iterations)", "max_iterations", lambda v: _ik(max_iterations=v)),
+        Entry("Robot.ik(position_tolerance_m)", "position_tolerance_m", lambda v: _ik(position_tolerance_m=v)),
         Entry("Robot.ik(rng)", "rng", lambda v: _ik(rng=v)),
-        Entry("load_robot(mount_position)", "robot.mount_position", lambda v: mount(mount_position=v), junk(3), 80, rm),
-        Entry("load_robot(mount_yaw)", "robot.mount_yaw", lambda v: mount(mount_yaw=v), examples=80, known=rm),
-        Entry("load_robot(limits)", "robot.limits", lambda v: mount(limits=v), examples=80, known=rm),
+        Entry("load_robot(mount_position)", "robot.mount_position", lambda v: mount(mount_position=v), junk(3), 80),
+        Entry("load_robot(mount_yaw)", "robot.mount_yaw", lambda v: mount(mount_yaw=v), examples=80),
+        Entry("load_robot(limits)", "robot.limits", lambda v: mount(limits=v), examples=80),
     ]
 
 
 def _apsp_entries() -> list[Entry]:
-    rm, rg = "repr-multiline", "apsp-asarray"
     return [
         # n below the vertices used, or tails of another length, are (rightly) reported at tails/heads
-        Entry("DynamicAPSP(n)", ("n", "tails", "heads"), lambda v: _apsp(n=v), (_SAFE_COUNT,), known=(rm,)),
-        Entry("DynamicAPSP(tails)", ("tails", "heads"), lambda v: _apsp(tails=v), junk(3), known=(rg,)),
-        Entry("DynamicAPSP(heads)", ("heads", "tails/heads"), lambda v: _apsp(heads=v), junk(3), known=(rg,)),
-        Entry("DynamicAPSP(weights)", "weights", lambda v: _apsp(weights=v), junk(3), known=(rg,)),
-        Entry("DynamicAPSP(seed)", "seed", lambda v: _apsp(seed=v), known=("apsp-seed",)),
-        Entry("DynamicAPSP(scale)", "scale", lambda v: _apsp(scale=v), known=(rm, "apsp-scale")),
-        Entry("DynamicAPSP(rebuild_fraction)", "rebuild_fraction", lambda v: _apsp(rebuild_fraction=v), known=(rm,)),
-        Entry("DynamicAPSP(zombie_limit)", "zombie_limit", lambda v: _apsp(zombie_limit=v), known=(rm,)),
-        Entry("DynamicAPSP.update(edge_ids)", "edge_ids", lambda v: _apsp().update(v, 1.0), junk(3), known=(rg,)),
-        Entry("DynamicAPSP.update(new_weights)", "new_weights", lambda v: _apsp().update([0, 2], v), junk(2), known=(rg,)),
-        Entry("DynamicAPSP.add_vertex(out_edges)", "out_edges", lambda v: _apsp().add_vertex(v), known=(rm, "apsp-add-vertex")),
-        Entry("DynamicAPSP.remove_vertex(v)", "v", lambda v: _apsp().remove_vertex(v), known=(rm,)),
-        Entry("DynamicAPSP.distance(x)", "x", lambda v: _apsp().distance(v, 0), known=(rm,)),
-        Entry("DynamicAPSP.path(y)", "y", lambda v: _apsp().path(0, v), known=(rm,)),
+        Entry("DynamicAPSP(n)", ("n", "tails", "heads"), lambda v: _apsp(n=v), (_SAFE_COUNT,)),
+        Entry("DynamicAPSP(tails)", ("tails", "heads"), lambda v: _apsp(tails=v), junk(3)),
+        Entry("DynamicAPSP(heads)", ("heads", "tails/heads"), lambda v: _apsp(heads=v), junk(3)),
+        Entry("DynamicAPSP(weights)", "weights", lambda v: _apsp(weights=v), junk(3)),
+        Entry("DynamicAPSP(seed)", "seed", lambda v: _apsp(seed=v)),
+        Entry("DynamicAPSP(scale)", "scale", lambda v: _apsp(scale=v)),
+        Entry("DynamicAPSP(rebuild_fraction)", "rebuild_fraction", lambda v: _apsp(rebuild_fraction=v)),
+        Entry("DynamicAPSP(rebuild_threshold)", "rebuild_threshold", lambda v: _apsp(rebuild_threshold=v)),
+        Entry("DynamicAPSP(zombie_limit)", "zombie_limit", lambda v: _apsp(zombie_limit=v)),
+        Entry("DynamicAPSP.update(edge_ids)", "edge_ids", lambda v: _apsp().update(v, 1.0), junk(3)),
+        Entry("DynamicAPSP.update(new_weights)", "new_weights", lambda v: _apsp().update([0, 2], v), junk(2)),
+        Entry("DynamicAPSP.add_vertex(out_edges)", "out_edges", lambda v: _apsp().add_vertex(v)),
+        Entry("DynamicAPSP.add_vertex(in_edges)", "in_edges", lambda v: _apsp().add_vertex(in_edges=v)),
+        Entry("DynamicAPSP.remove_vertex(v)", "v", lambda v: _apsp().remove_vertex(v)),
+        Entry("DynamicAPSP.distance(x)", "x", lambda v: _apsp().distance(v, 0)),
+        Entry("DynamicAPSP.path(y)", "y", lambda v: _apsp().path(0, v)),
     ]
 
 
@@ -424,27 +387,29 @@ def _planner_entries() -> list[Entry]:
     from chekhov_app import planner as P
     from chekhov_app.planner.schedule import minimal_network
 
-    k = ("planner-types",)
     return [
-        Entry("SegmentBounds(lower_s)", "durations", lambda v: _bounds(lower_s=v), junk(2), known=k),
-        Entry("SegmentBounds(upper_s)", "durations", lambda v: _bounds(upper_s=v), junk(2), known=k),
-        Entry("Windows(lower_s)", "windows", lambda v: P.Windows(v, [1.0, 2.0, 3.0]), junk(3), known=k),
-        Entry("Windows(names)", "windows.names", lambda v: P.Windows([0, 0, 0], [1, 2, 3], v), known=(*k, "planner-names")),
-        Entry("Windows.from_mapping(windows)", "windows", lambda v: P.Windows.from_mapping(3, v), known=k),
-        Entry("schedule(durations)", "durations", lambda v: _sched("schedule", durations=v), known=k),
-        Entry("schedule(start_s)", "start_s", lambda v: _sched("schedule", start_s=v), known=k),
-        Entry("schedule(windows)", "windows", lambda v: _sched("schedule", windows=v), known=k),
-        Entry("schedule(total_s)", "total_s", lambda v: _sched("schedule", total_s=v), junk(2), known=k),
-        Entry("schedule(preferred_s)", "preferred_s", lambda v: _sched("schedule", preferred_s=v), junk(2), known=k),
-        Entry("schedule(alpha)", "alpha", lambda v: _sched("schedule", alpha=v), known=k),
-        Entry("propagate(total_s)", "total_s", lambda v: _sched("propagate", total_s=v), junk(2), known=k),
-        Entry("reschedule(executed_s)", ("executed_s", "now_s"), lambda v: _sched("reschedule", executed_s=v), junk(2), known=k),
-        Entry("reschedule(now_s)", "now_s", lambda v: _sched("reschedule", now_s=v), known=k),
-        Entry("reschedule(remaining_min_s)", "remaining_min_s", lambda v: _sched("reschedule", remaining_min_s=v), known=k),
-        Entry("reschedule(current_target_s)", "current_target_s", lambda v: _sched("reschedule", current_target_s=v), known=k),
-        Entry("minimal_network(n_events)", "n_events", lambda v: minimal_network(v, []), (_SAFE_COUNT,),
-              known=(*k, "planner-unbounded")),
-        Entry("minimal_network(constraints)", "constraints", lambda v: minimal_network(3, v), known=k),
+        Entry("SegmentBounds(lower_s)", "durations", lambda v: _bounds(lower_s=v), junk(2)),
+        Entry("SegmentBounds(upper_s)", "durations", lambda v: _bounds(upper_s=v), junk(2)),
+        Entry("Windows(lower_s)", "windows", lambda v: P.Windows(v, [1.0, 2.0, 3.0]), junk(3)),
+        Entry("Windows(names)", "windows.names", lambda v: P.Windows([0, 0, 0], [1, 2, 3], v)),
+        Entry("Windows.from_mapping(windows)", "windows", lambda v: P.Windows.from_mapping(3, v)),
+        Entry("Windows.from_mapping(names)", "windows.names", lambda v: P.Windows.from_mapping(3, {}, v)),
+        Entry("Windows.from_mapping(n_events)", "n_events", lambda v: P.Windows.from_mapping(v, {}), (_SAFE_COUNT,)),
+        Entry("Windows.unconstrained(n_events)", "n_events", lambda v: P.Windows.unconstrained(v), (_SAFE_COUNT,)),
+        Entry("schedule(durations)", "durations", lambda v: _sched("schedule", durations=v)),
+        Entry("schedule(start_s)", "start_s", lambda v: _sched("schedule", start_s=v)),
+        Entry("schedule(windows)", "windows", lambda v: _sched("schedule", windows=v)),
+        Entry("schedule(total_s)", "total_s", lambda v: _sched("schedule", total_s=v), junk(2)),
+        Entry("schedule(preferred_s)", "preferred_s", lambda v: _sched("schedule", preferred_s=v), junk(2)),
+        Entry("schedule(alpha)", "alpha", lambda v: _sched("schedule", alpha=v)),
+        Entry("propagate(total_s)", "total_s", lambda v: _sched("propagate", total_s=v), junk(2)),
+        Entry("reschedule(executed_s)", ("executed_s", "now_s"), lambda v: _sched("reschedule", executed_s=v), junk(2)),
+        Entry("reschedule(now_s)", "now_s", lambda v: _sched("reschedule", now_s=v)),
+        Entry("reschedule(remaining_min_s)", "remaining_min_s", lambda v: _sched("reschedule", remaining_min_s=v)),
+        Entry("reschedule(remaining_max_s)", "remaining_max_s", lambda v: _sched("reschedule", remaining_max_s=v)),
+        Entry("reschedule(current_target_s)", "current_target_s", lambda v: _sched("reschedule", current_target_s=v)),
+        Entry("minimal_network(n_events)", "n_events", lambda v: minimal_network(v, []), (_SAFE_COUNT,)),
+        Entry("minimal_network(constraints)", "constraints", lambda v: minimal_network(3, v)),
     ]
 
 
@@ -494,7 +459,17 @@ def test_bad_argument_is_a_one_line_value_error(entry: Entry):
     assert len(values) >= min(entry.examples, 60)
 
 
-@pytest.mark.parametrize("kid", list(KNOWN))
+def test_known_ids_are_consistent():
+    """Every ``known=`` id names a KNOWN escape, and every KNOWN escape is tolerated by some entry."""
+    used = {k for e in ENTRIES for k in e.known}
+    assert used <= set(KNOWN), f"entries name escapes missing from KNOWN: {sorted(used - set(KNOWN))}"
+    assert set(KNOWN) <= used, f"KNOWN escapes no entry tolerates: {sorted(set(KNOWN) - used)}"
+
+
+_NO_KNOWN = pytest.param(None, marks=pytest.mark.skip(reason="KNOWN is empty: no escape is tolerated"))
+
+
+@pytest.mark.parametrize("kid", list(KNOWN) or [_NO_KNOWN])
 def test_known_escape_still_happens(kid: str):
     """Each KNOWN escape reproduces; when one is fixed this fails, and its entry in KNOWN should go."""
     known = KNOWN[kid]
