@@ -24,6 +24,9 @@ from .planner import Plan, ReactiveGraph, make_plan
 from .robot.limits import NDOF
 
 Goal = str | int | np.ndarray | Any
+#: A start may penetrate an obstacle this deep [m] and still be planned from, backing out (a shove left the arm
+#: resting on the table: refusing it would strand the arm there; MuJoCo's resting contacts are < 1 mm deep).
+START_TOUCH_M = 0.005
 
 
 @dataclass(frozen=True, eq=False)
@@ -396,8 +399,9 @@ class Workbench:
     def _endpoint(self, ref, field_name: str, is_start: bool = False) -> tuple[int, np.ndarray]:
         """(node id, configuration); node id -1 for an off-graph configuration.
 
-        A start may lie inside the margin (the robot is where it is, e.g. after a push) as long as it touches
-        nothing; its local tube must then leave the margin band monotonically (``_segment_ok``).
+        A start may lie inside the margin (the robot is where it is, e.g. after a push), even touching an obstacle
+        by up to START_TOUCH_M (a shove left it on the table); its local tube must then leave the margin band
+        monotonically (``_segment_ok``), i.e. back away from what it touches.
         """
         if isinstance(ref, (str, int, np.integer)) and not isinstance(ref, bool):
             v = self._node_id(ref, field_name)
@@ -420,7 +424,7 @@ class Workbench:
         near = int(np.argmin(d))
         if d[near] <= 1e-9:
             return near, self._nodes[near]
-        if not self._checker.is_valid(arr) and not (is_start and self._checker.clearance(arr) > 0.0):
+        if not self._checker.is_valid(arr) and not (is_start and self._checker.clearance(arr) > -START_TOUCH_M):
             raise PlanningError(f"{field_name}: configuration is in collision (or within the {self.margin_m} m margin)",
                                 reason="collision")
         return -1, arr
@@ -456,7 +460,7 @@ class Workbench:
         if not ok[lead:].all():
             return False
         c = self._checker.clearance_batch(S[:lead])
-        return bool(np.all(c > 0.0) and np.all(np.diff(c) >= -1e-6))
+        return bool(np.all(c > -START_TOUCH_M) and np.all(np.diff(c) >= -1e-6))
 
     def _tube_spec(self):
         from .tubes import TubeSpec

@@ -30,15 +30,19 @@ import numpy as np
 from ..errors import PlanningError
 from ..planner import SegmentBounds, Windows, reschedule
 from ..robot.limits import NDOF
-from ..tubes import reference, sample_reference
+from ..tubes import ReferenceGenerator, reference, sample_reference
 
 CONTROL_DT_S = 0.001
 MONITOR_HOLDOFF_S = 0.05  # hysteresis: at most one escalation per 50 ms
-RETRY_S = 0.25  # retry period while stopped without a plan
+RETRY_S = 0.25  # retry period while stopped without a plan (first, and the least between two tries)
+RETRY_MAX_S = 2.0  # the period backs off to this while the world stays the same
+STOP_YIELD_RAD = 0.05  # stopped arm forced this far off its brake reference: re-brake from where it is
 CONTACT_EVERY = 10  # cycles between MuJoCo contact samples (100 Hz)
 CLEARANCE_EVERY = 50  # cycles between clearance samples (20 Hz; a distance query costs ~30-70 us)
 RESEED_CHECK_S = 1.0  # > the residual's decay time (0.754 s, docs/tubes.md)
 RESEED_CHECK_DT_S = 0.02
+MAX_CONTACTS_KEPT = 1000
+CONTACT_EPISODE_GAP_S = 1.0
 REF_CHUNK = 200  # reference instants sampled per batch (200 ms)
 
 
@@ -93,6 +97,10 @@ class RunLog:
     min_clearance_m: float = math.inf
     max_tracking_error_rad: float = 0.0
     saturated_cycles: int = 0
+    last_saturated_s: float | None = None
+    last_contact_s: float | None = None
+    contact_count: int = 0
+    contact_episodes: list[dict[str, Any]] = field(default_factory=list)
     cycles: int = 0
     wall_s: float = 0.0
     sim_s: float = 0.0
@@ -140,6 +148,8 @@ class Executive:
         self._holdoff_until = -math.inf
         self._stopped = False
         self._retry_at = math.inf
+        self._retry_period = RETRY_S
+        self._last_retry_s = -math.inf
         self._dispatch_hold_until = -math.inf
         self._pending_delay = 0.0
         self._done = False
@@ -147,6 +157,8 @@ class Executive:
         self._last_cmd = None
         self._held_prev = False
         self._retreating = False
+        self._brake_gen = None
+        self._partial = False  # the plan covers only the reachable head of the goals
 
     # ------------------------------------------------------------------------------------ setup
 
@@ -227,6 +239,13 @@ class Executive:
         self._held_prev = p.held is not None
         if self._stopped or self._done or self.plan is None or now < self._dispatch_hold_until:
             ref = (self._ref_at(now) if self._ref_q is not None else (est.q, np.zeros(NDOF), np.zeros(NDOF)))
+            if self._stopped and now >= self._holdoff_until and _abs_max_diff(est.q, ref[0]) > STOP_YIELD_RAD:
+                # Stopped and forced away from the stop (a push, a collision, a joint stop): yield and
+                # brake again from where the arm is instead of fighting its way back at full torque.
+                self._holdoff_until = now + MONITOR_HOLDOFF_S
+                self._brake(now, est)
+                self.log.events.append({"t_s": now, "event": "stop_yield"})
+                ref = self._ref_at(now)
             if self._stopped and now >= self._retry_at:
                 self._try_resume(now, est)
         else:
@@ -249,6 +268,7 @@ class Executive:
         self._last_cmd = cmd
         if cmd.any_saturated:
             self.log.saturated_cycles += 1
+            self.log.last_saturated_s = now
         p.step(cmd.tau)
         self.log.cycles += 1
         if self.log.cycles % CONTACT_EVERY == 0:
@@ -260,8 +280,28 @@ class Executive:
 
     def _sample_safety(self) -> None:
         p = self.plant
-        for c in p.robot_obstacle_contacts():
-            self.log.contacts.append({"t_s": p.t, "robot": c[0], "obstacle": c[1], "distance_m": float(c[2])})
+        log = self.log
+        found = p.robot_obstacle_contacts()
+        for c in found:
+            log.contact_count += 1
+            if len(log.contacts) < MAX_CONTACTS_KEPT:  # a long run against a wall must not grow without bound
+                log.contacts.append({"t_s": p.t, "robot": c[0], "obstacle": c[1], "distance_m": float(c[2])})
+        if found:
+            # Episodes: when each contact began is what tells a shove that threw the arm onto the table from the
+            # executive driving into it. An arm resting on a surface flickers in and out of contact at 0.1 mm, so
+            # touching again one of the same pairs within CONTACT_EPISODE_GAP_S continues the episode.
+            pairs = {f"{c[0]}/{c[1]}" for c in found}
+            ep = log.contact_episodes[-1] if log.contact_episodes else None
+            gap = p.t - ep["end_s"] if ep else math.inf
+            unbroken = gap <= 2.5 * CONTACT_EVERY * CONTROL_DT_S
+            again = gap <= CONTACT_EPISODE_GAP_S and bool(pairs & set(ep["pairs"]))
+            if not (unbroken or again) and len(log.contact_episodes) < MAX_CONTACTS_KEPT:
+                ep = {"start_s": p.t, "end_s": p.t, "pairs": [], "min_distance_m": 0.0}
+                log.contact_episodes.append(ep)
+            ep["end_s"] = p.t
+            ep["pairs"].extend(sorted(pairs - set(ep["pairs"])))
+            ep["min_distance_m"] = min(ep["min_distance_m"], *(float(c[2]) for c in found))
+            log.last_contact_s = p.t
         if self.log.cycles % CLEARANCE_EVERY == 0:
             self.log.min_clearance_m = min(self.log.min_clearance_m, float(p.min_clearance_m(0.1)))
 
@@ -292,8 +332,7 @@ class Executive:
                 self.log.goals[g].reached = True
                 self.log.goals[g].arrival_s = now - self._t_start
         if k >= self.plan.n_segments:
-            self._done = True
-            self.log.outcome = "completed"
+            self._plan_finished(now)
             return
         self._seg = k
         if self._pending_delay > 0:
@@ -307,10 +346,23 @@ class Executive:
         self._seed_segment(now)
 
     def _arrive_all(self, now: float) -> None:
-        for g in self.log.goals:
+        """A plan with no motion: its goals are where the arm already is."""
+        for g in self.log.goals[self._next_goal: self._next_goal + len(self.plan.goal_events)]:
             g.reached, g.arrival_s = True, now - self._t_start
-        self._done = True
-        self.log.outcome = "completed"
+        self._plan_finished(now)
+
+    def _plan_finished(self, now: float) -> None:
+        if not self._partial:
+            self._done = True
+            self.log.outcome = "completed"
+            return
+        # A partial plan ends at the last goal it could reach: wait there, retrying for the rest.
+        self._partial = False
+        self._stopped = True
+        self._retry_at = now
+        nxt = self.log.goals[min(self._next_goal + len(self.plan.goal_events), len(self.log.goals) - 1)].name
+        self.log.escalations.append(Escalation(now, "stop", f"waiting for a plan to {nxt}"))
+        self._brake(now, self.estimator.estimate)
 
     def _escalate(self, now: float, est, ref, reason: str) -> None:
         self._holdoff_until = now + MONITOR_HOLDOFF_S
@@ -405,6 +457,7 @@ class Executive:
             duration = (max(0.0, d[0] - el), d[1] - el)
             if duration[1] <= 0:
                 duration = None
+        partial = False
         try:
             plan = self.wb.plan_route(remaining, start=est.q, duration=duration, windows=windows, start_s=start_s)
         except PlanningError as err:
@@ -415,8 +468,16 @@ class Executive:
                 except PlanningError as err2:
                     return self._no_plan(now, est, f"{reason}; no plan: {err2}")
             else:
-                return self._no_plan(now, est, f"{reason}; no plan: {err}")
+                plan = self._prefix_plan(remaining, est.q, windows, start_s)
+                if plan is None:
+                    return self._no_plan(now, est, f"{reason}; no plan: {err}")
+                partial = True
+                k = len(plan.goal_events)
+                self.log.events.append({"t_s": now, "event": "partial_plan", "goals": k, "reason": str(err)})
+                reason = (f"{reason}; goals after {self.log.goals[self._next_goal + k - 1].name} unreachable "
+                          f"({err.reason}): going that far")
         self.log.escalations.append(Escalation(now, "replan", reason, time.perf_counter() - t0))
+        self._partial = partial
         self._stopped = False
         self._retreating = False
         self.plan = plan
@@ -433,6 +494,21 @@ class Executive:
         else:
             self._seed_segment(now, x)
         return True
+
+    def _prefix_plan(self, goals: list, q, windows: dict, start_s: float):
+        """The longest reachable head of ``goals`` (windows kept where they still hold), or None.
+
+        A later goal being blocked should not keep the arm from the earlier ones: it goes as far as it can and
+        waits there for the rest (paper §4: the executive keeps the task going while it can).
+        """
+        for k in range(len(goals) - 1, 0, -1):
+            head = {i: w for i, w in windows.items() if i < k}
+            for win in (head, {}):
+                try:
+                    return self.wb.plan_route(goals[:k], start=q, windows=win, start_s=start_s)
+                except PlanningError:
+                    continue
+        return None
 
     def _remaining_goals(self) -> list:
         done = sum(1 for g in self.log.goals if g.reached)
@@ -462,26 +538,31 @@ class Executive:
         return self._stop(now, est, reason)
 
     def _stop(self, now: float, est, reason: str) -> bool:
-        """No plan: decelerate to rest within the limits where the arm is, and retry periodically."""
-        from ..tubes import ReferenceGenerator
-
-        gen = ReferenceGenerator(self.robot.limits)
-        v = est.qd
-        a = np.asarray(self.robot.limits.acceleration, float)
-        stop_q = est.q + v * np.abs(v) / (2 * a)
-        self._ref = gen.trajectory(est.q, v, stop_q)
-        self._ref_t0 = now
-        self._sample_ref()
+        """No plan: brake to rest within the limits where the arm is, and retry periodically."""
+        self._brake(now, est)
         if not self._stopped:
             self.log.escalations.append(Escalation(now, "stop", reason))
         self._stopped = True
         self._retry_at = now + RETRY_S
         return False
 
+    def _brake(self, now: float, est) -> None:
+        if self._brake_gen is None:
+            self._brake_gen = ReferenceGenerator(self.robot.limits)
+        self._ref = self._brake_gen.brake(est.q, est.qd)
+        self._ref_t0 = now
+        self._sample_ref()
+
     def _try_resume(self, now: float, est) -> None:
-        self._retry_at = now + RETRY_S
+        """Retry while stopped: every RETRY_S at first, backing off to RETRY_MAX_S while nothing changes
+        (a stopped arm far from the roadmap costs ~20 local tubes per try); obstacle events retry at once."""
+        self._last_retry_s = now
         if self._replan(now, est, "resume after stop"):
             self.log.escalations.append(Escalation(now, "resume", "a plan exists again"))
+            self._retry_period = RETRY_S
+        else:
+            self._retry_period = min(2.0 * self._retry_period, RETRY_MAX_S)
+            self._retry_at = now + self._retry_period
 
     # ------------------------------------------------------------------------------- world events
 
@@ -524,7 +605,7 @@ class Executive:
                 self._stop(now, est, f"obstacle {moved_box_name} blocks the retreat")
                 return
             self._replan(now, est, f"obstacle {moved_box_name} blocks {what} of the plan")
-        elif self._stopped and now >= self._retry_at:
+        elif self._stopped and now >= self._last_retry_s + RETRY_S:
             self._try_resume(now, self.estimator.estimate)
 
     def _local_blocked(self) -> bool:

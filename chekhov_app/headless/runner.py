@@ -24,6 +24,7 @@ from ..executive.executive import Executive
 OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the planner while one moves (50 Hz)
 SETTLE_S = 0.5  # simulated after the last arrival, so a late overshoot would still be seen
 TIMEOUT_PAD_S = 20.0
+MAX_EXTENSION_S = 60.0  # how far replans may push the end of a run past its first plan's
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,9 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
     plan_end = ex.plan.end_s
     limit = spec.max_sim_s if spec.max_sim_s is not None else plan_end + TIMEOUT_PAD_S + sum(
         getattr(d, "duration_s", 0.0) or 0.0 for d in disturbances)
+    # A replan late in the run (after a stop, say) moves the end: the run follows its newest plan, up to a cap.
+    hard_limit = limit + MAX_EXTENSION_S if spec.max_sim_s is None else limit
+    seen_plan = ex.plan
     pending = list(disturbances)
     moving: dict[str, float] = {}
     bar = None
@@ -109,6 +113,9 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
         if moving and ex.log.cycles % OBSTACLE_EVERY == 0:
             _sync_moving(ex, wb, plant, moving)
         ex.step()
+        if ex.plan is not seen_plan:
+            seen_plan = ex.plan
+            limit = min(max(limit, seen_plan.end_s + TIMEOUT_PAD_S), hard_limit)
         if ex.done and settle_until == math.inf:
             settle_until = plant.t + SETTLE_S
         if plant.t >= settle_until and not pending and not moving:
@@ -128,10 +135,14 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
         **head, "outcome": log.outcome,
         "goals": [g.to_dict() for g in log.goals],
         "escalations": {**log.counts(), "events": [e.to_dict() for e in log.escalations]},
-        "contacts": log.contacts[:100], "contact_count": len(log.contacts),
+        "contacts": log.contacts[:100], "contact_count": log.contact_count,
+        "contact_episodes": log.contact_episodes,
         "min_clearance_m": None if math.isinf(log.min_clearance_m) else log.min_clearance_m,
         "max_tracking_error_rad": log.max_tracking_error_rad,
-        "torque_saturation_s": log.saturated_cycles * plant.dt_s,
+        "torque_saturation_s": log.saturated_cycles * plant.dt_s, "last_saturated_s": log.last_saturated_s,
+        "last_contact_s": log.last_contact_s,
+        "final_state": {"q_rad": plant.q.tolist(), "max_speed_rad_s": float(np.abs(plant.qd).max()),
+                        "inside_limits": wb.robot.limits.within_position(plant.q, tol=1e-3)},
         "replan_latency_s": {"count": len(replans), "mean": float(np.mean(replans)) if replans else None,
                              "max": float(np.max(replans)) if replans else None},
         "real_time_factor": plant.t / wall if wall > 0 else None,

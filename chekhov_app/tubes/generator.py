@@ -96,6 +96,33 @@ class ReferenceGenerator:
         self._solve(self._free, q0, v0, self._traj)
         return np.array(self._traj.independent_min_durations)
 
+    def brake(self, q0, v0, a0=None, inset_rad: float = 0.05) -> Trajectory:
+        """Each joint to rest as fast as its limits allow, never aiming past its position limits.
+
+        Unsynchronised (a stop should not wait for the slowest joint). The target is the joint's
+        braking point clipped to ``inset_rad`` inside its range, so an arm pushed past a limit is
+        brought back within it instead of being held against the joint stop. The default inset
+        exceeds a tube's start box (0.03 rad), so a local tube can start where the arm came to rest.
+        """
+        v = np.asarray(v0, dtype=float)
+        a_max = np.asarray(self.limits.acceleration, float)
+        j_max = np.asarray(self.limits.jerk, float)
+        reach = v * np.abs(v) / (2 * a_max) + v * a_max / (2 * j_max)  # distance to rest, jerk ramp included
+        lo = self.limits.position_lower + inset_rad
+        hi = self.limits.position_upper - inset_rad
+        target = np.clip(np.asarray(q0, float) + reach, lo, hi)
+        inp = self._free
+        inp.target_position = target.tolist()
+        if a0 is not None:
+            inp.current_acceleration = np.asarray(a0, dtype=float).tolist()
+        traj = Trajectory(NDOF)
+        try:
+            self._solve(inp, q0, v, traj)
+        finally:
+            if a0 is not None:
+                inp.current_acceleration = [0.0] * NDOF
+        return traj
+
     def trajectory(self, q0, v0, q_target, duration_s: float | None = None, a0=None,
                    out: Trajectory | None = None) -> Trajectory:
         """Time-synchronised jerk-limited motion to rest at ``q_target``.

@@ -42,6 +42,7 @@ from .worker import Worker
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 HISTORY = 200  # points kept per live figure
+METRICS_KEPT = 5000  # recent updates kept for tests and figures (between 5000 and 10000 at any time)
 NEW_BOX_SIZE_M = (0.12, 0.12, 0.12)
 NEW_BOX_POSITION = (0.45, 0.0, 1.35)
 RESTORE_QUIET_S = 0.3  # obstacle stillness before the deferred all-pairs restore runs
@@ -51,7 +52,7 @@ _STRUCTURAL = ("blocked", "disconnected", "unknown_pose", "collision", "bad_inpu
 
 @dataclass
 class Metrics:
-    """What the live figures plot and the tests read (plain lists, appended by the worker)."""
+    """What the live figures plot and the tests read (plain lists, appended by the worker, bounded)."""
 
     seq: list[int] = field(default_factory=list)
     update_ms: list[float] = field(default_factory=list)  # detection + active path (UpdateReport.summary)
@@ -60,6 +61,22 @@ class Metrics:
     track_t: deque = field(default_factory=lambda: deque(maxlen=HISTORY))
     track_err: deque = field(default_factory=lambda: deque(maxlen=HISTORY))
     arrivals: list[tuple[int, float, float]] = field(default_factory=list)  # (goal #, scheduled, actual)
+    arrival_count: int = 0
+
+    def record_update(self, seq: int, update_ms: float, ui_ms: float, edges_changed: int) -> None:
+        self.seq.append(seq)
+        self.update_ms.append(update_ms)
+        self.ui_ms.append(ui_ms)
+        self.edges_changed.append(edges_changed)
+        if len(self.seq) > 2 * METRICS_KEPT:  # a server dragged for days must not grow without bound
+            for values in (self.seq, self.update_ms, self.ui_ms, self.edges_changed):
+                del values[:-METRICS_KEPT]
+
+    def record_arrival(self, scheduled_s: float, actual_s: float) -> None:
+        self.arrival_count += 1
+        self.arrivals.append((self.arrival_count, scheduled_s, actual_s))
+        if len(self.arrivals) > 2 * METRICS_KEPT:
+            del self.arrivals[:-METRICS_KEPT]
 
 
 class WorkbenchApp:
@@ -400,11 +417,8 @@ class WorkbenchApp:
         with self.server.atomic():
             self.roadmap.recolor(self.wb.blocked_edges())
             ui_ms = (time.perf_counter() - t_submit) * 1e3
-            m = self.metrics
-            m.seq.append(report.seq)
-            m.update_ms.append((report.detection_s + report.active_path_s) * 1e3)
-            m.ui_ms.append(ui_ms)
-            m.edges_changed.append(report.edges_changed)
+            self.metrics.record_update(report.seq, (report.detection_s + report.active_path_s) * 1e3, ui_ms,
+                                       report.edges_changed)
             self._set_status(report.summary() + self._plan_suffix(changed_plan))
             self._refresh_figures()
         self.server.flush()
@@ -594,7 +608,7 @@ class WorkbenchApp:
         goal = run.next_goal
         if run.timed:
             scheduled = scheduled_s()
-            self.metrics.arrivals.append((len(self.metrics.arrivals) + 1, scheduled, run.clock_s))
+            self.metrics.record_arrival(scheduled, run.clock_s)
             self._event(f"arrived at {goal!r}: scheduled {scheduled:.2f} s, actual {run.clock_s:.2f} s")
             self._refresh_figures()
         was_approach = run.phase == "approach"

@@ -1,19 +1,28 @@
-"""Seeded randomized headless runs inside the documented disturbance envelope (docs/reliability.md).
+"""Seeded randomized headless runs inside and outside the documented disturbance envelope (docs/reliability.md).
 
 Each run: a random two-goal task from ``ready`` with windows sized from its own undisturbed plan (+3 s slack
 per goal), plus a random mix of one push (0.1 s; <= 40 N on links 2-4, <= 10 N on the wrist links 5-6), a dispatch delay (<= 0.5 s), a goal
 change to another pose, and a movable box carried somewhere away from the task's poses. Judged by MuJoCo: no
 robot-obstacle contact in any run; windows met in >= 99 % of runs; every miss is explained by an escalation.
 The quick variant runs 20 seeds; ``-m slow`` runs 200.
+
+Outside the envelope (shoves of 150-600 N on the arm or 40-200 N on the wrist for up to 0.3 s, delays and freezes
+of 3-10 s against 1 s of slack, the second goal buried under a box that may or may not be cleared later) the task
+may fail, but the robot must stop safely: every run ends with the arm at rest inside its joint limits, without
+torque saturation in its last second, never in a time-out while moving, with every missed window explained, and
+with every contact beginning while a shove is carrying the arm (the executive itself never drives into an
+obstacle; an arm thrown onto the table may rest there until it is planned off it).
+Quick: 8 seeds; ``-m slow``: 60.
 """
 
+from collections import Counter
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from chekhov_app.headless.runner import RunSpec, run
-from chekhov_app.scene import Box, Delay, Goal, GoalChange, ObstacleMove, Push, Scenario, Task, load_scene
+from chekhov_app.scene import Delay, Freeze, Goal, GoalChange, ObstacleMove, Push, Scenario, Task, load_scene
 from chekhov_app.workbench import Workbench
 
 POSES = ("above_fixture", "fixture_left", "above_bin", "left_drop", "handover")
@@ -93,3 +102,86 @@ def test_randomized_runs_quick(world):
 def test_randomized_runs_200(world):
     scene, wb, clean = world
     _check([(s, *_random_run(scene, wb, clean, s)) for s in range(1000, 1200)])
+
+
+# ------------------------------------------------------------------------------------- outside the envelope
+
+AT_REST_RAD_S = 0.05  # a tube's goal box admits +-0.05 rad/s
+# A contact may begin this long after a shove ends: the arm still carries its momentum (braking from the velocity
+# limit at the acceleration limit takes up to 0.79 s on the WAM; a shove can leave it faster than that).
+SHOVE_AFTERMATH_S = 1.0
+
+
+def _outside_run(scene, wb, clean, seed):
+    rng = np.random.default_rng(seed)
+    wb.rollback(clean)
+    g = [str(x) for x in rng.choice(POSES, 2, replace=False)]
+    nominal = wb.plan_route(g, start="ready")
+    arrive = [float(nominal.schedule.times_s[k]) for k in nominal.goal_events]
+    goals = tuple(Goal(p, (0.0, t + 1.0 * (i + 1))) for i, (p, t) in enumerate(zip(g, arrive)))
+    task = Task(f"out{seed}", "ready", goals)
+    kind = ("shove", "delay", "freeze", "buried")[seed % 4]
+    if kind == "shove":
+        link = int(rng.integers(2, 7))
+        f = rng.uniform(150.0, 600.0) if link <= 4 else rng.uniform(40.0, 200.0)
+        ds = [Push(at_s=float(rng.uniform(0.3, arrive[0])), link=link, force_n=(0.0, float(f * rng.choice([-1, 1])), 0.0),
+                   duration_s=float(rng.uniform(0.1, 0.3)))]
+    elif kind == "delay":
+        ds = [Delay(at_s=float(rng.uniform(0.2, arrive[0])), duration_s=float(rng.uniform(3.0, 10.0)))]
+    elif kind == "freeze":
+        ds = [Freeze(at_s=float(rng.uniform(0.3, arrive[0])), duration_s=float(rng.uniform(3.0, 8.0)))]
+    else:  # the crate lands on the second goal while the arm is far from it; half the time it is taken away later
+        tool = wb.robot.fk(wb.nodes[wb.node_names[g[1]]])[:3, 3]
+        ds = [ObstacleMove(at_s=0.2, name="crate", position=tuple(float(x) for x in tool))]
+        if rng.random() < 0.5:
+            ds.append(ObstacleMove(at_s=float(arrive[0] + rng.uniform(1.0, 4.0)), name="crate", position=(0.6, -0.9, 0.2)))
+    sc = Scenario(f"out{seed}", task.name, "", tuple(ds))
+    s2 = replace(scene, tasks=(*scene.tasks, task), scenarios=(sc,))
+    report, _ = run(s2, RunSpec(scenario=sc.name, seed=seed, trace_every=0), workbench=wb)
+    return kind, report, ds
+
+
+def _check_safe(results):
+    bad = []
+    for seed, (kind, r, ds) in results:
+        final = r["final_state"]
+        why = []
+        if r["outcome"] not in ("completed", "stopped"):
+            why.append(f"outcome {r['outcome']}")
+        if final["max_speed_rad_s"] > AT_REST_RAD_S:
+            why.append(f"still moving at {final['max_speed_rad_s']:.3f} rad/s")
+        if not final["inside_limits"]:
+            why.append(f"outside the joint limits at {final['q_rad']}")
+        if r["last_saturated_s"] is not None and r["last_saturated_s"] > r["sim_s"] - 1.0:
+            why.append(f"torque saturated at {r['last_saturated_s']:.2f} s of {r['sim_s']:.2f}")
+        shoves = [(d.at_s, d.at_s + d.duration_s + SHOVE_AFTERMATH_S) for d in ds if isinstance(d, Push)]
+        stray = [ep for ep in r["contact_episodes"] if not any(a <= ep["start_s"] <= b for a, b in shoves)]
+        if stray:
+            why.append(f"a contact began outside a shove: {stray[0]}")
+        if len(r["contact_episodes"]) > 20:
+            why.append(f"{len(r['contact_episodes'])} separate contacts (chattering against an obstacle)")
+        e = r["escalations"]
+        explained = e["reschedule"] + e["replan"] + e["stop"] > 0 or r["outcome"] != "completed" or any(
+            ev["event"] == "windows_dropped" for ev in r["events"])
+        if not all(g["met"] for g in r["goals"]) and not explained:
+            why.append("a missed window with no escalation")
+        if why:
+            bad.append((seed, kind, why, [(ev["level"], ev["reason"][:80]) for ev in e["events"][-3:]]))
+    kinds = Counter(k for _, (k, _, _) in results)
+    outcomes = Counter(r["outcome"] for _, (_, r, _) in results)
+    met = sum(all(g["met"] for g in r["goals"]) for _, (_, r, _) in results)
+    print(f"\n{len(results)} runs outside the envelope {dict(kinds)}: outcomes {dict(outcomes)}, all windows met in {met}, "
+          f"contacts {sum(r['contact_count'] for _, (_, r, _) in results)}")
+    assert not bad, bad
+    assert set(kinds) == {"shove", "delay", "freeze", "buried"}
+
+
+def test_outside_the_envelope_stops_safely_quick(world):
+    scene, wb, clean = world
+    _check_safe([(s, _outside_run(scene, wb, clean, s)) for s in range(8)])
+
+
+@pytest.mark.slow
+def test_outside_the_envelope_stops_safely_60(world):
+    scene, wb, clean = world
+    _check_safe([(s, _outside_run(scene, wb, clean, s)) for s in range(2000, 2060)])

@@ -158,3 +158,33 @@ def test_follower_rejects_shares_at_or_above_the_limits(limits):
         SegmentFollower(limits, 0.0, 0.8, 12.0)
     with pytest.raises(ValueError, match="limits: expected a Limits"):
         SegmentFollower("wam", 0.2, 0.8, 12.0)
+
+
+def test_brake_comes_to_rest_inside_the_limits_from_any_state(limits):
+    """The executive's stop: from states a shove leaves (beyond the velocity limits, past a joint stop) each
+    joint reaches rest inside its range with the inset."""
+    gen = ReferenceGenerator(limits)
+    rng = np.random.default_rng(3)
+    lo, hi = limits.position_lower, limits.position_upper
+    for i in range(200):
+        q = rng.uniform(lo - 0.3, hi + 0.3)  # some joints past a stop
+        v = rng.uniform(-3.0, 3.0, 7) * limits.velocity  # up to 3x the velocity limit
+        traj = gen.brake(q, v)
+        t = np.linspace(0.0, traj.duration, 400)
+        P = np.array([traj.at_time(x)[0] for x in t])
+        V = np.array([traj.at_time(x)[1] for x in t])
+        assert np.allclose(V[-1], 0.0, atol=1e-9), i
+        assert np.all(P[-1] >= lo + 0.05 - 1e-9) and np.all(P[-1] <= hi - 0.05 + 1e-9), (i, P[-1])
+    # From inside the range at a speed that can be stopped in time, the brake never leaves the range.
+    for i in range(200):
+        q = rng.uniform(lo + 0.5, hi - 0.5)
+        v = rng.uniform(-1.0, 1.0, 7) * limits.velocity * 0.5
+        traj = gen.brake(q, v)
+        P = np.array([traj.at_time(x)[0] for x in np.linspace(0.0, traj.duration, 400)])
+        assert np.all(P >= lo) and np.all(P <= hi), i
+    # Unsynchronised: a joint already at rest is not dragged along by a fast one.
+    q = (lo + hi) / 2
+    v = np.zeros(7)
+    v[0] = limits.velocity[0]
+    P = np.array([gen.brake(q, v).at_time(x)[0] for x in np.linspace(0.0, 1.0, 50)])
+    assert np.allclose(P[:, 1:], q[1:], atol=1e-12)
