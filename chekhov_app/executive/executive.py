@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -35,7 +36,11 @@ from ..tubes import ReferenceGenerator, reference, sample_reference
 CONTROL_DT_S = 0.001
 MONITOR_HOLDOFF_S = 0.05  # hysteresis: at most one escalation per 50 ms
 RETRY_S = 0.25  # retry period while stopped without a plan (first, and the least between two tries)
+THRASH_COUNT = 10  # this many escalations within THRASH_WINDOW_S: the arm is held, stop instead of fighting
+THRASH_WINDOW_S = 1.0
+HELD_SATURATED_CYCLES = 300  # 0.3 s of unbroken torque saturation: held or pinned as well
 RETRY_MAX_S = 2.0  # the period backs off to this while the world stays the same
+BRAKE_TORQUE_SHARE = 0.5  # of each motor's torque limit an emergency stop may spend decelerating its joint
 STOP_YIELD_RAD = 0.05  # stopped arm forced this far off its brake reference: re-brake from where it is
 CONTACT_EVERY = 10  # cycles between MuJoCo contact samples (100 Hz)
 CLEARANCE_EVERY = 50  # cycles between clearance samples (20 Hz; a distance query costs ~30-70 us)
@@ -132,6 +137,8 @@ class Executive:
         self.robot = workbench.robot
         self.controller = controller or TubeController(self.robot)
         self.estimator = estimator or StateEstimator(self.robot)
+        self._reject = self.controller.reject_disturbance
+        self._tau_max = np.asarray(self.robot.limits.torque, float)
         self.trace_every = int(trace_every)
         self.predict = predict
         self.log = RunLog()
@@ -159,6 +166,9 @@ class Executive:
         self._retreating = False
         self._brake_gen = None
         self._partial = False  # the plan covers only the reachable head of the goals
+        self._recent: deque[float] = deque(maxlen=THRASH_COUNT)  # times of the latest escalations
+        self._thrash_wait = RETRY_S  # doubles while the arm stays held; reset when a segment completes
+        self._sat_cycles = 0  # consecutive cycles with a saturated joint
 
     # ------------------------------------------------------------------------------------ setup
 
@@ -264,11 +274,19 @@ class Executive:
             elif now >= self._ref_t0 + self._ref.duration - 1e-9:
                 self._segment_end(now, est)
                 ref = self._ref_at(now)
+        # A stopped arm does not cancel disturbances: against a hand or a table holding it, d̂ would wind up
+        # until the motors saturate (measured: 1-5 s at full torque per held run); PD + model holds it instead.
+        self.controller.reject_disturbance = self._reject and not self._stopped
         cmd = self.controller.command(est, *ref)
         self._last_cmd = cmd
         if cmd.any_saturated:
             self.log.saturated_cycles += 1
             self.log.last_saturated_s = now
+            self._sat_cycles += 1
+            if self._sat_cycles >= HELD_SATURATED_CYCLES and not self._stopped:
+                self._held(now, est, f"torque saturated for {self._sat_cycles * CONTROL_DT_S:.2f} s")
+        else:
+            self._sat_cycles = 0
         p.step(cmd.tau)
         self.log.cycles += 1
         if self.log.cycles % CONTACT_EVERY == 0:
@@ -315,6 +333,7 @@ class Executive:
         """The reference reached its target time: record arrival, dispatch the next segment."""
         j = self._seg
         self._executed.append(now)
+        self._thrash_wait = RETRY_S
         self.wb.current_q = self.plan.waypoints[j + 1].copy()
         k = j + 1
         if self._retreating:
@@ -366,6 +385,11 @@ class Executive:
 
     def _escalate(self, now: float, est, ref, reason: str) -> None:
         self._holdoff_until = now + MONITOR_HOLDOFF_S
+        self._recent.append(now)
+        if len(self._recent) == THRASH_COUNT and now - self._recent[0] <= THRASH_WINDOW_S:
+            # Every re-seed is lost again at once: the arm is held or pinned.
+            self._held(now, est, f"{reason}; {THRASH_COUNT} escalations in {THRASH_WINDOW_S:.0f} s")
+            return
         x = np.concatenate([est.q, est.qd])
         tube = self.plan.tubes[self._seg]
         t0 = time.perf_counter()
@@ -382,6 +406,15 @@ class Executive:
         if self._reschedule_from(now, reason, x=x, a0=ref[2], remaining_min=t_min, t0=t0):
             return
         self._replan(now, est, reason + "; reschedule infeasible")
+
+    def _held(self, now: float, est, why: str) -> None:
+        """The arm does not follow its reference: stop and yield rather than push at full torque against
+        whatever holds it; the retries resume when it is let go, waiting twice as long each time it is not."""
+        self._recent.clear()
+        self._sat_cycles = 0
+        self._stop(now, est, f"{why}: the arm does not follow (held or pinned)")
+        self._retry_at = now + self._thrash_wait
+        self._thrash_wait = min(2.0 * self._thrash_wait, RETRY_MAX_S)
 
     def _clear(self, traj) -> bool:
         """A re-seeded reference leaves the checked segment while its residual decays (<= the tube's corridor,
@@ -549,7 +582,10 @@ class Executive:
     def _brake(self, now: float, est) -> None:
         if self._brake_gen is None:
             self._brake_gen = ReferenceGenerator(self.robot.limits)
-        self._ref = self._brake_gen.brake(est.q, est.qd)
+        # An emergency stop brakes with what the motors can do (half the torque limit over the joint's own
+        # inertia), not the planning limits: a shoved wrist at 7 rad/s would otherwise need 4 rad to stop.
+        inertia = np.diag(self.robot.mass_matrix(est.q))
+        self._ref = self._brake_gen.brake(est.q, est.qd, acceleration=BRAKE_TORQUE_SHARE * self._tau_max / inertia)
         self._ref_t0 = now
         self._sample_ref()
 
@@ -559,6 +595,7 @@ class Executive:
         self._last_retry_s = now
         if self._replan(now, est, "resume after stop"):
             self.log.escalations.append(Escalation(now, "resume", "a plan exists again"))
+            self.estimator.reset_disturbance()  # whatever held the arm while it was stopped is not a disturbance
             self._retry_period = RETRY_S
         else:
             self._retry_period = min(2.0 * self._retry_period, RETRY_MAX_S)

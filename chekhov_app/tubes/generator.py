@@ -96,17 +96,20 @@ class ReferenceGenerator:
         self._solve(self._free, q0, v0, self._traj)
         return np.array(self._traj.independent_min_durations)
 
-    def brake(self, q0, v0, a0=None, inset_rad: float = 0.05) -> Trajectory:
+    def brake(self, q0, v0, a0=None, inset_rad: float = 0.05, acceleration=None) -> Trajectory:
         """Each joint to rest as fast as its limits allow, never aiming past its position limits.
 
         Unsynchronised (a stop should not wait for the slowest joint). The target is the joint's
         braking point clipped to ``inset_rad`` inside its range, so an arm pushed past a limit is
         brought back within it instead of being held against the joint stop. The default inset
         exceeds a tube's start box (0.03 rad), so a local tube can start where the arm came to rest.
+        ``acceleration`` (per joint, >= the planning limits) lets an emergency stop use what the motors
+        can do rather than the planning limits; jerk is scaled with it, keeping the ramp times.
         """
         v = np.asarray(v0, dtype=float)
-        a_max = np.asarray(self.limits.acceleration, float)
-        j_max = np.asarray(self.limits.jerk, float)
+        a_plan = np.asarray(self.limits.acceleration, float)
+        a_max = a_plan if acceleration is None else np.maximum(np.asarray(acceleration, float), a_plan)
+        j_max = np.asarray(self.limits.jerk, float) * (a_max / a_plan)
         reach = v * np.abs(v) / (2 * a_max) + v * a_max / (2 * j_max)  # distance to rest, jerk ramp included
         lo = self.limits.position_lower + inset_rad
         hi = self.limits.position_upper - inset_rad
@@ -115,12 +118,16 @@ class ReferenceGenerator:
         inp.target_position = target.tolist()
         if a0 is not None:
             inp.current_acceleration = np.asarray(a0, dtype=float).tolist()
+        if acceleration is not None:
+            inp.max_acceleration, inp.max_jerk = a_max.tolist(), j_max.tolist()
         traj = Trajectory(NDOF)
         try:
             self._solve(inp, q0, v, traj)
         finally:
             if a0 is not None:
                 inp.current_acceleration = [0.0] * NDOF
+            if acceleration is not None:
+                inp.max_acceleration, inp.max_jerk = self.limits.acceleration, self.limits.jerk
         return traj
 
     def trajectory(self, q0, v0, q_target, duration_s: float | None = None, a0=None,

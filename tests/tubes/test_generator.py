@@ -188,3 +188,16 @@ def test_brake_comes_to_rest_inside_the_limits_from_any_state(limits):
     v[0] = limits.velocity[0]
     P = np.array([gen.brake(q, v).at_time(x)[0] for x in np.linspace(0.0, 1.0, 50)])
     assert np.allclose(P[:, 1:], q[1:], atol=1e-12)
+
+
+def test_emergency_brake_uses_the_stronger_acceleration_and_restores_the_limits(limits):
+    gen = ReferenceGenerator(limits)
+    q = (limits.position_lower + limits.position_upper) / 2
+    v = 0.9 * limits.velocity
+    before = gen.independent_min_durations(q, v, q + 0.5)
+    normal = gen.brake(q, v)
+    strong = gen.brake(q, v, acceleration=5.0 * limits.acceleration)
+    assert strong.duration < 0.5 * normal.duration
+    reach = lambda t: np.abs(np.array(t.at_time(t.duration)[0]) - q)  # noqa: E731
+    assert np.all(reach(strong) < reach(normal))
+    assert np.allclose(gen.independent_min_durations(q, v, q + 0.5), before)  # planning limits are back
