@@ -40,8 +40,10 @@ class ReactiveGraph:
         self._w = self.base.copy()
         self.apsp = DynamicAPSP(n, self.edges[:, 0], self.edges[:, 1], self.base, seed=seed)
         self._pending: set[int] = set()
-        self._csr_dirty = True
-        self._search: SinglePair | None = None
+        self._tails = np.ascontiguousarray(self.edges[:, 0])
+        # built now, so checkpoints (deep copies) share the immutable CSR and the per-target heuristics
+        self._search = SinglePair(CSRGraph.from_edges(n, self.edges), self.base)
+        self._csr_dirty = False
 
     # ------------------------------------------------------------------------------------- state
 
@@ -106,11 +108,14 @@ class ReactiveGraph:
         return self.single_pair(source, target)
 
     def single_pair(self, source: int, target: int, weights: np.ndarray | None = None) -> tuple[float, list[int]]:
+        """Goal-directed (A*) on the current weights, which never fall below the base; plain Dijkstra on ``weights``."""
         if self._csr_dirty or self._search is None:
-            self._search = SinglePair(CSRGraph.from_edges(self.n, self.edges))
+            self._search = SinglePair(CSRGraph.from_edges(self.n, self.edges), self.base)
+            self._tails = np.ascontiguousarray(self.edges[:, 0])
             self._csr_dirty = False
-        w = self._w if weights is None else weights
-        return self._search.search(w, self.edges[:, 0], source, target)
+        if weights is None:
+            return self._search.search(self._w, self._tails, source, target, goal_directed=True)
+        return self._search.search(weights, self._tails, source, target)
 
     def distance(self, source: int, target: int) -> float:
         if self._pending:

@@ -1,122 +1,279 @@
-"""Single-pair Dijkstra on the current weights: the anytime answer for the active goal.
+"""Single-pair shortest path on the current weights: the anytime answer for the active goal.
 
 After an obstacle event the planner needs the exact shortest path for the *active* goal at once, while the
-dynamic APSP restore (which keeps every pair exact) may be deferred. A goal-directed Dijkstra with early exit
-over a CSR graph answers in tens of microseconds at n ~ 1000; the APSP answer, when restored, has the same cost.
+dynamic APSP restore (which keeps every pair exact) may be deferred. Obstacles only ever raise weights (an edge
+is its base weight or +inf), so the obstacle-free distance to the target is a consistent A* heuristic for any
+current weights: it is computed once per target (a reverse Dijkstra on the base weights) and kept. The search
+then settles little more than the detour around the new obstacle, instead of most of the graph.
+
+Exactness: the heuristic is shrunk by ``HEURISTIC_SLACK`` so float rounding can never make it overestimate,
+stale heap entries are skipped and a node whose distance improves is expanded again, and the search stops
+only when the target leaves the heap: the cost is the exact shortest-path cost (the same float sum along the
+path as a plain Dijkstra's), and the path is a shortest one (with ties, any of them).
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
+HEURISTIC_SLACK = 1e-9
+"""Relative shrink of the heuristic; far above float rounding of a path sum (~n * 1e-16), far below any detour."""
+MAX_TARGETS = 32
+"""Per-target heuristics kept (8 bytes per node each); the oldest is dropped beyond this."""
 
-@dataclass(frozen=True)
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
 class CSRGraph:
-    """Out-edge adjacency: edges of vertex v are ``edge_ids[indptr[v]:indptr[v+1]]`` with heads ``heads[...]``."""
+    """Out- and in-edge adjacency, immutable (copies share it).
+
+    Out-edges of vertex v are ``edge_ids[indptr[v]:indptr[v+1]]`` with heads ``heads[...]``; in-edges are
+    ``in_edge_ids[in_indptr[v]:in_indptr[v+1]]`` with tails ``in_tails[...]``.
+    """
 
     n: int
     indptr: np.ndarray
     heads: np.ndarray
     edge_ids: np.ndarray
+    in_indptr: np.ndarray
+    in_tails: np.ndarray
+    in_edge_ids: np.ndarray
 
     @classmethod
     def from_edges(cls, n: int, edges: np.ndarray) -> "CSRGraph":
         edges = np.asarray(edges, np.int64).reshape(-1, 2)
-        order = np.argsort(edges[:, 0], kind="stable")
-        indptr = np.zeros(n + 1, np.int64)
-        np.add.at(indptr, edges[:, 0] + 1, 1)
-        return cls(n, np.cumsum(indptr), edges[order, 1].copy(), order.astype(np.int64))
+        if len(edges) and (edges.min() < 0 or edges.max() >= n):
+            raise ValueError(f"edges: vertex ids must lie in [0, {n}), got [{edges.min()}, {edges.max()}]")
+
+        def side(by: int, other: int):
+            order = np.argsort(edges[:, by], kind="stable")
+            indptr = np.zeros(n + 1, np.int64)
+            np.cumsum(np.bincount(edges[:, by], minlength=n), out=indptr[1:])
+            return (_frozen(indptr), _frozen(np.ascontiguousarray(edges[order, other])),
+                    _frozen(order.astype(np.int64)))
+
+        return cls(n, *side(0, 1), *side(1, 0))
+
+    def __deepcopy__(self, memo) -> "CSRGraph":
+        return self  # immutable: a checkpoint need not copy it
 
 
 @nb.njit(cache=True)
-def _dijkstra(indptr, heads, edge_ids, weights, source, target, dist, pred):
+def _sift_down(heap_d, heap_v, size):
+    """Remove the root: move the last element down from it (binary min-heap on heap_d)."""
+    ld, lv = heap_d[size], heap_v[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and heap_d[c + 1] < heap_d[c]:
+            c += 1
+        if heap_d[c] >= ld:
+            break
+        heap_d[i] = heap_d[c]
+        heap_v[i] = heap_v[c]
+        i = c
+    heap_d[i] = ld
+    heap_v[i] = lv
+
+
+@nb.njit(cache=True)
+def _push(heap_d, heap_v, size, key, v):
+    i = size
+    while i > 0:
+        p = (i - 1) // 2
+        if heap_d[p] <= key:
+            break
+        heap_d[i] = heap_d[p]
+        heap_v[i] = heap_v[p]
+        i = p
+    heap_d[i] = key
+    heap_v[i] = v
+
+
+@nb.njit(cache=True)
+def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap_d, heap_v):
+    """A* (Dijkstra when h is all zero) with an admissible h; inf h prunes. Returns the cost, +inf if none.
+
+    The heap holds one entry per improvement, so its capacity is (number of edges + 1).
+    """
     n = indptr.size - 1
     for v in range(n):
         dist[v] = np.inf
         pred[v] = -1
-    done = np.zeros(n, np.bool_)
-    heap_d = np.empty(heads.size + 1)
-    heap_v = np.empty(heads.size + 1, np.int64)
-    size = 0
+    if not h[source] < np.inf:
+        return np.inf
     dist[source] = 0.0
-    heap_d[0] = 0.0
+    heap_d[0] = h[source]
     heap_v[0] = source
     size = 1
     while size > 0:
-        d = heap_d[0]
+        f = heap_d[0]
         u = heap_v[0]
         size -= 1
-        if size > 0:  # sift the last element down from the root
-            ld, lv = heap_d[size], heap_v[size]
-            i = 0
-            while True:
-                c = 2 * i + 1
-                if c >= size:
-                    break
-                if c + 1 < size and heap_d[c + 1] < heap_d[c]:
-                    c += 1
-                if heap_d[c] >= ld:
-                    break
-                heap_d[i], heap_v[i] = heap_d[c], heap_v[c]
-                i = c
-            heap_d[i], heap_v[i] = ld, lv
-        if done[u] or d > dist[u]:
-            continue
-        done[u] = True
+        if size > 0:
+            _sift_down(heap_d, heap_v, size)
+        d = dist[u]
+        if f > d + h[u]:
+            continue  # stale: u was reached more cheaply since
         if u == target:
-            break
+            return d
         for k in range(indptr[u], indptr[u + 1]):
-            e = edge_ids[k]
-            w = weights[e]
+            w = weights[edge_ids[k]]
             if not w < np.inf:
                 continue
             v = heads[k]
             nd = d + w
             if nd < dist[v]:
+                hv = h[v]
+                if not hv < np.inf:
+                    continue  # v cannot reach the target even without obstacles
                 dist[v] = nd
-                pred[v] = e
-                i = size  # sift up
+                pred[v] = edge_ids[k]
+                _push(heap_d, heap_v, size, nd + hv, v)
                 size += 1
-                while i > 0:
-                    p = (i - 1) // 2
-                    if heap_d[p] <= nd:
-                        break
-                    heap_d[i], heap_v[i] = heap_d[p], heap_v[p]
-                    i = p
-                heap_d[i], heap_v[i] = nd, v
-    return dist[target]
+    return np.inf
+
+
+@nb.njit(cache=True)
+def _to_target(in_indptr, in_tails, in_edge_ids, weights, target, slack, out, heap_d, heap_v):
+    """out[v] = (1 - slack) * (shortest v -> target distance under ``weights``), +inf where unreachable."""
+    n = in_indptr.size - 1
+    for v in range(n):
+        out[v] = np.inf
+    out[target] = 0.0
+    heap_d[0] = 0.0
+    heap_v[0] = target
+    size = 1
+    while size > 0:
+        d = heap_d[0]
+        u = heap_v[0]
+        size -= 1
+        if size > 0:
+            _sift_down(heap_d, heap_v, size)
+        if d > out[u]:
+            continue
+        for k in range(in_indptr[u], in_indptr[u + 1]):
+            w = weights[in_edge_ids[k]]
+            if not w < np.inf:
+                continue
+            v = in_tails[k]
+            nd = d + w
+            if nd < out[v]:
+                out[v] = nd
+                _push(heap_d, heap_v, size, nd, v)
+                size += 1
+    for v in range(n):
+        out[v] *= 1.0 - slack
+    return out
+
+
+@nb.njit(cache=True)
+def _path_edges(pred, tails, source, target, out):
+    """Edge ids source -> target from the predecessor edges, written to the front of ``out``; returns the count."""
+    m = 0
+    v = target
+    while v != source:
+        e = pred[v]
+        out[m] = e
+        m += 1
+        v = tails[e]
+    for i in range(m // 2):
+        out[i], out[m - 1 - i] = out[m - 1 - i], out[i]
+    return m
+
+
+class _Heuristics:
+    """Per-target obstacle-free distances on one graph and one base-weight snapshot (pure, so copies share it)."""
+
+    def __init__(self, graph: CSRGraph, base: np.ndarray):
+        self.graph = graph
+        self.base = _frozen(np.array(base, float, copy=True))
+        self.by_target: dict[int, np.ndarray] = {}
+
+    def get(self, target: int, heap_d: np.ndarray, heap_v: np.ndarray) -> np.ndarray:
+        h = self.by_target.get(target)
+        if h is None:
+            g = self.graph
+            h = _to_target(g.in_indptr, g.in_tails, g.in_edge_ids, self.base, target, HEURISTIC_SLACK,
+                           np.empty(g.n), heap_d, heap_v)
+            if len(self.by_target) >= MAX_TARGETS:
+                self.by_target.pop(next(iter(self.by_target)))
+            self.by_target[target] = _frozen(h)
+        return h
+
+    def __deepcopy__(self, memo) -> "_Heuristics":
+        return self
 
 
 class SinglePair:
-    """Reusable buffers for repeated single-pair searches on one graph (not thread-safe)."""
+    """Reusable buffers for repeated single-pair searches on one graph (not thread-safe; copies are independent).
 
-    def __init__(self, graph: CSRGraph):
+    ``base_weights``: lower bounds of every weight vector later passed with ``goal_directed=True`` (in the
+    reactive graph, the obstacle-free weights); they make the search goal-directed.
+    """
+
+    def __init__(self, graph: CSRGraph, base_weights: np.ndarray | None = None):
         self.graph = graph
-        self._dist = np.empty(graph.n)
-        self._pred = np.empty(graph.n, np.int64)
+        m = graph.heads.size
+        if base_weights is not None and np.shape(base_weights) != (m,):
+            raise ValueError(f"base_weights: shape {np.shape(base_weights)} != ({m},) (one per edge)")
+        self._heur = None if base_weights is None else _Heuristics(graph, base_weights)
+        self._alloc()
 
-    def search(self, weights: np.ndarray, tails: np.ndarray, source: int, target: int) -> tuple[float, list[int]]:
-        """(cost, edge ids source -> target); (inf, []) when unreachable."""
+    def _alloc(self) -> None:
+        n, m = self.graph.n, self.graph.heads.size
+        self._dist = np.empty(n)
+        self._pred = np.empty(n, np.int64)
+        self._heap_d = np.empty(m + 1)
+        self._heap_v = np.empty(m + 1, np.int64)
+        self._path = np.empty(max(1, n), np.int64)
+        self._zero = _frozen(np.zeros(n))
+
+    def __deepcopy__(self, memo) -> "SinglePair":
+        other = copy.copy(self)  # shares the immutable graph and heuristics, gets its own buffers
+        other._alloc()
+        return other
+
+    def search(self, weights: np.ndarray, tails: np.ndarray, source: int, target: int, *,
+               goal_directed: bool = False) -> tuple[float, list[int]]:
+        """(cost, edge ids source -> target); (inf, []) when unreachable.
+
+        ``goal_directed``: A* with the obstacle-free heuristic; the caller promises weights >= base_weights
+        elementwise (blocking only raises weights), else the answer may not be shortest.
+        """
         g = self.graph
-        cost = float(_dijkstra(g.indptr, g.heads, g.edge_ids, weights, int(source), int(target), self._dist, self._pred))
-        if not np.isfinite(cost):
+        source, target = int(source), int(target)
+        if not (0 <= source < g.n and 0 <= target < g.n):
+            raise ValueError(f"source/target: {source}, {target} must lie in [0, {g.n})")
+        if goal_directed:
+            if self._heur is None:
+                raise ValueError("goal_directed: this SinglePair was built without base_weights")
+            h = self._heur.get(target, self._heap_d, self._heap_v)
+        else:
+            h = self._zero
+        cost = _astar(g.indptr, g.heads, g.edge_ids, weights, h, source, target, self._dist, self._pred,
+                      self._heap_d, self._heap_v)
+        if not cost < np.inf:
             return np.inf, []
-        path = []
-        v = int(target)
-        while v != source:
-            e = int(self._pred[v])
-            path.append(e)
-            v = int(tails[e])
-        path.reverse()
-        return cost, path
+        m = _path_edges(self._pred, tails, source, target, self._path)
+        return float(cost), self._path[:m].tolist()
 
 
 def _warm() -> None:
     g = CSRGraph.from_edges(2, np.array([[0, 1]]))
-    SinglePair(g).search(np.array([1.0]), np.array([0]), 0, 1)
+    sp = SinglePair(g, np.array([1.0]))
+    sp.search(np.array([1.0]), np.array([0]), 0, 1)
+    sp.search(np.array([1.0]), np.array([0]), 0, 1, goal_directed=True)
 
 
 _warm()

@@ -468,10 +468,35 @@ def _box_tuple(c, R, h):
 
 # ------------------------------------------------------------------------------------------ query
 
+_OCT_SHIFT = 28
+_DIST_SHIFT = _OCT_SHIFT + SUB3
+_SEG_FIELD = (1 << _OCT_SHIFT) - 1
+assert _DIST_SHIFT + 8 <= 63
+
+
+def _pack_entries(offsets, segs, dist, octs, bits, masks) -> tuple[np.ndarray, np.ndarray]:
+    """Index entries as the scan reads them: one int64 key (segment | sub-cells << 28 | distance << 55) and the
+    (chunk bits, geom mask) pair beside it; within each voxel sorted by distance.
+
+    One stream of 8-byte keys instead of five arrays, and the entries that block their pair outright form a
+    prefix of each voxel's run (a predictable loop). Derived at load; the stored arrays stay as they are.
+    """
+    if len(segs) and int(segs.max()) > _SEG_FIELD:
+        raise ValueError(f"voxel_segs: segment id {int(segs.max())} does not fit the packed entry key")
+    key = (segs.astype(np.int64) | (octs.astype(np.int64) << _OCT_SHIFT)
+           | (dist.astype(np.int64) << _DIST_SHIFT))
+    voxel = np.repeat(np.arange(len(offsets) - 1, dtype=np.int64), np.diff(offsets))
+    order = np.argsort((voxel << 8) | dist.astype(np.int64), kind="stable")
+    bm = np.empty((len(segs), 2), np.uint32)
+    bm[:, 0] = bits[order]
+    bm[:, 1] = masks[order]
+    return key[order], bm
+
+
 
 @nb.njit(cache=True)
-def _query(B, margin, band, origin, voxel, dims, voxel_offsets, voxel_segs, voxel_bits, voxel_masks, voxel_dist,
-           voxel_octs, chunk_offsets, chunk_caps, seg_chunks, seg_pair, pair_segs, caps, axis2, gp, exact_bits):
+def _query(B, margin, band, origin, voxel, dims, voxel_offsets, ent_key, ent_bm, chunk_offsets, chunk_caps, seg_chunks,
+           seg_pair, pair_segs, caps, axis2, gp, exact_bits):
     """(blocked pair ids ascending, undecided configuration ids ascending) for the moving geoms.
 
     Scan: every voxel whose cube touches the box visits its entries. An entry whose exact capsule provably comes
@@ -498,7 +523,7 @@ def _query(B, margin, band, origin, voxel, dims, voxel_offsets, voxel_segs, voxe
     k1 = min(dims[2] - 1, int(np.floor((c2 + ex2 - origin[2]) / voxel)))
     sbits = np.zeros(n_seg, np.uint32)
     smask = np.zeros(n_seg, np.uint32)
-    touched = np.empty(n_seg, np.int64)  # segments in the order they were first marked
+    touched = np.empty(n_seg + 1, np.int64)  # segments in the order they were first marked (+1: see the scan)
     n_touched = 0
     blocked = np.zeros(n_pairs, np.uint8)
     hv = 0.5 * voxel
@@ -556,16 +581,25 @@ def _query(B, margin, band, origin, voxel, dims, voxel_offsets, voxel_segs, voxe
                                 if abs(u0) <= h0 + f0 and abs(u1) <= h1 + f1 and abs(u2) <= h2 + f2:
                                     touch |= np.uint32(1) << np.uint32(o)
                                 o += 1
-                for e in range(a, b):
-                    sg = voxel_segs[e]
-                    if thr_mm > 0.0 and voxel_dist[e] < thr_mm:
-                        blocked[seg_pair[sg]] = 1
-                    elif voxel_octs[e] & touch:
-                        if sbits[sg] == 0:
-                            touched[n_touched] = sg
-                            n_touched += 1
-                        sbits[sg] |= voxel_bits[e]
-                        smask[sg] |= voxel_masks[e]
+                thr = int(min(256.0, np.ceil(thr_mm))) if thr_mm > 0.0 else 0  # dist < thr_mm <=> dist < thr
+                # a voxel's entries are sorted by distance (_pack_entries): those blocking outright come first
+                e = a
+                while e < b:
+                    key = ent_key[e]
+                    if (key >> _DIST_SHIFT) >= thr:
+                        break
+                    blocked[seg_pair[key & _SEG_FIELD]] = 1
+                    e += 1
+                tch = np.int64(touch)
+                for e in range(e, b):  # the rest mark chunks when a sub-cell touches (branch-free: unpredictable)
+                    key = ent_key[e]
+                    sg = key & _SEG_FIELD
+                    on = ((key >> _OCT_SHIFT) & tch) != 0
+                    keep = np.uint32(0) - np.uint32(on)
+                    touched[n_touched] = sg
+                    n_touched += on and sbits[sg] == 0
+                    sbits[sg] |= ent_bm[e, 0] & keep
+                    smask[sg] |= ent_bm[e, 1] & keep
     und = np.empty(64, np.int64)
     n_und = 0
     for rnd in range(2):  # capsule geoms over all pairs first, then boxes and cylinders for the pairs still free
@@ -980,8 +1014,7 @@ class SweptIndex:
         if fixed == HIT:
             return QueryResult(np.arange(self.n_pairs, dtype=np.int64), np.zeros(0, np.int64), HIT)
         blocked, und = _query(B, margin_m, BAND_M, self.origin, self.voxel_m, self.dims, self.voxel_offsets,
-                              self.voxel_segs, self.voxel_bits, self.voxel_masks, self.voxel_dist, self.voxel_octs,
-                              self.chunk_offsets, self.chunk_caps, self.seg_chunks, self.seg_pair, self.pair_segs,
+                              self._ent_key, self._ent_bm, self.chunk_offsets, self.chunk_caps, self.seg_chunks, self.seg_pair, self.pair_segs,
                               self.caps, self.axis2, self.params, self._exact_bits)
         return QueryResult(blocked, und, fixed)
 
@@ -992,6 +1025,9 @@ class SweptIndex:
         if len(kinds) > 31 and np.all(kinds[31:] == CAPSULE):
             bits |= 1 << 31
         object.__setattr__(self, "_exact_bits", np.uint32(bits))
+        key, bm = _pack_entries(self.voxel_offsets, self.voxel_segs, self.voxel_dist, self.voxel_octs, self.voxel_bits, self.voxel_masks)
+        object.__setattr__(self, "_ent_key", key)
+        object.__setattr__(self, "_ent_bm", bm)
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {f"index_{k}": getattr(self, k) for k in _ARRAYS}
