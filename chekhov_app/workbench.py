@@ -116,6 +116,7 @@ class Workbench:
         self._checker = static_checker()  # plans and is_valid: plus the movable obstacles (synced lazily)
         self._obstacles: dict[str, Any] = {}
         self._dirty: set[str] = set()  # obstacles the validity checker has not caught up with (synced on use)
+        self._mark = np.zeros(0, bool)  # scratch for _difference (all False between calls)
         self._blocked_by: dict[str, np.ndarray] = {}
         self._seq = 0
         self._active: tuple[int, int] | None = None
@@ -255,13 +256,27 @@ class Workbench:
         t0 = time.perf_counter()
         now = self._detect(box)
         before = self._blocked_by.get(box.name, np.zeros(0, np.int64))
-        entering = np.setdiff1d(now, before, assume_unique=True)
-        leaving = np.setdiff1d(before, now, assume_unique=True)
+        entering, leaving = self._difference(now, before)
         self._blocked_by[box.name] = now
         self._obstacles[box.name] = box
         self._dirty.add(box.name)
         delta = self.graph.change(entering, leaving)
         return self._after(t0, event, box.name, delta, len(now))
+
+    def _difference(self, now: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(now - before, before - now) for unique edge-id arrays, by marking a scratch mask: O(|now| + |before|),
+        where two np.setdiff1d (sorts) cost 0.12-0.15 ms on the thousands of edges a cube blocks."""
+        m = len(self.graph.edges)
+        if self._mark.size < m:
+            self._mark = np.zeros(m, bool)
+        mark = self._mark
+        mark[before] = True
+        entering = now[~mark[now]]
+        mark[before] = False
+        mark[now] = True
+        leaving = before[~mark[before]]
+        mark[now] = False
+        return entering, leaving
 
     def _detect(self, box) -> np.ndarray:
         """Directed edge ids ``box`` blocks: the swept-volume index for compiled edges, coal for added ones."""
@@ -360,11 +375,13 @@ class Workbench:
         return self.plan_route([goal], start, duration, windows, start_s=start_s, windows_by="event")
 
     def plan_route(self, goals, start: Goal | None = None, duration=None, windows: Mapping | None = None, *,
-                   start_s: float = 0.0, windows_by: str = "goal") -> Plan:
+                   start_s: float = 0.0, windows_by: str = "goal", shortcut: int = 0) -> Plan:
         """One QCP visiting ``goals`` in order (a task), scheduled as one chain.
 
         ``windows`` maps a goal's index in ``goals`` (``windows_by="goal"``) or an event index / waypoint name
         (``"event"``) to (earliest, latest) seconds after ``start_s``. ``Plan.goal_events[i]`` is goal i's event.
+        ``shortcut`` > 0 then tries up to that many straight local tubes that skip roadmap nodes (``_shortcut``):
+        a faster motion than the graph's, at ~1-4 ms per try; 0 keeps the graph-optimal plan (cost == graph cost).
         """
         goals = list(goals)
         if not goals:
@@ -386,6 +403,9 @@ class Workbench:
                 eids += e_i
                 goal_events.append(len(nodes) - 1)
                 cur_node, cur_q = g_node, g_q
+            if shortcut:
+                cost, nodes, wps, tubes, eids, goal_events = self._shortcut(nodes, wps, tubes, eids, goal_events,
+                                                                            int(shortcut))
             by_id = {i: k for k, i in self._names.items()}
             names = [by_id.get(v, "") for v in nodes]
             if windows and windows_by == "goal":
@@ -508,6 +528,48 @@ class Workbench:
             nodes, tubes, eids = nodes + [-1], tubes + [t], eids + [-1]
         wps = np.array([s_q if v < 0 and i == 0 else g_q if v < 0 else self._nodes[v] for i, v in enumerate(nodes)])
         return cost, nodes, wps, tubes, eids
+
+    def _shortcut(self, nodes, wps, tubes, eids, goal_events, tries: int):
+        """Greedy farthest-first shortcutting: from each kept waypoint, the farthest later waypoint (never past the
+        next goal) that a straight, collision-free (current world, with the margin), valid local tube reaches in
+        less time than the roadmap path between them. Rest-to-rest tubes stop at every node, so skipping nodes is
+        what shortens the motion; the new segments are local tubes (edge id -1), checked again by the executive
+        on every obstacle event like any other local tube."""
+        from .roadmap.edges import segment_samples
+        from .tubes import build_tube
+
+        weights = [t.weight(self.objective) for t in tubes]
+        keep = sorted(set(goal_events) | {len(wps) - 1})
+        spec = self._tube_spec()
+        out_n, out_w, out_t, out_e, out_c = [nodes[0]], [wps[0]], [], [], []
+        landed = {0: 0}  # original waypoint index -> new index (every goal's waypoint is landed on)
+        i = 0
+        while i < len(wps) - 1:
+            stop = next(k for k in keep if k > i)
+            jump = None
+            for j in range(stop, i + 1, -1):
+                if tries <= 0:
+                    break
+                tries -= 1
+                if not self._segment_ok(segment_samples(wps[i], wps[j], self.resolution_rad),
+                                        relax_start=i == 0 and nodes[0] < 0):
+                    continue
+                tube = build_tube(wps[i], wps[j], self.robot.limits, spec)
+                if tube.valid and tube.weight(self.objective) < sum(weights[i:j]) - 1e-9:
+                    jump = (j, tube)
+                    break
+            if jump is None:
+                j, seg = i + 1, (tubes[i], eids[i], weights[i])
+            else:
+                j, seg = jump[0], (jump[1], -1, jump[1].weight(self.objective))
+            out_n.append(nodes[j])
+            out_w.append(wps[j])
+            out_t.append(seg[0])
+            out_e.append(seg[1])
+            out_c.append(seg[2])
+            landed[j] = len(out_n) - 1
+            i = j
+        return float(sum(out_c)), out_n, out_w, out_t, out_e, [landed[g] for g in goal_events]
 
     def _direct(self, qa, qb):
         from .roadmap.edges import segment_samples

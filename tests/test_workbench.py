@@ -152,6 +152,40 @@ def test_plans_are_optimal_and_their_references_collision_free(compiled):
     assert checked >= 6
 
 
+def test_shortcut_plans_are_faster_keep_every_goal_and_stay_collision_free(compiled):
+    """Shortcuts skip nodes only with checked straight tubes: never slower than the graph plan, never past a goal,
+    and (boxes on the free plan's path, as above) MuJoCo finds the executed reference clear of every obstacle."""
+    scene, _, rm = compiled
+    wb = Workbench(scene, roadmap=rm)
+    rng = np.random.default_rng(11)
+    names = list(wb.node_names)
+    faster = checked = 0
+    for k in range(10):
+        a, b, c = (str(x) for x in rng.choice(names, 3, replace=False))
+        _, Q0 = wb.plan_route([b], start=a, shortcut=30).sample(0.05)
+        mid = wb.robot.fk(Q0[len(Q0) // 2])[:3, 3]
+        s = float(rng.uniform(0.08, 0.2))
+        wb.add_obstacle(Box(f"s{k}", (s, s, s), tuple(mid + rng.uniform(-0.05, 0.05, 3))))
+        try:
+            graph = wb.plan_route([b, c], start=a)
+        except PlanningError:
+            wb.remove_obstacle(f"s{k}")
+            continue
+        short = wb.plan_route([b, c], start=a, shortcut=30)
+        assert short.cost <= graph.cost + 1e-9 and short.end_s <= graph.end_s + 1e-6
+        assert short.cost == pytest.approx(sum(t.weight(wb.objective) for t in short.tubes))
+        faster += short.end_s < graph.end_s - 0.1
+        for i, goal in enumerate((b, c)):  # every goal is still visited, in order
+            np.testing.assert_allclose(short.waypoints[short.goal_events[i]], wb.nodes[wb.node_names[goal]])
+        assert set(short.edge_ids) - set(graph.edge_ids) <= {-1}  # new segments are local tubes
+        _, Q = short.sample(0.01)
+        d = _mujoco_min_distance(wb, Q)
+        assert d >= 0.5 * wb.margin_m, f"shortcut plan {a} -> {b} -> {c} comes {d:.4f} m from an obstacle"
+        checked += 1
+        wb.remove_obstacle(f"s{k}")
+    assert checked >= 5 and faster >= 3
+
+
 def test_off_graph_start_and_goal_are_joined_by_checked_tubes(wb):
     q0 = wb.nodes[wb.node_names["home"]] + 0.02
     qg = wb.nodes[wb.node_names["above_bin"]] - 0.02

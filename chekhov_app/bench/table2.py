@@ -26,6 +26,7 @@ from ._common import DEFAULT_OUT
 PAPER = {"Chekhov": (0.0425, 0.0213, 0.0191, 0.138), "RRT": (0.188, 0.12, 0.01, 5.0),
          "RRTConnect": (0.042, 0.04, 0.014, 0.45), "PRM": (0.12, 0.08, 0.07, 0.2)}
 PLANNERS = ("RRTConnect", "RRT", "PRM")
+SHORTCUT = "Chekhov+shortcut"  # the executive's plans (Executive.shortcut tries per plan)
 ALPHA = 1.5
 
 
@@ -60,6 +61,7 @@ def _problems(wb, rng, count, size_lo, size_hi, lo, hi):
 def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLANNERS, progress=True):
     from ..collision import CollisionChecker
     from ..errors import PlanningError
+    from ..executive.executive import SHORTCUT_TRIES
     from ..workbench import Workbench
     from .ompl_baseline import OmplPlanner
 
@@ -101,6 +103,18 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
             row.update(waypoints=len(plan.waypoints), path_length_rad=_path_length(plan.waypoints),
                        executed_s=plan.duration_s)
         rows.append(row)
+        # The same update, then the plan the executive flies: roadmap nodes skipped by checked straight tubes.
+        t1 = time.perf_counter()
+        try:
+            sc = wb.plan_route([b], start=a, shortcut=SHORTCUT_TRIES) if ok else None
+        except PlanningError:
+            sc = None
+        t_sc = rep.detection_s + rep.active_path_s + (time.perf_counter() - t1)
+        r = {**row, "planner": SHORTCUT, "success": sc is not None, "time_s": t_sc, "solve_s": t_sc,
+             "simplify_s": time.perf_counter() - t1}
+        if sc is not None:
+            r.update(waypoints=len(sc.waypoints), path_length_rad=_path_length(sc.waypoints), executed_s=sc.duration_s)
+        rows.append(r)
         checker.add_obstacle(box)
         for p, op in omplers.items():
             res = op.solve(wb.nodes[a], wb.nodes[b], time_limit_s=time_limit_s, seed=k)
@@ -173,7 +187,7 @@ def _spread(paths) -> float:
 def summarize(rows):
     out = []
     ch = {r["problem"]: r for r in rows if r["planner"] == "Chekhov"}
-    for p in ["Chekhov", *PLANNERS]:
+    for p in ["Chekhov", SHORTCUT, *PLANNERS]:
         rs = [r for r in rows if r["planner"] == p]
         if not rs:
             continue
@@ -202,7 +216,7 @@ def plot(rows, pred, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
-    names = ["Chekhov", *PLANNERS]
+    names = ["Chekhov", SHORTCUT, *PLANNERS]
     data = [np.array([r["time_s"] for r in rows if r["planner"] == p]) * 1e3 for p in names]
     keep = [(n, d) for n, d in zip(names, data) if len(d)]
     ax[0].boxplot([d for _, d in keep], whis=(1, 99))
@@ -245,6 +259,9 @@ def write(rows, pred, info, summary, out: Path, stem: str) -> Path:
              f"{info['problems']} problems)", "",
              f"Rerun: `chekhov bench table2 {info['scene']}`. Times in ms, wall clock on this machine, same run. OMPL time = solve",
              f"+ simplifyMax (time limit {info['time_limit_s']} s); Chekhov time = obstacle update to the exact path + QCP build.",
+             f"{SHORTCUT}: the same update, then the plan the executive flies (roadmap nodes skipped by checked straight",
+             "local tubes; simplify column = the shortcut pass). Executed duration: Chekhov's own schedule (rest at every",
+             "waypoint); OMPL paths get the same tubes per simplified segment.",
              "Path length and executed duration are means over problems both Chekhov and that planner solved.", "",
              "| planner | success | mean | std | min | max | p50 | p99 | solve-only p50 / p99 | path length rad | executed s | "
              "Chekhov/this p50 | Chekhov/this p99 | paper mean / std / min / max s |",

@@ -34,6 +34,7 @@ from ..robot.limits import NDOF
 from ..tubes import ReferenceGenerator, reference, sample_reference
 
 CONTROL_DT_S = 0.001
+SHORTCUT_TRIES = 30  # per plan: ~3 ms on the default scene, motions 1.5-3.5x faster than rest at every node
 MONITOR_HOLDOFF_S = 0.05  # hysteresis: at most one escalation per 50 ms
 RETRY_S = 0.25  # retry period while stopped without a plan (first, and the least between two tries)
 THRASH_COUNT = 10  # this many escalations within THRASH_WINDOW_S: the arm is held, stop instead of fighting
@@ -128,7 +129,7 @@ class Executive:
     """Flies a task's plan on a plant. ``workbench`` plans and tracks obstacles; ``plant`` is the MuJoCo WAM."""
 
     def __init__(self, workbench, plant, *, controller=None, estimator=None, trace_every: int = 10,
-                 predict: bool = True):
+                 predict: bool = True, shortcut: int = SHORTCUT_TRIES):
         from .controller import TubeController
         from .estimator import StateEstimator
 
@@ -141,6 +142,7 @@ class Executive:
         self._tau_max = np.asarray(self.robot.limits.torque, float)
         self.trace_every = int(trace_every)
         self.predict = predict
+        self.shortcut = int(shortcut)  # local-tube tries per plan that skip roadmap nodes (0: graph plans only)
         self.log = RunLog()
         self.plan = None
         self._goals: list = []
@@ -185,7 +187,7 @@ class Executive:
         self.estimator.reset(self.plant.t - self.plant.dt_s, self.plant.q, self.plant.qd)
         t0 = time.perf_counter()
         plan = self.wb.plan_route(self._goals, start=start, duration=duration, windows=self._windows,
-                                  start_s=self._t_start)
+                                  start_s=self._t_start, shortcut=self.shortcut)
         self.log.events.append({"t_s": self.plant.t, "event": "plan", "latency_s": time.perf_counter() - t0})
         self._adopt(plan, self.plant.t)
 
@@ -492,11 +494,12 @@ class Executive:
                 duration = None
         partial = False
         try:
-            plan = self.wb.plan_route(remaining, start=est.q, duration=duration, windows=windows, start_s=start_s)
+            plan = self.wb.plan_route(remaining, start=est.q, duration=duration, windows=windows, start_s=start_s,
+                                      shortcut=self.shortcut)
         except PlanningError as err:
             if err.reason.startswith("deadline") or err.reason.startswith("window"):
                 try:
-                    plan = self.wb.plan_route(remaining, start=est.q, start_s=start_s)
+                    plan = self.wb.plan_route(remaining, start=est.q, start_s=start_s, shortcut=self.shortcut)
                     self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(err)})
                 except PlanningError as err2:
                     return self._no_plan(now, est, f"{reason}; no plan: {err2}")
@@ -538,7 +541,8 @@ class Executive:
             head = {i: w for i, w in windows.items() if i < k}
             for win in (head, {}):
                 try:
-                    return self.wb.plan_route(goals[:k], start=q, windows=win, start_s=start_s)
+                    return self.wb.plan_route(goals[:k], start=q, windows=win, start_s=start_s,
+                                              shortcut=self.shortcut)
                 except PlanningError:
                     continue
         return None
@@ -651,6 +655,6 @@ class Executive:
         for j in range(self._seg, self.plan.n_segments):
             if self.plan.edge_ids[j] < 0:
                 S = segment_samples(self.plan.waypoints[j], self.plan.waypoints[j + 1], self.wb.resolution_rad)
-                if not all(self.wb.is_valid(q) for q in S):
+                if not self.wb.is_valid_batch(S).all():
                     return True
         return False

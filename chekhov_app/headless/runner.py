@@ -23,6 +23,7 @@ from ..executive.executive import Executive
 
 OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the planner while one moves (50 Hz)
 SETTLE_S = 0.5  # simulated after the last arrival, so a late overshoot would still be seen
+DISTURBED_SETTLE_S = 2.0  # simulated after a disturbance that comes once the task is done
 TIMEOUT_PAD_S = 20.0
 MAX_EXTENSION_S = 60.0  # how far replans may push the end of a run past its first plan's
 
@@ -36,6 +37,7 @@ class RunSpec:
     seed: int = 0
     trace_every: int = 10
     max_sim_s: float | None = None
+    shortcut: bool = True  # plans skip roadmap nodes where a straight local tube is faster (Executive.shortcut)
 
 
 def _pick(scene, spec: RunSpec):
@@ -72,7 +74,7 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
     q0 = np.asarray(wb.nodes[wb.node_names[task.start]], float)
     plant.reset(q0)
     wb.current_q = q0.copy()
-    ex = Executive(wb, plant, trace_every=spec.trace_every)
+    ex = Executive(wb, plant, trace_every=spec.trace_every, **({} if spec.shortcut else {"shortcut": 0}))
     goals = [g.pose for g in task.goals]
     windows = {i: g.window for i, g in enumerate(task.goals) if g.window is not None}
     head = {"scene": scene.name, "task": task.name, "scenario": scenario.name if scenario else None,
@@ -109,7 +111,11 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
     while plant.t < limit:
         now = plant.t
         while pending and pending[0].at_s <= now + 1e-9:
-            _apply(pending.pop(0), ex, wb, plant, moving)
+            d = pending.pop(0)
+            _apply(d, ex, wb, plant, moving)
+            if ex.done:  # disturbed after arriving: the arm holds its last goal; see it back at rest
+                settle_until = max(settle_until if math.isfinite(settle_until) else 0.0,
+                                   now + (getattr(d, "duration_s", 0.0) or 0.0) + DISTURBED_SETTLE_S)
         if moving and ex.log.cycles % OBSTACLE_EVERY == 0:
             _sync_moving(ex, wb, plant, moving)
         ex.step()

@@ -39,7 +39,8 @@ class ReactiveGraph:
         self.alive = np.ones(n, bool)
         self._w = self.base.copy()
         self.apsp = DynamicAPSP(n, self.edges[:, 0], self.edges[:, 1], self.base, seed=seed)
-        self._pending: set[int] = set()
+        self._pending = np.zeros(len(self.edges), bool)  # edges changed since the last restore (a mask: an event
+        self._n_pending = 0  # blocks thousands of edges, and a set of ints cost 0.1-0.4 ms to update)
         self._tails = np.ascontiguousarray(self.edges[:, 0])
         # built now, so checkpoints (deep copies) share the immutable CSR and the per-target heuristics
         self._search = SinglePair(CSRGraph.from_edges(n, self.edges), self.base)
@@ -54,7 +55,7 @@ class ReactiveGraph:
     @property
     def pending(self) -> bool:
         """True while the APSP lags the current weights (a deferred restore)."""
-        return bool(self._pending)
+        return self._n_pending > 0
 
     def weights(self) -> np.ndarray:
         """Current weights: base, or inf where blocked or the edge touches a removed vertex (read-only view)."""
@@ -81,26 +82,29 @@ class ReactiveGraph:
         self._w[newly_freed] = self.base[newly_freed]
         dead = ~(self.alive[self.edges[newly_freed, 0]] & self.alive[self.edges[newly_freed, 1]])
         self._w[newly_freed[dead]] = np.inf
-        self._pending.update(newly_blocked.tolist())
-        self._pending.update(newly_freed.tolist())
+        if newly_blocked.size or newly_freed.size:
+            self._pending[newly_blocked] = True
+            self._pending[newly_freed] = True
+            self._n_pending += newly_blocked.size + newly_freed.size  # an upper bound; only "> 0" is read
         return Delta(np.sort(newly_blocked), np.sort(newly_freed))
 
     def restore(self) -> float:
         """Bring the APSP up to the current weights (one batch); returns the seconds it took."""
-        if not self._pending:
+        if not self._n_pending:
             return 0.0
         t0 = time.perf_counter()
-        ids = np.fromiter(self._pending, np.int64, len(self._pending))
+        ids = np.flatnonzero(self._pending)
         w = self._w[ids]
         self.apsp.update(ids, w)
-        self._pending.clear()
+        self._pending[ids] = False
+        self._n_pending = 0
         return time.perf_counter() - t0
 
     # ------------------------------------------------------------------------------------ queries
 
     def shortest(self, source: int, target: int) -> tuple[float, list[int]]:
         """(cost, edge ids) on the current weights: APSP lookup when restored, else single-pair Dijkstra."""
-        if not self._pending:
+        if not self._n_pending:
             d = self.apsp.distance(source, target)
             if not np.isfinite(d):
                 return np.inf, []
@@ -118,7 +122,7 @@ class ReactiveGraph:
         return self._search.search(weights, self._tails, source, target)
 
     def distance(self, source: int, target: int) -> float:
-        if self._pending:
+        if self._n_pending:
             self.restore()
         return self.apsp.distance(source, target)
 
@@ -130,7 +134,7 @@ class ReactiveGraph:
 
     def add_vertex(self, out_edges: list[tuple[int, float, int]], in_edges: list[tuple[int, float, int]]) -> tuple[int, np.ndarray]:
         """Append a vertex; edges as (other vertex, base weight, obstacles blocking it now). Returns (id, edge ids)."""
-        if self._pending:
+        if self._n_pending:
             self.restore()
         cur_out = [(u, np.inf if c else w) for u, w, c in out_edges]
         cur_in = [(u, np.inf if c else w) for u, w, c in in_edges]
@@ -144,11 +148,12 @@ class ReactiveGraph:
         self.count = np.concatenate([self.count, counts])
         self._w = np.concatenate([self._w, np.where(counts > 0, np.inf, base)])
         self.alive = np.append(self.alive, True)
+        self._pending = np.concatenate([self._pending, np.zeros(len(new), bool)])
         self._csr_dirty = True
         return v, np.arange(m0, m0 + len(new))
 
     def remove_vertex(self, v: int) -> None:
-        if self._pending:
+        if self._n_pending:
             self.restore()
         self.apsp.remove_vertex(v)
         self.alive[v] = False

@@ -24,10 +24,11 @@ class ExecutiveDriver:
     name = "executive (MuJoCo)"
     plans_itself = True
 
-    def __init__(self, wb, *, seed: int = 0):
+    def __init__(self, wb, *, seed: int = 0, shortcut: int | None = None):
         from ..sim.plant import Plant
 
         self.wb = wb
+        self.shortcut = shortcut  # Executive(shortcut=...); None keeps the executive's default
         self.plant = Plant(wb.robot, wb.scene, seed=seed)
         self.plant.reset(np.asarray(wb.current_q, float))
         self.ex = None
@@ -45,7 +46,7 @@ class ExecutiveDriver:
 
         with self._lock:
             self.wb.current_q = self.plant.q.copy()
-            ex = Executive(self.wb, self.plant)
+            ex = Executive(self.wb, self.plant, **({} if self.shortcut is None else {"shortcut": self.shortcut}))
             ex.start(list(goals), duration=duration, windows=windows, goal_names=goal_names)
             self.ex, self._seq = ex, seq
             self._seen_goals = self._seen_esc = 0

@@ -21,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from chekhov_app.executive.executive import SHORTCUT_TRIES
 from chekhov_app.headless.runner import RunSpec, run
 from chekhov_app.scene import Delay, Freeze, Goal, GoalChange, ObstacleMove, Push, Scenario, Task, load_scene
 from chekhov_app.workbench import Workbench
@@ -43,7 +44,7 @@ def _random_run(scene, wb, clean, seed):
     rng = np.random.default_rng(seed)
     wb.rollback(clean)
     g = [str(x) for x in rng.choice(POSES, 2, replace=False)]
-    nominal = wb.plan_route(g, start="ready")
+    nominal = wb.plan_route(g, start="ready", shortcut=SHORTCUT_TRIES)  # what the executive will fly
     arrive = [float(nominal.schedule.times_s[k]) for k in nominal.goal_events]
     goals = tuple(Goal(p, (0.0, t + SLACK_S * (i + 1))) for i, (p, t) in enumerate(zip(g, arrive)))
     task = Task(f"rand{seed}", "ready", goals)
@@ -116,7 +117,7 @@ def _outside_run(scene, wb, clean, seed):
     rng = np.random.default_rng(seed)
     wb.rollback(clean)
     g = [str(x) for x in rng.choice(POSES, 2, replace=False)]
-    nominal = wb.plan_route(g, start="ready")
+    nominal = wb.plan_route(g, start="ready", shortcut=SHORTCUT_TRIES)  # what the executive will fly
     arrive = [float(nominal.schedule.times_s[k]) for k in nominal.goal_events]
     goals = tuple(Goal(p, (0.0, t + 1.0 * (i + 1))) for i, (p, t) in enumerate(zip(g, arrive)))
     task = Task(f"out{seed}", "ready", goals)

@@ -68,7 +68,17 @@ def test_a_push_is_applied_to_the_plant_and_escalations_are_listed(ex_ui, wb):
     assert any(e.split(" ", 1)[1].startswith("escalation:") for e in ex_ui.events)
 
 
-def test_dragging_a_box_onto_the_executives_plan_moves_it_in_the_physics_and_replans(ex_ui, wb):
+def test_dragging_a_box_onto_the_executives_plan_moves_it_in_the_physics_and_replans(wb):
+    # Roadmap paths, not shortcuts: on this 60-sample roadmap the straight goto passes over the base, where the
+    # crate cuts every path; segment 1 of the roadmap path is a spot with a way around.
+    ex_ui = WorkbenchApp(wb, port=0, driver=ExecutiveDriver(wb, shortcut=0), frame_loop=False).start()
+    try:
+        _drag_onto_plan(ex_ui, wb)
+    finally:
+        ex_ui.stop()
+
+
+def _drag_onto_plan(ex_ui, wb):
     ex_ui.request_goto("above_bin")
     settle(ex_ui)
     plan0 = ex_ui.plan
