@@ -93,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--headless", action="store_true")
     rp.add_argument("--report", type=Path)
     rp.add_argument("--plot", type=Path, metavar="DIR")
+    rp.add_argument("--no-shortcut", action="store_true",
+                    help="fly the roadmap's own paths (rest at every node) instead of shortcut plans")
     rp.set_defaults(func=_cmd_run)
 
     sp = sub.add_parser("serve", help="open the browser workbench")
@@ -101,6 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--port", type=int, default=8080)
     sp.add_argument("--driver", choices=("executive", "preview"), default="executive",
                     help="what moves the arm: the MuJoCo plant under the executive, or a kinematic plan preview")
+    sp.add_argument("--no-shortcut", action="store_true",
+                    help="the executive flies the roadmap's own paths (rest at every node) instead of shortcut plans")
     sp.set_defaults(func=_cmd_serve)
 
     bp = sub.add_parser("bench", help="benchmarks (results under docs/benchmarks/)", add_help=False)

@@ -1,4 +1,4 @@
-"""``chekhov run SCENE [--scenario NAME] --headless --report out.json [--plot DIR]``."""
+"""``chekhov run SCENE [--scenario NAME] --headless --report out.json [--plot DIR] [--no-shortcut]``."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     scene = load_scene(args.scene)
     try:
-        report, ex = run(scene, RunSpec(scenario=args.scenario), progress=sys.stderr.isatty())
+        spec = RunSpec(scenario=args.scenario, shortcut=not getattr(args, "no_shortcut", False))
+        report, ex = run(scene, spec, progress=sys.stderr.isatty())
     except PlanningError as err:
         print(f"chekhov run: {err}", file=sys.stderr)
         return 2

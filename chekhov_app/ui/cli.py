@@ -29,11 +29,11 @@ DRIVERS = ("executive", "preview")
 
 
 def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, driver: str = "executive",
-          stop: threading.Event | None = None, progress: bool = True):
+          stop: threading.Event | None = None, progress: bool = True, shortcut: bool = True):
     """Run the workbench until ``stop`` is set (or Ctrl-C); raises ChekhovError on bad input.
 
     ``driver``: "executive" (the MuJoCo plant under the motion executive) or "preview" (kinematic replay of the
-    UI's plans, no dynamics).
+    UI's plans, no dynamics). ``shortcut=False``: the executive flies roadmap paths (Executive(shortcut=0)).
     """
     from ..workbench import Workbench
     from .app import WorkbenchApp, host_warning
@@ -55,7 +55,8 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
     wb = Workbench.from_scene(scene, progress=progress, defer_restore=True)
     print(f"chekhov serve: {scene}: roadmap {wb.roadmap_source}, {len(wb.nodes)} nodes, {len(wb.edges)} edges "
           f"({time.perf_counter() - t0:.1f} s)")
-    arm = ExecutiveDriver(wb) if driver == "executive" else KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
+    arm = (ExecutiveDriver(wb, shortcut=None if shortcut else 0) if driver == "executive"
+           else KinematicPreviewDriver(wb.mujoco_model(), wb.current_q))
     try:
         app = WorkbenchApp(wb, host=host, port=port, driver=arm)
     except OSError as err:
@@ -77,5 +78,6 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
 
 def main(args: argparse.Namespace) -> int:
     _check_args(args)
-    serve(args.scene, host=str(args.host).strip(), port=args.port, driver=getattr(args, "driver", None) or "executive")
+    serve(args.scene, host=str(args.host).strip(), port=args.port, driver=getattr(args, "driver", None) or "executive",
+          shortcut=not getattr(args, "no_shortcut", False))
     return 0

@@ -94,3 +94,15 @@ def test_cli_writes_report_and_plots(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "chekhov_app.cli", "run", SCENE, "--scenario", "nope", "--headless"],
                          capture_output=True, text=True, timeout=600)
     assert bad.returncode == 2 and "no scenario 'nope'" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_shortcut_plans_finish_sooner_than_roadmap_paths(scene, roadmap):
+    short, ex_s = run(scene, RunSpec(scenario="nominal", trace_every=0), workbench=Workbench(scene, roadmap=roadmap))
+    graph, ex_g = run(scene, RunSpec(scenario="nominal", trace_every=0, shortcut=False),
+                      workbench=Workbench(scene, roadmap=roadmap))
+    assert short["outcome"] == graph["outcome"] == "completed" and _windows_met(short) and _windows_met(graph)
+    assert all(e >= 0 for e in ex_g.plan.edge_ids)  # roadmap edges only
+    assert -1 in ex_s.plan.edge_ids and ex_s.plan.n_segments < ex_g.plan.n_segments
+    last = lambda r: r["goals"][-1]["arrival_s"]  # noqa: E731
+    assert last(short) < last(graph)
+    assert short["contact_count"] == graph["contact_count"] == 0
