@@ -94,9 +94,33 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, remove_every=1
         t = time.perf_counter()
         wb.path(int(a), int(b))
         lookups.append(time.perf_counter() - t)
+    drags = _drags(wb, rng, lo, hi)
     info = {"nodes": n, "edges": m, "setup_s": setup_s, "roadmap": wb.roadmap_source, "active": list(active),
-            "lookup_p50_us": _pct(lookups, 50) * 1e6, "lookup_p99_us": _pct(lookups, 99) * 1e6, "named_nodes": names}
+            "lookup_p50_us": _pct(lookups, 50) * 1e6, "lookup_p99_us": _pct(lookups, 99) * 1e6, "named_nodes": names,
+            "drag_moves": len(drags), "drag_p50_ms": _pct(drags, 50) * 1e3, "drag_p99_ms": _pct(drags, 99) * 1e3}
     return rows, info
+
+
+def _drags(wb, rng, lo, hi, drags: int = 30, steps: int = 20, step_m: float = 0.01, size_m: float = 0.3):
+    """What the workbench sees while a user drags a box: consecutive 1 cm moves of one cube (event -> active path),
+    with the all-pairs restore deferred to the end of the drag as ``chekhov serve`` does (it restores when idle).
+    Unlike the table's independent random cubes, each query finds the index data of the last one in cache."""
+    from ..scene import Box
+
+    out = []
+    deferred, wb.defer_restore = wb.defer_restore, True
+    for _ in range(drags):
+        p = rng.uniform(lo, hi)
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        wb.add_obstacle(Box("drag", (size_m,) * 3, tuple(p)))
+        for i in range(steps):
+            r = wb.move_obstacle("drag", tuple(p + d * step_m * (i + 1)))
+            out.append(r.detection_s + r.active_path_s)
+        wb.remove_obstacle("drag")
+        wb.restore_all_pairs()
+    wb.defer_restore = deferred
+    return out
 
 
 def summarize(rows, sizes):
@@ -150,7 +174,8 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
     plot(rows, [s["size_m"] for s in summary], out / "table1.png")
     allp = [x["event_to_path_s"] for x in rows]
     lines = [f"# Table 1 protocol ({scene_name}: {info['nodes']} nodes, {info['edges']} directed edges)", "",
-             "Rerun: `chekhov bench table1` (defaults: samples=1000, 300 trials per size). One axis-aligned cube at a random",
+             f"Rerun: `chekhov bench table1` (defaults: samples=1000, 300 trials per size; this run: "
+             f"{len(rows) // max(len(summary), 1)} per size). One axis-aligned cube at a random",
              "point of the roadmap workspace box per trial, added then removed. Times in ms, wall clock, this machine.",
              f"Active goal {info['active'][0]} -> {info['active'][1]}.", "",
              "| cube m | edges mean | min | max | detection p50 / p99 / max | active path p50 / p99 | restore mean / p50 / max | "
@@ -170,6 +195,9 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
                   f"p99 {_pct(allp, 99) * 1e3:.2f} ms (target p50 <= 1 ms, p99 <= 5 ms).",
               f"Lookup query (no change in the world, APSP path of a random pair): p50 {info['lookup_p50_us']:.1f} us, "
               f"p99 {info['lookup_p99_us']:.1f} us (target p50 <= 20 us).",
+              f"Dragging (a 0.3 m cube moved in 1 cm steps, restore deferred as in `chekhov serve`, {info['drag_moves']} "
+              f"moves): event to the active goal's path "
+              f"p50 {info['drag_p50_ms']:.2f} ms, p99 {info['drag_p99_ms']:.2f} ms.",
               "The paper's roadmap size is not published; its times are for the whole update on a 2015 laptop."]
     (out / "table1.md").write_text("\n".join(lines) + "\n")
 

@@ -257,7 +257,7 @@ def write(rows, pred, info, summary, out: Path, stem: str) -> Path:
     plot(rows, pred, out / f"{stem}.png", f"Table 2 protocol on {info['scene']} ({info['nodes']} nodes)")
     lines = [f"# Table 2 protocol ({info['scene']}: {info['nodes']} nodes, {info['edges']} directed edges, "
              f"{info['problems']} problems)", "",
-             f"Rerun: `chekhov bench table2 {info['scene']}`. Times in ms, wall clock on this machine, same run. OMPL time = solve",
+             f"Rerun: `chekhov bench table2 scenes/{info['scene']}.toml`. Times in ms, wall clock on this machine, same run. OMPL time = solve",
              f"+ simplifyMax (time limit {info['time_limit_s']} s); Chekhov time = obstacle update to the exact path + QCP build.",
              f"{SHORTCUT}: the same update, then the plan the executive flies (roadmap nodes skipped by checked straight",
              "local tubes; simplify column = the shortcut pass). Executed duration: Chekhov's own schedule (rest at every",
