@@ -381,7 +381,7 @@ class Workbench:
         ``windows`` maps a goal's index in ``goals`` (``windows_by="goal"``) or an event index / waypoint name
         (``"event"``) to (earliest, latest) seconds after ``start_s``. ``Plan.goal_events[i]`` is goal i's event.
         ``shortcut`` > 0 then tries up to that many straight local tubes that skip roadmap nodes (``_shortcut``):
-        a faster motion than the graph's, at ~1-4 ms per try; 0 keeps the graph-optimal plan (cost == graph cost).
+        a faster motion than the graph's, at ~0.1-3.5 ms per try; 0 keeps the graph-optimal plan (cost == graph cost).
         """
         goals = list(goals)
         if not goals:
