@@ -173,6 +173,17 @@ def _check_safe(results):
     met = sum(all(g["met"] for g in r["goals"]) for _, (_, r, _) in results)
     print(f"\n{len(results)} runs outside the envelope {dict(kinds)}: outcomes {dict(outcomes)}, all windows met in {met}, "
           f"contacts {sum(r['contact_count'] for _, (_, r, _) in results)}")
+    for kind in kinds:  # the per-kind table of docs/reliability.md
+        rs = [r for _, (k, r, _) in results if k == kind]
+        ev = lambda name: sum(e["event"] == name for r in rs for e in r["events"])  # noqa: E731
+        print(f"  {kind}: {len(rs)} runs, outcomes {dict(Counter(r['outcome'] for r in rs))}, all windows met "
+              f"{sum(all(g['met'] for g in r['goals']) for r in rs)}, goals reached "
+              f"{sum(g['reached'] for r in rs for g in r['goals'])}/{sum(len(r['goals']) for r in rs)}, contacts "
+              f"{sum(r['contact_count'] > 0 for r in rs)} runs / {sum(len(r['contact_episodes']) for r in rs)} episodes, "
+              f"stops {sum(r['escalations']['stop'] for r in rs)} / yields {ev('stop_yield')} / partial plans "
+              f"{ev('partial_plan')}, saturation {sum(r['torque_saturation_s'] for r in rs):.2f} s, largest final speed "
+              f"{max(r['final_state']['max_speed_rad_s'] for r in rs):.3f} rad/s, sim {sum(r['sim_s'] for r in rs):.0f} s, "
+              f"wall {sum(r['wall_s'] for r in rs):.0f} s")
     assert not bad, bad
     assert set(kinds) == {"shove", "delay", "freeze", "buried"}
 
