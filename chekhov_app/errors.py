@@ -9,6 +9,8 @@ from __future__ import annotations
 import re
 import reprlib
 
+import numpy as np
+
 
 class ChekhovError(Exception):
     """Base of every error the package raises on purpose."""
@@ -65,3 +67,12 @@ def brief(value: object, limit: int = 80) -> str:
     text = " ".join(text.split())
     text = _CONTROL.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), text)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def real_floats(value: object) -> np.ndarray:
+    """``np.array(value, dtype=float)`` (a copy) that refuses complex input with TypeError, which callers turn into
+    their one-line error; numpy itself would drop the imaginary part with only a ComplexWarning."""
+    raw = np.asarray(value)
+    if raw.dtype.kind == "c":
+        raise TypeError("complex values")
+    return raw.astype(float)

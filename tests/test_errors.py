@@ -77,3 +77,17 @@ def test_any_value_gives_one_bounded_clean_line(value, limit):
     text = brief(value, limit)
     assert one_clean_line(text), text
     assert len(text) <= limit
+
+
+def test_real_floats_refuses_complex_and_copies():
+    from chekhov_app.errors import real_floats
+
+    a = np.array([1.0, 2.0])
+    b = real_floats(a)
+    assert b.dtype == float and np.array_equal(a, b) and b is not a
+    assert real_floats([1, 2]).dtype == float
+    for bad in ([1.0, 2j], np.array([1 + 0j]), [[1j]]):
+        with pytest.raises(TypeError):
+            real_floats(bad)
+    with pytest.raises(TypeError):  # complex inside an object array: numpy's own float() refuses it
+        real_floats(np.array([1.0, 2j], dtype=object))

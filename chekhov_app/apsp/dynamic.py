@@ -33,7 +33,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from ..errors import brief
+from ..errors import brief, real_floats
 from . import _kernels as K
 from . import _store
 from ._store import CREATED, NCAP, NHIST, NPATHS, NSP, R, SP, TOP, W, X, ZHEAD, ZTAIL
@@ -110,7 +110,7 @@ def _int_array(name: str, value: object, length: int | None = None) -> np.ndarra
         raise ValueError(f"{name}: expected a 1-D array of integers, got {brief(value)}") from None
     if a.ndim != 1:
         raise ValueError(f"{name}: expected a 1-D array, got shape {a.shape}")
-    if a.size and a.dtype.kind not in "iu":
+    if a.dtype.kind == "c" or a.size and a.dtype.kind not in "iu":
         raise ValueError(f"{name}: expected integers, got dtype {a.dtype}")
     if length is not None and len(a) != length:
         raise ValueError(f"{name}: expected length {length}, got {len(a)}")
@@ -456,8 +456,8 @@ class DynamicAPSP:
 
     def _weights_checked(self, name: str, value: object, length: int) -> tuple[np.ndarray, np.ndarray]:
         try:
-            w = np.asarray(value, dtype=float)
-        except (TypeError, ValueError, OverflowError):  # ragged nests, str and bytes mixed, ...
+            w = real_floats(value)
+        except (TypeError, ValueError, OverflowError):  # ragged nests, str and bytes mixed, complex, ...
             raise ValueError(f"{name}: expected real numbers, got {brief(value)}") from None
         if w.ndim != 1 or len(w) != length:
             raise ValueError(f"{name}: expected shape ({length},), got {w.shape}")

@@ -25,7 +25,7 @@ from typing import Callable, Iterable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from chekhov_app.errors import PlanningError, brief
+from chekhov_app.errors import PlanningError, brief, real_floats
 
 #: Preferred duration = ALPHA * T_min. A segment run at T_min is the bang-bang extreme of its tube:
 #: the controller is saturated, has no authority left, and any disturbance makes the goal time
@@ -43,7 +43,7 @@ MAX_CHAIN_EVENTS = 1 << 20
 
 def _readonly(values: object, name: str, n: int | None = None) -> np.ndarray:
     try:
-        arr = np.array(values, dtype=float).reshape(-1)
+        arr = real_floats(values).reshape(-1)
     except (TypeError, ValueError, OverflowError):  # ragged nests, dicts, complex, text
         raise ValueError(f"{name}: expected real numbers, got {brief(values)}") from None
     if n is not None and arr.shape != (n,):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import brief
+from ..errors import brief, real_floats
 
 NDOF = 7
 
@@ -12,7 +12,7 @@ NDOF = 7
 def joint_vector(value: object, name: str) -> np.ndarray:
     """A finite float vector of length 7 (a fresh array; the caller may keep it)."""
     try:
-        arr = np.array(value, dtype=float)
+        arr = real_floats(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected {NDOF} numbers, got {brief(value)}") from None
     if arr.shape != (NDOF,):
@@ -25,7 +25,7 @@ def joint_vector(value: object, name: str) -> np.ndarray:
 def joint_matrix(value: object, name: str) -> np.ndarray:
     """A finite (N, 7) float array."""
     try:
-        arr = np.array(value, dtype=float)
+        arr = real_floats(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected an (N, {NDOF}) array of numbers") from None
     if arr.ndim != 2 or arr.shape[1] != NDOF:
@@ -41,7 +41,7 @@ def pose_matrix(value: object, name: str) -> np.ndarray:
     if homogeneous is not None and not callable(homogeneous):
         value = homogeneous
     try:
-        arr = np.array(value, dtype=float)
+        arr = real_floats(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected a 4x4 homogeneous transform, got {brief(value)}") from None
     if arr.shape != (4, 4):

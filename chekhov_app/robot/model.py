@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from ..errors import SceneError, brief
+from ..errors import SceneError, brief, real_floats
 from ._checks import NDOF, joint_matrix, joint_vector, pose_matrix
 from .dynamics import TorqueAccelerationBound, torque_acceleration_bound
 from .ik import POSITION_TOLERANCE_M, ROTATION_TOLERANCE_RAD, IKResult, IKSolver
@@ -309,7 +309,7 @@ def load_robot(scene: Any = None, *, mjcf_path: str | Path | None = None) -> Rob
     limits = getattr(cfg, "limits", None)
     if position is not None:
         try:
-            position = np.array(position, dtype=float).reshape(-1)
+            position = real_floats(position).reshape(-1)
         except (TypeError, ValueError):
             raise SceneError(f"expected 3 numbers, got {brief(position)}", field="robot.mount_position") from None
         if position.shape != (3,) or not np.all(np.isfinite(position)):

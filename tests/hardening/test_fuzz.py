@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tomllib
 import unicodedata
+import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -414,9 +415,12 @@ def _planner_entries() -> list[Entry]:
 
 
 def check_call(entry: Entry, value: Any) -> str | None:
-    """None when the call returned or raised a proper error; else the problem, as one string."""
+    """None when the call returned or raised a proper error; else the problem, as one string. A ComplexWarning
+    counts as an escape: numpy dropped an imaginary part and the call went on with a value nobody gave it."""
     try:
-        entry.call(value)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            entry.call(value)
     except (ValueError, ChekhovError) as err:
         text = str(err)
         try:
