@@ -444,7 +444,8 @@ class Workbench:
         near = int(np.argmin(d))
         if d[near] <= 1e-9:
             return near, self._nodes[near]
-        if not self._checker.is_valid(arr) and not (is_start and self._checker.clearance(arr) > -START_TOUCH_M):
+        if not self._checker.is_valid(arr) and not (is_start and self._checker.clearance(arr) > -START_TOUCH_M
+                                                     and self._checker.self_collision_free(arr)):
             raise PlanningError(f"{field_name}: configuration is in collision (or within the {self.margin_m} m margin)",
                                 reason="collision")
         return -1, arr
@@ -468,6 +469,14 @@ class Workbench:
                 out.append((int(v), tube.weight(self.objective), tube))
         return out
 
+    def segment_clear(self, S: np.ndarray, *, from_start: bool = False) -> bool:
+        """Are the check configurations ``S`` of a local tube clear of the current world (with the margin)?
+        ``from_start``: ``S[0]`` is where the arm is, and the motion may back out of the margin band (the rule
+        off-graph starts are planned by)."""
+        with self._lock:
+            self._synced()
+            return self._segment_ok(np.asarray(S, float), relax_start=from_start)
+
     def _segment_ok(self, S: np.ndarray, relax_start: bool = False) -> bool:
         """All check configurations valid with the margin; with ``relax_start`` a leading run inside the margin
         band is accepted while its clearance is positive and does not shrink (the motion backs out of the band)."""
@@ -480,7 +489,9 @@ class Workbench:
         if not ok[lead:].all():
             return False
         c = self._checker.clearance_batch(S[:lead])
-        return bool(np.all(c > -START_TOUCH_M) and np.all(np.diff(c) >= -1e-6))
+        if not (np.all(c > -START_TOUCH_M) and np.all(np.diff(c) >= -1e-6)):
+            return False
+        return all(self._checker.self_collision_free(q) for q in S[:lead])  # the relaxation is for obstacles only
 
     def _tube_spec(self):
         from .tubes import TubeSpec

@@ -200,7 +200,16 @@ class Executive:
         if plan.n_segments == 0:
             self._arrive_all(now)
             return
+        self._reached_at_start(now)
         self._seed_segment(now)
+
+    def _reached_at_start(self, now: float) -> None:
+        """Goals the plan's first waypoint already is (event 0): reached now, before anything moves."""
+        for idx, ev in enumerate(self.plan.goal_events):
+            g = self._next_goal + idx
+            if ev == 0 and g < len(self.log.goals) and not self.log.goals[g].reached:
+                self.log.goals[g].reached = True
+                self.log.goals[g].arrival_s = now - self._t_start
 
     def _target(self, j: int) -> float:
         return float(self.plan.schedule.times_s[j + 1])
@@ -285,7 +294,7 @@ class Executive:
             self.log.saturated_cycles += 1
             self.log.last_saturated_s = now
             self._sat_cycles += 1
-            if self._sat_cycles >= HELD_SATURATED_CYCLES and not self._stopped:
+            if self._sat_cycles >= HELD_SATURATED_CYCLES and not (self._stopped or self._done):
                 self._held(now, est, f"torque saturated for {self._sat_cycles * CONTROL_DT_S:.2f} s")
         else:
             self._sat_cycles = 0
@@ -316,7 +325,7 @@ class Executive:
             unbroken = gap <= 2.5 * CONTACT_EVERY * CONTROL_DT_S
             again = gap <= CONTACT_EPISODE_GAP_S and bool(pairs & set(ep["pairs"]))
             if not (unbroken or again) and len(log.contact_episodes) < MAX_CONTACTS_KEPT:
-                ep = {"start_s": p.t, "end_s": p.t, "pairs": [], "min_distance_m": 0.0}
+                ep = {"start_s": p.t, "end_s": p.t, "pairs": [], "min_distance_m": math.inf}
                 log.contact_episodes.append(ep)
             ep["end_s"] = p.t
             ep["pairs"].extend(sorted(pairs - set(ep["pairs"])))
@@ -479,7 +488,9 @@ class Executive:
 
     def _replan(self, now: float, est, reason: str, start_s: float | None = None) -> bool:
         t0 = time.perf_counter()
-        start_s = now if start_s is None else start_s
+        # a withheld dispatch (delay) stays withheld: the new plan starts when the hold ends
+        start_s = max(now, self._dispatch_hold_until) if start_s is None else start_s
+        was_stopped = self._stopped
         x = np.concatenate([est.q, est.qd])
         self.wb.current_q = est.q.copy()
         remaining = self._remaining_goals()
@@ -504,7 +515,9 @@ class Executive:
                 except PlanningError as err2:
                     return self._no_plan(now, est, f"{reason}; no plan: {err2}")
             else:
-                plan = self._prefix_plan(remaining, est.q, windows, start_s)
+                # only a goal can be left out: a start-side failure (limits, collision, no tube out) fails every head
+                goal_side = err.reason in ("blocked", "disconnected") and "start:" not in str(err)
+                plan = self._prefix_plan(remaining, est.q, windows, start_s) if goal_side else None
                 if plan is None:
                     return self._no_plan(now, est, f"{reason}; no plan: {err}")
                 partial = True
@@ -513,6 +526,10 @@ class Executive:
                 reason = (f"{reason}; goals after {self.log.goals[self._next_goal + k - 1].name} unreachable "
                           f"({err.reason}): going that far")
         self.log.escalations.append(Escalation(now, "replan", reason, time.perf_counter() - t0))
+        if was_stopped:  # resumed (a retry, a goal change or an obstacle event found a plan)
+            self.log.escalations.append(Escalation(now, "resume", "a plan exists again"))
+            self.estimator.reset_disturbance()  # whatever held the arm while it was stopped is not a disturbance
+            self._retry_period = RETRY_S
         self._partial = partial
         self._stopped = False
         self._retreating = False
@@ -524,6 +541,7 @@ class Executive:
         if plan.n_segments == 0:
             self._arrive_all(now)
             return True
+        self._reached_at_start(now)
         if start_s > now:  # dispatch withheld until start_s: the arm waits at rest where it is
             self._seed_segment(start_s)
             self._ref_t0 = start_s
@@ -597,11 +615,7 @@ class Executive:
         """Retry while stopped: every RETRY_S at first, backing off to RETRY_MAX_S while nothing changes
         (a stopped arm far from the roadmap costs ~20 local tubes per try); obstacle events retry at once."""
         self._last_retry_s = now
-        if self._replan(now, est, "resume after stop"):
-            self.log.escalations.append(Escalation(now, "resume", "a plan exists again"))
-            self.estimator.reset_disturbance()  # whatever held the arm while it was stopped is not a disturbance
-            self._retry_period = RETRY_S
-        else:
+        if not self._replan(now, est, "resume after stop"):
             self._retry_period = min(2.0 * self._retry_period, RETRY_MAX_S)
             self._retry_at = now + self._retry_period
 
@@ -646,8 +660,11 @@ class Executive:
                 self._stop(now, est, f"obstacle {moved_box_name} blocks the retreat")
                 return
             self._replan(now, est, f"obstacle {moved_box_name} blocks {what} of the plan")
-        elif self._stopped and now >= self._last_retry_s + RETRY_S:
-            self._try_resume(now, self.estimator.estimate)
+        elif self._stopped:
+            if now >= self._last_retry_s + RETRY_S:
+                self._try_resume(now, self.estimator.estimate)
+            else:  # the world changed: do not wait out a long back-off
+                self._retry_at = min(self._retry_at, self._last_retry_s + RETRY_S)
 
     def _local_blocked(self) -> bool:
         from ..roadmap.edges import segment_samples
@@ -655,6 +672,7 @@ class Executive:
         for j in range(self._seg, self.plan.n_segments):
             if self.plan.edge_ids[j] < 0:
                 S = segment_samples(self.plan.waypoints[j], self.plan.waypoints[j + 1], self.wb.resolution_rad)
-                if not self.wb.is_valid_batch(S).all():
+                # the rule the planner accepted it by: a start inside the margin may back out of it
+                if not self.wb.segment_clear(S, from_start=j == 0 and self.plan.nodes[0] < 0):
                     return True
         return False

@@ -67,3 +67,95 @@ def test_a_stopped_arm_that_is_pushed_yields_and_rests_where_it_was_left(world):
     assert any(e["event"] == "stop_yield" for e in r["events"])
     assert r["final_state"]["max_speed_rad_s"] < 0.01 and r["final_state"]["inside_limits"]
     assert r["last_saturated_s"] is None or r["last_saturated_s"] < 13.0
+
+
+def _flying(world, start="ready"):
+    from chekhov_app.executive.executive import Executive
+    from chekhov_app.sim import Plant
+
+    scene, wb, clean = world
+    wb.rollback(clean)
+    plant = Plant(wb.robot, wb.scene, seed=0)
+    q0 = np.asarray(wb.nodes[wb.node_names[start]], float)
+    plant.reset(q0)
+    wb.current_q = q0.copy()
+    return wb, plant, Executive(wb, plant, trace_every=0)
+
+
+def test_a_shove_after_arrival_is_held_off_and_the_arm_returns_to_its_goal(world):
+    wb, plant, ex = _flying(world)
+    ex.start(["above_fixture"], goal_names=["above_fixture"])
+    while not ex.done and plant.t < 20:
+        ex.step()
+    ex.push(4, (0.0, 400.0, 0.0), duration_s=1.0)  # saturates the motors for the whole second
+    t_end = plant.t + 5.0
+    while plant.t < t_end:
+        ex.step()
+    goal = wb.nodes[wb.node_names["above_fixture"]]
+    assert ex.log.outcome == "completed" and not ex._stopped  # a finished task is not "held": it holds its goal
+    # back at the goal (it was left 2.2 rad away before the fix); dry wrist friction holds J7 ~0.02 rad off at rest
+    assert np.abs(plant.q - goal).max() < 0.05 and np.abs(plant.qd).max() < 0.05
+
+
+def test_a_goal_change_during_a_withheld_dispatch_waits_for_the_hold(world):
+    wb, plant, ex = _flying(world)
+    ex.start(["above_fixture", "above_bin"], goal_names=["above_fixture", "above_bin"])
+    ex.delay(3.0)
+    while plant.t < 20 and not any(e["event"] == "dispatch_withheld" for e in ex.log.events):
+        ex.step()
+    hold_end = ex._dispatch_hold_until
+    for _ in range(100):
+        ex.step()
+    q_before = plant.q.copy()
+    ex.change_goal(1, "left_drop")
+    while plant.t < hold_end - 0.01:
+        ex.step()
+    assert np.abs(plant.q - q_before).max() < 0.01  # the new plan waits out the delay, it does not fly unmonitored
+    while not ex.done and plant.t < 30:
+        ex.step()
+    assert ex.done and all(g.reached for g in ex.log.goals) and ex.log.goals[1].name == "left_drop"
+
+
+def test_a_goal_the_arm_starts_at_is_reached_at_once(world):
+    wb, plant, ex = _flying(world)
+    ex.start(["ready", "above_bin"], start="ready", goal_names=["ready", "above_bin"])
+    assert ex.plan.goal_events[0] == 0 and ex.log.goals[0].reached and ex.log.goals[0].arrival_s == 0.0
+    while not ex.done and plant.t < 20:
+        ex.step()
+    assert ex.done and all(g.reached for g in ex.log.goals)
+
+
+def test_a_start_inside_the_margin_is_not_replanned_by_every_far_obstacle_event(world):
+    """The local tube out of the margin band is re-checked by the rule it was planned by (backing out is fine)."""
+    wb, plant, ex = _flying(world)
+    rng = np.random.default_rng(1)
+    q = None
+    for _ in range(400):  # a configuration inside the margin band, touching nothing, near a node
+        a = wb.nodes[wb.node_names[str(rng.choice(list(wb.node_names)))]]
+        d = rng.normal(size=7)
+        d /= np.abs(d).max()
+        for s in np.linspace(0.0, 1.5, 151)[1:]:
+            c = a + s * d
+            if not wb.robot.limits.within_position(c):
+                break
+            if not wb.is_valid(c):
+                if 0.0 < wb.clearance(c) < wb.margin_m:
+                    q = c
+                break
+        if q is not None:
+            break
+    assert q is not None
+    plant.reset(q)
+    wb.current_q = q.copy()
+    ex.start(["above_bin"], goal_names=["above_bin"])
+    assert ex.plan.edge_ids[0] == -1
+    parcel = np.asarray(wb.obstacles["parcel"].position)
+    k = 0
+    while not ex.done and plant.t < 15:
+        ex.step()
+        k += 1
+        if k % 20 == 0:  # a far obstacle nudged every 20 ms
+            wb.move_obstacle("parcel", tuple(parcel + [0.0, 0.0, 0.0005 * (k // 20 % 2)]))
+            ex.obstacle_event(wb.last_report, "parcel")
+    assert ex.done, [e.reason for e in ex.log.escalations[-3:]]
+    assert sum("parcel" in e.reason for e in ex.log.escalations) == 0
