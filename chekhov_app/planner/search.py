@@ -104,7 +104,8 @@ def _push(heap_d, heap_v, size, key, v):
 def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap_d, heap_v):
     """A* (Dijkstra when h is all zero) with an admissible h; inf h prunes. Returns the cost, +inf if none.
 
-    The heap holds one entry per improvement, so its capacity is (number of edges + 1).
+    The heap holds one entry per improvement: at most (number of edges + 1) with a consistent h. Should rounding
+    make h inconsistent enough to re-expand nodes past that, -1.0 is returned and the caller runs Dijkstra.
     """
     n = indptr.size - 1
     for v in range(n):
@@ -139,6 +140,8 @@ def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap
                     continue  # v cannot reach the target even without obstacles
                 dist[v] = nd
                 pred[v] = edge_ids[k]
+                if size == heap_d.size:
+                    return -1.0
                 _push(heap_d, heap_v, size, nd + hv, v)
                 size += 1
     return np.inf
@@ -263,6 +266,9 @@ class SinglePair:
             h = self._zero
         cost = _astar(g.indptr, g.heads, g.edge_ids, weights, h, source, target, self._dist, self._pred,
                       self._heap_d, self._heap_v)
+        if cost < 0.0:  # heap full (an inconsistent h): plain Dijkstra never pushes more than once per edge
+            cost = _astar(g.indptr, g.heads, g.edge_ids, weights, self._zero, source, target, self._dist,
+                          self._pred, self._heap_d, self._heap_v)
         if not cost < np.inf:
             return np.inf, []
         m = _path_edges(self._pred, tails, source, target, self._path)
