@@ -9,21 +9,9 @@ import pytest
 
 from chekhov_app.executive import Command, Estimate, StateEstimator, TubeController
 from chekhov_app.executive.controller import FRICTION_KNEE_RAD_S
-from chekhov_app.robot import load_robot
 from chekhov_app.robot.limits import Limits
-from chekhov_app.scene import load_scene
 from chekhov_app.sim import Plant
 from chekhov_app.tubes import ReferenceGenerator, build_tube, reference, sample_reference
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return load_scene("scenes/wam_table.toml")
-
-
-@pytest.fixture(scope="module")
-def robot(scene):
-    return load_robot(scene)
 
 
 @pytest.fixture(scope="module")

@@ -6,21 +6,9 @@ import numpy as np
 import pytest
 
 from chekhov_app.executive import BANDWIDTH_RAD_S, Estimate, StateEstimator, TubeController, steady_state_gain
-from chekhov_app.robot import load_robot
-from chekhov_app.scene import load_scene
 from chekhov_app.sim import Plant
 
 SIGMA = 1e-3
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return load_scene("scenes/wam_table.toml")
-
-
-@pytest.fixture(scope="module")
-def robot(scene):
-    return load_robot(scene)
 
 
 @pytest.mark.parametrize("bandwidth, dt", [(10.0, 1e-3), (40.0, 1e-3), (40.0, 2e-3), (150.0, 5e-4)])

@@ -40,14 +40,25 @@ def world(tmp_path_factory):
     return scene, wb, wb.checkpoint()
 
 
-def _random_run(scene, wb, clean, seed):
-    rng = np.random.default_rng(seed)
+def _task(wb, clean, rng, name, slack_s):
+    """A random two-goal task from ``ready`` with windows = its flown plan's arrivals + ``slack_s`` per goal."""
     wb.rollback(clean)
     g = [str(x) for x in rng.choice(POSES, 2, replace=False)]
     nominal = wb.plan_route(g, start="ready", shortcut=SHORTCUT_TRIES)  # what the executive will fly
     arrive = [float(nominal.schedule.times_s[k]) for k in nominal.goal_events]
-    goals = tuple(Goal(p, (0.0, t + SLACK_S * (i + 1))) for i, (p, t) in enumerate(zip(g, arrive)))
-    task = Task(f"rand{seed}", "ready", goals)
+    goals = tuple(Goal(p, (0.0, t + slack_s * (i + 1))) for i, (p, t) in enumerate(zip(g, arrive)))
+    return g, nominal, arrive, Task(name, "ready", goals)
+
+
+def _fly(scene, wb, task, disturbances, seed):
+    sc = Scenario(task.name, task.name, "", tuple(sorted(disturbances, key=lambda d: d.at_s)))
+    s2 = replace(scene, tasks=(*scene.tasks, task), scenarios=(sc,))
+    return run(s2, RunSpec(scenario=sc.name, seed=seed, trace_every=0), workbench=wb)[0]
+
+
+def _random_run(scene, wb, clean, seed):
+    rng = np.random.default_rng(seed)
+    g, nominal, arrive, task = _task(wb, clean, rng, f"rand{seed}", SLACK_S)
     ds = []
     kinds = rng.random(4) < (0.7, 0.4, 0.3, 0.5)
     if kinds[0]:
@@ -73,10 +84,7 @@ def _random_run(scene, wb, clean, seed):
                 ds.append(ObstacleMove(at_s=float(rng.uniform(0.3, arrive[-1])), name="crate", position=tuple(pos),
                                        duration_s=float(rng.uniform(0.0, 1.5))))
                 break
-    sc = Scenario(f"rand{seed}", task.name, "", tuple(sorted(ds, key=lambda d: d.at_s)))
-    s2 = replace(scene, tasks=(*scene.tasks, task), scenarios=(sc,))
-    report, _ = run(s2, RunSpec(scenario=sc.name, seed=seed, trace_every=0), workbench=wb)
-    return report, ds
+    return _fly(scene, wb, task, ds, seed), ds
 
 
 def _check(results):
@@ -115,12 +123,7 @@ SHOVE_AFTERMATH_S = 1.0
 
 def _outside_run(scene, wb, clean, seed):
     rng = np.random.default_rng(seed)
-    wb.rollback(clean)
-    g = [str(x) for x in rng.choice(POSES, 2, replace=False)]
-    nominal = wb.plan_route(g, start="ready", shortcut=SHORTCUT_TRIES)  # what the executive will fly
-    arrive = [float(nominal.schedule.times_s[k]) for k in nominal.goal_events]
-    goals = tuple(Goal(p, (0.0, t + 1.0 * (i + 1))) for i, (p, t) in enumerate(zip(g, arrive)))
-    task = Task(f"out{seed}", "ready", goals)
+    g, _, arrive, task = _task(wb, clean, rng, f"out{seed}", 1.0)
     kind = ("shove", "delay", "freeze", "buried")[seed % 4]
     if kind == "shove":
         link = int(rng.integers(2, 7))
@@ -136,10 +139,7 @@ def _outside_run(scene, wb, clean, seed):
         ds = [ObstacleMove(at_s=0.2, name="crate", position=tuple(float(x) for x in tool))]
         if rng.random() < 0.5:
             ds.append(ObstacleMove(at_s=float(arrive[0] + rng.uniform(1.0, 4.0)), name="crate", position=(0.6, -0.9, 0.2)))
-    sc = Scenario(f"out{seed}", task.name, "", tuple(ds))
-    s2 = replace(scene, tasks=(*scene.tasks, task), scenarios=(sc,))
-    report, _ = run(s2, RunSpec(scenario=sc.name, seed=seed, trace_every=0), workbench=wb)
-    return kind, report, ds
+    return kind, _fly(scene, wb, task, ds, seed), ds
 
 
 def _check_safe(results):

@@ -6,19 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from chekhov_app.robot import load_robot
-from chekhov_app.scene import Box, load_scene
+from chekhov_app.scene import Box
 from chekhov_app.sim import Plant
-
-
-@pytest.fixture(scope="module")
-def scene():
-    return load_scene("scenes/wam_table.toml")
-
-
-@pytest.fixture(scope="module")
-def robot(scene):
-    return load_robot(scene)
 
 
 @pytest.fixture()
