@@ -10,6 +10,7 @@ the robot's current state) are joined to the graph by checked local tubes.
 from __future__ import annotations
 
 import math
+import operator
 import threading
 import time
 from collections.abc import Mapping
@@ -386,6 +387,12 @@ class Workbench:
         goals = list(goals)
         if not goals:
             raise PlanningError("goals: a route needs at least one goal", reason="bad_input")
+        try:
+            shortcut = operator.index(shortcut)
+        except TypeError:
+            shortcut = -1
+        if shortcut < 0:
+            raise PlanningError("shortcut: expected a number of tries >= 0", reason="bad_input")
         with self._lock:
             self._synced()
             cur_node, cur_q = self._endpoint(self.current_q if start is None else start, "start", is_start=True)
@@ -405,7 +412,7 @@ class Workbench:
                 cur_node, cur_q = g_node, g_q
             if shortcut:
                 cost, nodes, wps, tubes, eids, goal_events = self._shortcut(nodes, wps, tubes, eids, goal_events,
-                                                                            int(shortcut))
+                                                                            shortcut)
             by_id = {i: k for k, i in self._names.items()}
             names = [by_id.get(v, "") for v in nodes]
             if windows and windows_by == "goal":

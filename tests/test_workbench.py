@@ -250,3 +250,10 @@ def test_authored_pose_joins_graph_and_survives_save(compiled, tmp_path):
     wb.remove_pose("authored")
     with pytest.raises(PlanningError):
         wb.plan("authored", start="home")
+
+
+def test_bad_shortcut_counts_are_one_line_errors(wb):
+    for bad in (-1, "3", 2.5, None):
+        with pytest.raises(PlanningError) as e:
+            wb.plan_route(["above_bin"], start="home", shortcut=bad)
+        assert e.value.reason == "bad_input" and str(e.value).startswith("bad_input: shortcut:")

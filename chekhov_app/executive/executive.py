@@ -28,7 +28,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from ..errors import PlanningError
+from ..errors import PlanningError, brief
 from ..planner import SegmentBounds, Windows, reschedule
 from ..robot.limits import NDOF
 from ..tubes import ReferenceGenerator, reference, sample_reference
@@ -142,6 +142,8 @@ class Executive:
         self._tau_max = np.asarray(self.robot.limits.torque, float)
         self.trace_every = int(trace_every)
         self.predict = predict
+        if isinstance(shortcut, bool) or not isinstance(shortcut, (int, np.integer)) or shortcut < 0:
+            raise ValueError(f"shortcut: expected a number of tries >= 0, got {brief(shortcut)}")
         self.shortcut = int(shortcut)  # local-tube tries per plan that skip roadmap nodes (0: graph plans only)
         self.log = RunLog()
         self.plan = None

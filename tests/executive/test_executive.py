@@ -159,3 +159,13 @@ def test_a_start_inside_the_margin_is_not_replanned_by_every_far_obstacle_event(
             ex.obstacle_event(wb.last_report, "parcel")
     assert ex.done, [e.reason for e in ex.log.escalations[-3:]]
     assert sum("parcel" in e.reason for e in ex.log.escalations) == 0
+
+
+def test_bad_shortcut_count_is_a_one_line_error(world):
+    from chekhov_app.executive.executive import Executive
+    from chekhov_app.sim import Plant
+
+    scene, wb, _ = world
+    for bad in (-1, "30", 1.5, True):
+        with pytest.raises(ValueError, match=r"^shortcut: expected a number of tries >= 0, got "):
+            Executive(wb, Plant(wb.robot, wb.scene), shortcut=bad)
