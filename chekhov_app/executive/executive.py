@@ -202,14 +202,14 @@ class Executive:
         if plan.n_segments == 0:
             self._arrive_all(now)
             return
-        self._reached_at_start(now)
+        self._reach(now, 0)
         self._seed_segment(now)
 
-    def _reached_at_start(self, now: float) -> None:
-        """Goals the plan's first waypoint already is (event 0): reached now, before anything moves."""
+    def _reach(self, now: float, event: int) -> None:
+        """The plan's goals at ``event`` are reached now (event 0: where the arm starts, before anything moves)."""
         for idx, ev in enumerate(self.plan.goal_events):
             g = self._next_goal + idx
-            if ev == 0 and g < len(self.log.goals) and not self.log.goals[g].reached:
+            if ev == event and g < len(self.log.goals) and not self.log.goals[g].reached:
                 self.log.goals[g].reached = True
                 self.log.goals[g].arrival_s = now - self._t_start
 
@@ -358,11 +358,7 @@ class Executive:
             self._seg = k
             self._seed_segment(now)
             return
-        for idx, ev in enumerate(self.plan.goal_events):
-            g = self._next_goal + idx
-            if ev == k and g < len(self.log.goals) and not self.log.goals[g].reached:
-                self.log.goals[g].reached = True
-                self.log.goals[g].arrival_s = now - self._t_start
+        self._reach(now, k)
         if k >= self.plan.n_segments:
             self._plan_finished(now)
             return
@@ -378,9 +374,8 @@ class Executive:
         self._seed_segment(now)
 
     def _arrive_all(self, now: float) -> None:
-        """A plan with no motion: its goals are where the arm already is."""
-        for g in self.log.goals[self._next_goal: self._next_goal + len(self.plan.goal_events)]:
-            g.reached, g.arrival_s = True, now - self._t_start
+        """A plan with no motion: its goals are where the arm already is (all at event 0)."""
+        self._reach(now, 0)
         self._plan_finished(now)
 
     def _plan_finished(self, now: float) -> None:
@@ -543,7 +538,7 @@ class Executive:
         if plan.n_segments == 0:
             self._arrive_all(now)
             return True
-        self._reached_at_start(now)
+        self._reach(now, 0)
         if start_s > now:  # dispatch withheld until start_s: the arm waits at rest where it is
             self._seed_segment(start_s)
             self._ref_t0 = start_s
