@@ -63,7 +63,7 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
     from ..errors import PlanningError
     from ..executive.executive import SHORTCUT_TRIES
     from ..workbench import Workbench
-    from .ompl_baseline import OmplPlanner
+    from ..roadmap.sampling_planner import OmplPlanner
 
     wb = Workbench(scene, cache_dir=cache_dir, progress=progress, defer_restore=True)
     for name in list(wb.obstacles):

@@ -1,4 +1,7 @@
-"""OMPL sampling planners (pip ``ompl`` 2.x, nanobind bindings) on our collision checker: the Table 2 baseline.
+"""OMPL sampling planners (pip ``ompl`` 2.x, nanobind bindings) on our collision checker.
+
+One wrapper serves three users: the compile bridges roadmap components with it, the planner falls back to it
+when the graph has no unblocked path, and Table 2 runs it as the baseline.
 
 Fairness: OMPL sees the world only through our ``CollisionChecker`` (state validity) and ``SegmentValidator``
 (motion validity), which checks a straight joint-space segment exactly as the roadmap checks an edge: at the
@@ -27,7 +30,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from ..roadmap.edges import segment_samples
+from .edges import segment_samples
 
 PLANNERS = ("RRTConnect", "RRT", "PRM")
 _SEED_MODULUS = 2**32 - 1  # OMPL seeds are uint32 and must be > 0

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from chekhov_app.bench.ompl_baseline import OmplPlanner, OmplResult, _check_order, plan_ompl
+from chekhov_app.roadmap.sampling_planner import OmplPlanner, OmplResult, _check_order, plan_ompl
 from chekhov_app.collision import CollisionChecker
 from chekhov_app.robot import load_robot
 from chekhov_app.scene import Box, load_scene
