@@ -4,7 +4,9 @@ Data flows one way: scene -> compiled roadmap (cached) -> reactive graph (blocki
 plans. Movable obstacles live here; every add / move / remove turns into the delta of edges entering or
 leaving that obstacle's blocked set, then the active goal's exact path, then (now or deferred) the all-pairs
 restore, each timed in the returned ``UpdateReport``. Off-graph starts and goals (a configuration, a tool pose,
-the robot's current state) are joined to the graph by checked local tubes.
+the robot's current state) are joined to the graph by checked local tubes. When the graph has no unblocked path,
+a sampling planner (OMPL, ``planner/fallback.py``) answers in the current world, and its states join the graph
+as learned nodes (``roadmap/learned.py``), kept across restarts, so the same query is a lookup the next time.
 """
 
 from __future__ import annotations
@@ -21,13 +23,15 @@ from typing import Any
 import numpy as np
 
 from .errors import PlanningError
-from .planner import Plan, ReactiveGraph, make_plan
+from .planner import Plan, PlanSource, ReactiveGraph, make_plan
 from .robot.limits import NDOF
 
 Goal = str | int | np.ndarray | Any
 #: A start may penetrate an obstacle this deep [m] and still be planned from, backing out (a shove left the arm
 #: resting on the table: refusing it would strand the arm there; MuJoCo's resting contacts are < 1 mm deep).
 START_TOUCH_M = 0.005
+#: The sampling fallback's time budget when the scene sets none [s] (a replan should not hold the arm longer).
+FALLBACK_BUDGET_S = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,20 +77,55 @@ class PoseReport:
 
 @dataclass
 class _Extra:
-    """Edges added after compile (authored poses): their check configurations and tubes."""
+    """Edges added after compile (authored poses, learned nodes): their check configurations and tubes, and for
+    the learned ones a world box around the robot's bounding capsules over those configurations, so an obstacle
+    event probes (coal, exact) only the edges whose box it overlaps instead of every added edge."""
 
     samples: dict[int, np.ndarray] = field(default_factory=dict)
     tubes: dict[int, Any] = field(default_factory=dict)
+    bounds: dict[int, np.ndarray] = field(default_factory=dict)  # edge id -> (2, 3) [lo, hi] in metres
+    _table: tuple | None = field(default=None, repr=False)
+
+    def add(self, e: int, S: np.ndarray, tube, bounds: np.ndarray | None = None) -> None:
+        self.samples[int(e)], self.tubes[int(e)] = S, tube
+        if bounds is not None:
+            self.bounds[int(e)] = bounds
+        self._table = None
+
+    def candidates(self, lo: np.ndarray, hi: np.ndarray) -> list[int]:
+        """Added edges an obstacle with world box [lo, hi] may touch (every edge without a bounds box)."""
+        if self._table is None or self._table[4] != len(self.samples):  # add_pose writes ``samples`` directly
+            ids = np.fromiter(self.bounds, np.int64, len(self.bounds))
+            B = np.array([self.bounds[int(e)] for e in ids]).reshape(-1, 2, 3)
+            self._table = (ids, B[:, 0], B[:, 1], [e for e in self.samples if e not in self.bounds], len(self.samples))
+        ids, blo, bhi, unbounded, _ = self._table
+        near = ids[np.all((blo <= hi) & (bhi >= lo), axis=1)]
+        return unbounded + near.tolist()
+
+
+def _world_bounds(box, margin_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """World axis-aligned box around an oriented box grown by the margin: (lo, hi) in metres."""
+    w, x, y, z = (float(v) for v in box.wxyz)
+    n = math.sqrt(w * w + x * x + y * y + z * z) or 1.0
+    w, x, y, z = w / n, x / n, y / n, z / n
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    half = np.abs(R) @ (0.5 * np.asarray(box.size, float)) + float(margin_m) + 1e-6
+    c = np.asarray(box.position, float)
+    return c - half, c + half
 
 
 class Workbench:
     """Live planning state over one scene. Thread-safe: every public method holds one re-entrant lock."""
 
     def __init__(self, scene, *, robot=None, roadmap=None, cache_dir: Path | None = None, executor=None,
-                 progress: bool = False, defer_restore: bool = False, skip_invalid: bool = False):
+                 progress: bool = False, defer_restore: bool = False, skip_invalid: bool = False, learn: bool = True,
+                 keep_learned: bool = True):
         from .collision import CollisionChecker
         from .robot import load_robot
-        from .roadmap import Roadmap
+        from .roadmap import Roadmap, cache_stem
+        from .roadmap.learned import LearnedStore, learned_stem
 
         self._lock = threading.RLock()
         self._base_scene = scene
@@ -121,6 +160,14 @@ class Workbench:
         self._blocked_by: dict[str, np.ndarray] = {}
         self._seq = 0
         self._active: tuple[int, int] | None = None
+        #: Learn fallback paths into the graph; with ``keep_learned`` they are loaded from and saved next to the
+        #: roadmap cache (not when the roadmap was given; benchmarks start from the compiled roadmap alone).
+        self.learn = bool(learn)
+        self._learned = LearnedStore(n_compiled=len(self._nodes))
+        keep = self.learn and keep_learned and self.roadmap_source != "given"
+        self._learned_stem = learned_stem(cache_stem(scene, cache_dir)) if keep else None
+        self._fallbacks = 0
+        self.learned_status = self._replay_learned()
         home = self._names.get("home", 0)
         self.current_q = self._nodes[home].copy()
         self.last_report: UpdateReport | None = None
@@ -285,8 +332,12 @@ class Workbench:
         if self._extra.samples:
             from .collision import ObstacleProbe
 
-            probe = ObstacleProbe(self.robot, box, self.margin_m)
-            extra = [e for e, S in self._extra.samples.items() if probe.collides(S).any()]
+            from .collision.checker import MIN_SECURITY_MARGIN_M
+
+            lo, hi = _world_bounds(box, max(self.margin_m, MIN_SECURITY_MARGIN_M))
+            near = self._extra.candidates(lo, hi)
+            probe = ObstacleProbe(self.robot, box, self.margin_m) if near else None
+            extra = [e for e in near if probe.collides(self._extra.samples[e]).any()]
             if extra:
                 ids = np.union1d(ids, np.array(extra, np.int64))
         return np.asarray(ids, np.int64)
@@ -318,7 +369,7 @@ class Workbench:
                 self.graph.restore()
             return copy.deepcopy({"graph": self.graph, "obstacles": self._obstacles, "blocked_by": self._blocked_by,
                                   "nodes": self._nodes, "names": self._names, "poses": self._poses,
-                                  "extra": self._extra, "active": self._active})
+                                  "extra": self._extra, "active": self._active, "learned": self._learned})
 
     def rollback(self, cp: dict[str, Any]) -> None:
         import copy
@@ -328,7 +379,7 @@ class Workbench:
             self._dirty |= set(self._obstacles) | set(cp["obstacles"])
             self.graph, self._obstacles, self._blocked_by = cp["graph"], cp["obstacles"], cp["blocked_by"]
             self._nodes, self._names, self._poses = cp["nodes"], cp["names"], cp["poses"]
-            self._extra, self._active = cp["extra"], cp["active"]
+            self._extra, self._active, self._learned = cp["extra"], cp["active"], cp["learned"]
 
     def set_active(self, start, goal) -> None:
         """The start/goal pair whose exact path every obstacle event recomputes first (None clears it)."""
@@ -366,23 +417,28 @@ class Workbench:
             return cost, (self._edge_path_nodes(s, edges) if math.isfinite(cost) else [])
 
     def plan(self, goal: Goal, start: Goal | None = None, duration=None, windows: Mapping | None = None, *,
-             start_s: float = 0.0) -> Plan:
+             start_s: float = 0.0, fallback_s: float | None = None) -> Plan:
         """The QCP from ``start`` (default: ``current_q``) to ``goal``; PlanningError(reason=...) if infeasible.
 
         ``goal`` / ``start``: a pose name, a node id, a (7,) configuration, or a 4x4 world tool pose (IK).
         ``duration``: d_max seconds or (d_min, d_max). ``windows``: {pose name or event index: (lo, hi)} seconds
-        after ``start_s``.
+        after ``start_s``. ``fallback_s``: as in ``plan_route``.
         """
-        return self.plan_route([goal], start, duration, windows, start_s=start_s, windows_by="event")
+        return self.plan_route([goal], start, duration, windows, start_s=start_s, windows_by="event",
+                               fallback_s=fallback_s)
 
     def plan_route(self, goals, start: Goal | None = None, duration=None, windows: Mapping | None = None, *,
-                   start_s: float = 0.0, windows_by: str = "goal", shortcut: int = 0) -> Plan:
+                   start_s: float = 0.0, windows_by: str = "goal", shortcut: int = 0,
+                   fallback_s: float | None = None) -> Plan:
         """One QCP visiting ``goals`` in order (a task), scheduled as one chain.
 
         ``windows`` maps a goal's index in ``goals`` (``windows_by="goal"``) or an event index / waypoint name
         (``"event"``) to (earliest, latest) seconds after ``start_s``. ``Plan.goal_events[i]`` is goal i's event.
         ``shortcut`` > 0 then tries up to that many straight local tubes that skip roadmap nodes (``_shortcut``):
         a faster motion than the graph's, at ~0.1-3.5 ms per try; 0 keeps the graph-optimal plan (cost == graph cost).
+        ``fallback_s``: seconds the sampling fallback may spend on a leg the graph cannot answer (None: the scene's
+        ``roadmap.fallback_budget_s``; 0: no fallback, the graph's refusal is raised). ``Plan.source`` says
+        where the answer came from.
         """
         goals = list(goals)
         if not goals:
@@ -393,16 +449,19 @@ class Workbench:
             shortcut = -1
         if shortcut < 0:
             raise PlanningError("shortcut: expected a number of tries >= 0", reason="bad_input")
+        budget = self._fallback_budget(fallback_s)
         with self._lock:
             self._synced()
             cur_node, cur_q = self._endpoint(self.current_q if start is None else start, "start", is_start=True)
             cost, nodes, wps, tubes, eids, goal_events = 0.0, [cur_node], [cur_q], [], [], []
+            fell_back = False
             for i, goal in enumerate(goals):
                 g_node, g_q = self._endpoint(goal, f"goals[{i}]" if len(goals) > 1 else "goal")
                 if g_node >= 0 and g_node == cur_node or (g_node < 0 and np.abs(g_q - cur_q).max() <= 1e-9):
                     goal_events.append(len(nodes) - 1)
                     continue
-                c, n_i, w_i, t_i, e_i = self._connect(cur_node, cur_q, g_node, g_q)
+                c, n_i, w_i, t_i, e_i, fb = self._connect(cur_node, cur_q, g_node, g_q, budget)
+                fell_back |= fb
                 cost += c
                 nodes += n_i[1:]
                 wps += list(w_i[1:])
@@ -410,9 +469,13 @@ class Workbench:
                 eids += e_i
                 goal_events.append(len(nodes) - 1)
                 cur_node, cur_q = g_node, g_q
+            n_before = len(nodes)
             if shortcut:
                 cost, nodes, wps, tubes, eids, goal_events = self._shortcut(nodes, wps, tubes, eids, goal_events,
                                                                             shortcut)
+            learned = self._learned.touch(v for v in nodes if v >= 0)
+            source = (PlanSource.FALLBACK if fell_back else PlanSource.LEARNED if learned
+                      else PlanSource.GRAPH_SHORTCUT if len(nodes) < n_before else PlanSource.GRAPH)
             by_id = {i: k for k, i in self._names.items()}
             names = [by_id.get(v, "") for v in nodes]
             if windows and windows_by == "goal":
@@ -420,7 +483,7 @@ class Workbench:
             last = goals[-1]
             goal_name = last if isinstance(last, str) else (names[-1] or "")
             plan = make_plan(nodes, np.array(wps), tubes, eids, cost, objective=self.objective, goal=goal_name,
-                             names=names, duration=duration, windows=windows, start_s=start_s)
+                             names=names, duration=duration, windows=windows, start_s=start_s, source=source)
             return replace(plan, goal_events=tuple(goal_events))
 
     def _endpoint(self, ref, field_name: str, is_start: bool = False) -> tuple[int, np.ndarray]:
@@ -506,7 +569,8 @@ class Workbench:
         d = self.roadmap.meta.get("tube_spec")
         return TubeSpec.from_dict(d) if d else TubeSpec()
 
-    def _connect(self, s_node, s_q, g_node, g_q):
+    def _connect(self, s_node, s_q, g_node, g_q, budget_s: float = 0.0):
+        """One leg: (cost, nodes, waypoints, tubes, edge ids, came from the fallback)."""
         k = 2 * self._base_scene.roadmap.neighbors
         starts = [(s_node, 0.0, None)] if s_node >= 0 else self._local_tubes(s_q, True, k)
         goals = [(g_node, 0.0, None)] if g_node >= 0 else self._local_tubes(g_q, False, k)
@@ -529,11 +593,13 @@ class Workbench:
             if direct is not None and direct[0] < best[0]:
                 best = (direct[0], None, None)
         if not math.isfinite(best[0]):
-            self._raise_unreachable(s_node, g_node, starts, goals)
+            if budget_s <= 0:
+                self._raise_unreachable(s_node, g_node, starts, goals)
+            return *self._fallback(s_node, s_q, g_node, g_q, starts, goals, budget_s), True
         cost, a, b = best
         if a is None:
             tube = direct[1]
-            return cost, [s_node, g_node], np.array([s_q, g_q]), [tube], [-1]
+            return cost, [s_node, g_node], np.array([s_q, g_q]), [tube], [-1], False
         edges = [] if a == b else (known[(a, b)] if (a, b) in known else self.graph.apsp.path_edges(a, b))
         nodes = [a] + [int(self.graph.edges[e, 1]) for e in edges]
         tubes = [self.tube(e) for e in edges]
@@ -545,7 +611,184 @@ class Workbench:
             t = next(t for v, _, t in goals if v == b)
             nodes, tubes, eids = nodes + [-1], tubes + [t], eids + [-1]
         wps = np.array([s_q if v < 0 and i == 0 else g_q if v < 0 else self._nodes[v] for i, v in enumerate(nodes)])
-        return cost, nodes, wps, tubes, eids
+        return cost, nodes, wps, tubes, eids, False
+
+    # ----------------------------------------------------------------------------- fallback and learning
+
+    def _fallback_budget(self, fallback_s) -> float:
+        if fallback_s is None:
+            return float(getattr(self._base_scene.roadmap, "fallback_budget_s", FALLBACK_BUDGET_S))
+        try:
+            b = float(fallback_s)
+        except (TypeError, ValueError):
+            b = math.nan
+        if isinstance(fallback_s, bool) or not (math.isfinite(b) and b >= 0):
+            raise PlanningError(f"fallback_s: expected seconds >= 0 (got {fallback_s!r})", reason="bad_input")
+        return b
+
+    def _fallback(self, s_node, s_q, g_node, g_q, starts, goals, budget_s: float):
+        """The sampling planner's answer for a leg the graph cannot give (see ``planner/fallback.py``); its interior
+        states are learned. Raises the graph's refusal when the goal itself is blocked (no planner can help, and
+        the executive's partial plans key on it), else ``no_path_found`` with the budget used."""
+        from .planner.fallback import sample_path
+        from .roadmap.edges import segment_samples
+        from .tubes import build_tube
+
+        try:
+            self._raise_unreachable(s_node, g_node, starts, goals)
+        except PlanningError as err:
+            refusal = err
+        why = str(refusal).split(": ", 1)[1]
+        if not self._checker.is_valid(g_q):
+            raise PlanningError(f"{why}; the goal itself is inside the margin of an obstacle", reason=refusal.reason)
+        start_ok = bool(self._checker.is_valid(s_q))
+        if not start_ok and not (self._checker.clearance(s_q) > -START_TOUCH_M and self._checker.self_collision_free(s_q)):
+            raise PlanningError(f"{why}; the start itself is inside an obstacle", reason=refusal.reason)
+        spec = self._tube_spec()
+        self._fallbacks += 1
+        fb = sample_path(
+            self._checker, self.robot.limits, s_q, g_q, budget_s=budget_s,
+            planner=getattr(self._base_scene.roadmap, "planner", "RRTConnect"), resolution_rad=self.resolution_rad,
+            seed=self._base_scene.roadmap.seed * 7919 + self._fallbacks, start_ok=start_ok,
+            backs_out=lambda qa, qb: self._segment_ok(segment_samples(qa, qb, self.resolution_rad), relax_start=True),
+            tube_for=lambda qa, qb: build_tube(qa, qb, self.robot.limits, spec))
+        wps, tubes = fb.waypoints, list(fb.tubes)
+        nodes = [s_node] + [-1] * (len(wps) - 2) + [g_node]
+        cost = float(sum(t.weight(self.objective) for t in tubes))
+        if self.learn:
+            self._learn(wps, s_node, g_node, tubes)
+        return cost, nodes, wps, tubes, [-1] * len(tubes)
+
+    def _learn(self, wps: np.ndarray, s_node: int, g_node: int, tubes: list) -> None:
+        """Add a fallback path's interior states as graph vertices, linked along the path (the tubes just built)
+        and to their nearest nodes by checked edges; evict past the cap; persist."""
+        from .tubes import build_tube
+
+        interior = list(range(1, len(wps) - 1))
+        if not interior:
+            if s_node < 0 or g_node < 0:
+                return  # one straight local tube between off-graph ends: nothing a node would add
+            wps = np.array([wps[0], 0.5 * (wps[0] + wps[-1]), wps[-1]])
+            interior, tubes = [1], [None, None]
+        spec = self._tube_spec()
+        lim = self.robot.limits
+
+        def tube(qa, qb):
+            return build_tube(qa, qb, lim, spec)
+
+        prev = s_node
+        for i in interior:
+            q = wps[i]
+            links: dict[int, tuple] = {}
+            if prev >= 0:
+                back = tubes[i - 1] if tubes[i - 1] is not None else tube(self._nodes[prev], q)
+                links[prev] = (tube(q, self._nodes[prev]), back)
+            if i == interior[-1] and g_node >= 0:
+                fwd = tubes[i] if tubes[i] is not None else tube(q, self._nodes[g_node])
+                links[g_node] = (fwd, tube(self._nodes[g_node], q))
+            links = {u: t for u, t in links.items() if t[0].valid and t[1].valid}
+            links |= self._nearest_links(q, self._base_scene.roadmap.neighbors // 2, skip=set(links), tube=tube)
+            if not links:
+                prev = -1
+                continue
+            v, _ = self._insert_vertex(q, links)
+            self._learned.add(v, q, links)
+            prev = v
+        for v in self._learned.over_cap():
+            self.graph.remove_vertex(v)
+            self._learned.remove(v)
+        self._persist_learned()
+
+    def _nearest_links(self, q: np.ndarray, k: int, *, skip: set, tube) -> dict[int, tuple]:
+        """Links to up to ``k`` nearest live nodes whose straight motion is free in the static scene and whose
+        tubes certify both ways (the rule compiled edges follow)."""
+        from .roadmap.edges import segment_samples
+
+        d = np.linalg.norm(self._nodes - q, axis=1)
+        d[~self.graph.alive] = np.inf
+        out: dict[int, tuple] = {}
+        for u in np.argsort(d)[: 3 * k]:
+            u = int(u)
+            if len(out) >= k or not np.isfinite(d[u]):
+                break
+            if u in skip or d[u] <= 1e-9:
+                continue
+            if not self._static.is_valid_batch(segment_samples(q, self._nodes[u], self.resolution_rad)).all():
+                continue
+            t_out, t_in = tube(q, self._nodes[u]), tube(self._nodes[u], q)
+            if t_out.valid and t_in.valid:
+                out[u] = (t_out, t_in)
+        return out
+
+    def _insert_vertex(self, qv: np.ndarray, links: dict[int, tuple]) -> tuple[int, np.ndarray]:
+        """Append vertex ``qv`` with edges both ways to each linked node (tubes given), blocked where a current
+        obstacle touches the edge's check configurations. Returns (vertex id, new edge ids: outs then ins)."""
+        from .roadmap.edges import segment_samples
+
+        from .roadmap.index import GeomTable, geom_capsules
+
+        radius = GeomTable.of(self.robot).radius[None, :, None]
+        outs, ins, samples, bounds = [], [], [], []
+        for u, (t_out, t_in) in links.items():
+            S = segment_samples(qv, self._nodes[u], self.resolution_rad)
+            blockers = sum(bool(self._probe(b).collides(S).any()) for b in self._obstacles.values())
+            outs.append((u, t_out.weight(self.objective), blockers))
+            ins.append((u, t_in.weight(self.objective), blockers))
+            samples.append(S)
+            caps = geom_capsules(self.robot, S)
+            ends = np.concatenate([caps[:, :, 0:3], caps[:, :, 3:6]], axis=1)
+            r = np.concatenate([radius, radius], axis=1)
+            bounds.append(np.stack([(ends - r).min(axis=(0, 1)), (ends + r).max(axis=(0, 1))]))
+        v, ids = self.graph.add_vertex(outs, ins)
+        tubes = [t for t, _ in links.values()] + [t for _, t in links.values()]
+        for i, e in enumerate(ids):
+            self._extra.add(int(e), samples[i % len(samples)], tubes[i], bounds[i % len(samples)])
+        for bname, box in self._obstacles.items():
+            hit = [int(e) for e in ids if self._probe(box).collides(self._extra.samples[int(e)]).any()]
+            if hit:
+                self._blocked_by[bname] = np.union1d(self._blocked_by[bname], hit)
+        self._nodes = np.vstack([self._nodes, qv])
+        return v, ids
+
+    @property
+    def learned_nodes(self) -> int:
+        """How many learned vertices the live graph holds."""
+        return len(self._learned)
+
+    def _persist_learned(self) -> None:
+        from .roadmap import learned
+
+        if self._learned_stem is None:
+            return
+        try:
+            learned.save(self._learned_stem, self.roadmap.key, self._learned)
+            self.learned_status = f"{len(self._learned)} learned nodes saved"
+        except OSError as err:  # a read-only cache folder must not fail the plan that was just found
+            self.learned_status = f"learned nodes not saved: {err.strerror or type(err).__name__}"
+
+    def _replay_learned(self) -> str:
+        """Put the learned nodes of an earlier session back into the graph (same roadmap key, hash-checked)."""
+        from .roadmap import learned
+
+        if self._learned_stem is None:
+            return "off"
+        records, how = learned.load(self._learned_stem, self.roadmap.key)
+        placed: list[int] = []
+        for rec in records:
+            links = {}
+            for target, is_learned, t_out, t_in in rec.links:
+                u = placed[target] if is_learned else target
+                if u >= 0 and u < len(self._nodes) and self.graph.alive[u]:
+                    links[u] = (t_out, t_in)
+            if not links:
+                placed.append(-1)
+                continue
+            v, _ = self._insert_vertex(rec.q, links)
+            self._learned.add(v, rec.q, links)
+            self._learned.nodes[v].last_used = rec.last_used
+            placed.append(v)
+        self._learned.clock = max([self._learned.clock] + [r.last_used for r in records])
+        return f"{len(self._learned)} learned nodes {how}" if records else how
 
     def _shortcut(self, nodes, wps, tubes, eids, goal_events, tries: int):
         """Greedy farthest-first shortcutting: from each kept waypoint, the farthest later waypoint (never past the

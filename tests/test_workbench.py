@@ -2,7 +2,6 @@
 
 from dataclasses import replace
 
-import mujoco
 import numpy as np
 import pytest
 from scipy.sparse import csr_matrix
@@ -10,6 +9,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from chekhov_app import Box, PlanningError, Workbench
 from chekhov_app.collision import ObstacleProbe
+from chekhov_app.planner import PlanSource
 from chekhov_app.scene import load_scene
 
 SCENE = "scenes/wam_table.toml"
@@ -101,58 +101,44 @@ def test_moves_update_only_the_delta_and_match_brute_force(compiled, defer):
     assert np.array_equal(wb.blocked_edges(), _brute_blocked(wb, wb.obstacles.values()))
 
 
-def _mujoco_min_distance(wb, Q):
-    """Smallest MuJoCo distance between robot and obstacle geoms over Q (contact margin 5 cm)."""
-    model = wb.mujoco_model()
-    model.geom_margin[:] = 0.05
-    data = mujoco.MjData(model)
-    names = [model.geom(i).name for i in range(model.ngeom)]
-    robot = {i for i, nm in enumerate(names) if not nm.startswith("obstacle_") and nm != "floor" and model.geom_bodyid[i] != 0}
-    base = {model.geom(n).id for n in ("wam_base_plate", "wam_base_housing")}
-    best = np.inf
-    for q in Q:
-        data.qpos[:7] = q
-        mujoco.mj_forward(model, data)
-        for c in data.contact[: data.ncon]:
-            g = {int(c.geom1), int(c.geom2)}
-            if len(g & robot) != 1 or g & base:
-                continue
-            best = min(best, float(c.dist))
-    return best
-
-
-def test_plans_are_optimal_and_their_references_collision_free(compiled):
+def test_plans_are_optimal_and_their_references_collision_free(compiled, mujoco_min_distance):
     """Each box sits on the free plan's tool path, so the replan must go around it; MuJoCo judges the result."""
     scene, _, rm = compiled
     wb = Workbench(scene, roadmap=rm)
     rng = np.random.default_rng(3)
     names = list(wb.node_names)
-    checked = 0
+    checked = fallbacks = 0
     for k in range(14):
         a, b = (str(x) for x in rng.choice(names, 2, replace=False))
         _, Q0 = wb.plan(b, start=a).sample(0.05)
         mid = wb.robot.fk(Q0[len(Q0) // 2])[:3, 3]
         s = float(rng.uniform(0.08, 0.2))
         wb.add_obstacle(Box(f"b{k}", (s, s, s), tuple(mid + rng.uniform(-0.05, 0.05, 3))))
+        graph_cost = _scipy_cost(wb, wb.node_names[a], wb.node_names[b])
         try:
             plan = wb.plan(b, start=a)
-        except PlanningError as err:
-            assert err.reason in ("blocked", "disconnected")
-            assert not np.isfinite(_scipy_cost(wb, wb.node_names[a], wb.node_names[b]))
+        except PlanningError as err:  # the graph is cut and the sampling fallback found no way either
+            assert err.reason in ("blocked", "no_path_found") and not np.isfinite(graph_cost)
             wb.remove_obstacle(f"b{k}")
             continue
-        assert plan.cost == pytest.approx(_scipy_cost(wb, wb.node_names[a], wb.node_names[b]), abs=1e-5)
+        if np.isfinite(graph_cost):
+            assert plan.source in (PlanSource.GRAPH, PlanSource.LEARNED)
+            assert plan.cost == pytest.approx(graph_cost, abs=1e-5)
+        else:  # cut graph: the fallback's local tubes, judged by MuJoCo below like any plan
+            assert plan.source == PlanSource.FALLBACK and set(plan.edge_ids) == {-1}
+            fallbacks += 1
         t, Q = plan.sample(0.01)
         assert np.all(np.diff(t) > 0) and np.allclose(Q[0], wb.nodes[wb.node_names[a]], atol=1e-9)
         assert np.allclose(Q[-1], wb.nodes[wb.node_names[b]], atol=1e-6)
-        d = _mujoco_min_distance(wb, Q)
+        d = mujoco_min_distance(wb, Q)
         assert d >= 0.5 * wb.margin_m, f"plan {a} -> {b} comes {d:.4f} m from an obstacle in MuJoCo"
         checked += 1
         wb.remove_obstacle(f"b{k}")
     assert checked >= 6
+    print(f"{checked} plans judged by MuJoCo, {fallbacks} of them fallback plans on a cut graph")
 
 
-def test_shortcut_plans_are_faster_keep_every_goal_and_stay_collision_free(compiled):
+def test_shortcut_plans_are_faster_keep_every_goal_and_stay_collision_free(compiled, mujoco_min_distance):
     """Shortcuts skip nodes only with checked straight tubes: never slower than the graph plan, never past a goal,
     and (boxes on the free plan's path, as above) MuJoCo finds the executed reference clear of every obstacle."""
     scene, _, rm = compiled
@@ -179,7 +165,7 @@ def test_shortcut_plans_are_faster_keep_every_goal_and_stay_collision_free(compi
             np.testing.assert_allclose(short.waypoints[short.goal_events[i]], wb.nodes[wb.node_names[goal]])
         assert set(short.edge_ids) - set(graph.edge_ids) <= {-1}  # new segments are local tubes
         _, Q = short.sample(0.01)
-        d = _mujoco_min_distance(wb, Q)
+        d = mujoco_min_distance(wb, Q)
         assert d >= 0.5 * wb.margin_m, f"shortcut plan {a} -> {b} -> {c} comes {d:.4f} m from an obstacle"
         checked += 1
         wb.remove_obstacle(f"s{k}")

@@ -1,12 +1,22 @@
-"""Paper Table 2: planning time on random queries, Chekhov against OMPL RRT, RRTConnect and PRM.
+"""Paper Table 2: planning on random queries and on every pose pair, Chekhov against OMPL.
 
-Protocol: ``--problems`` (200) random start/goal pairs of roadmap nodes, each with one random cube placed in the
-workspace (start and goal kept valid). Chekhov's time is the obstacle update up to the active goal's exact path
-(detection + single-pair search) plus building the QCP (tubes + schedule); the all-pairs restore is deferred, as in
-the workbench. OMPL (pip ``ompl``) solves the same problem with the same CollisionChecker, margin and 0.05 rad
-segment resolution, then ``simplifyMax``. Both paths are time-parameterized the same way: every segment rest to
-rest at 1.5 x its flow tube's minimum time (the schedule's default preference), so executed durations compare.
-Predictability: one query repeated ``--repeats`` times (OMPL with a new seed each time). Results go to
+Problems, the same for every planner: ``--problems`` (200) random start/goal pairs of roadmap nodes, each with one
+random cube in the workspace (start and goal kept valid), then every ordered pair of the scene's pre-grasp poses
+with no movable obstacle (what a user asks most). A refusal counts as a failure.
+
+Rows, the equal-quality comparison first:
+- ``Chekhov as flown``: the facade as the README shows it (a default ``Workbench``: the all-pairs restore runs inside
+  the obstacle call), ``add_obstacle`` then ``plan_route(..., shortcut=30)``, the plan the executive flies, with the
+  sampling fallback at the same budget OMPL gets. Where the fallback answered, the same query is asked again at
+  once: the roadmap has learned it, and that repeat is timed on its own.
+- ``RRTConnect + simplify`` (and RRT, PRM fresh per query): OMPL with the same CollisionChecker, margin and 0.05 rad
+  segment test; time = solve + simplifyMax; setup and our final path check are reported apart (``overhead``).
+- ``PRM (reused)``: one PRM kept across the pose-pair problems, as PRM users run it in a static world (random-box
+  problems change the world, where a kept PRM roadmap would be invalid, so it does not run them).
+- ``Chekhov graph (paper protocol)``: obstacle update to the active goal's exact path + QCP, restore deferred, no
+  shortcut, no fallback: the paper's Table 2 measurement.
+Executed duration: Chekhov's own schedule; OMPL paths get the same tubes per simplified segment, rest to rest at
+1.5 x each tube's minimum time (the schedule's default preference). Results go to
 docs/benchmarks/table2_<scene>.{csv,json,md,png}.
 """
 
@@ -14,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 import time
 from dataclasses import replace
@@ -23,11 +34,21 @@ import numpy as np
 
 from ._common import DEFAULT_OUT
 
-PAPER = {"Chekhov": (0.0425, 0.0213, 0.0191, 0.138), "RRT": (0.188, 0.12, 0.01, 5.0),
-         "RRTConnect": (0.042, 0.04, 0.014, 0.45), "PRM": (0.12, 0.08, 0.07, 0.2)}
+PAPER = {"Chekhov graph (paper protocol)": (0.0425, 0.0213, 0.0191, 0.138), "RRT": (0.188, 0.12, 0.01, 5.0),
+         "RRTConnect + simplify": (0.042, 0.04, 0.014, 0.45), "PRM": (0.12, 0.08, 0.07, 0.2)}
 PLANNERS = ("RRTConnect", "RRT", "PRM")
-SHORTCUT = "Chekhov+shortcut"  # the executive's plans (Executive.shortcut tries per plan)
+FLOWN = "Chekhov as flown"
+GRAPH = "Chekhov graph (paper protocol)"
+REUSED = "PRM (reused)"
 ALPHA = 1.5
+#: VAMP's published MotionBenchMaker figures (Ryzen 9 7950X, one core; other robots, problems and hardware).
+VAMP = ("VAMP (Thomason, Kingston, Kavraki), published MotionBenchMaker figures on a Ryzen 9 7950X, one core: "
+        "Panda RRTConnect p50 35 us, p95 343 us, with simplification p50 99 us, 699/699 solved; UR5 p50 39 us; "
+        "Fetch p50 828 us, p95 16 ms, 668/679 solved. A different-hardware, different-problem reference only.")
+
+
+def _row_name(planner: str) -> str:
+    return "RRTConnect + simplify" if planner == "RRTConnect" else planner
 
 
 def _path_length(P: np.ndarray) -> float:
@@ -54,85 +75,130 @@ def _problems(wb, rng, count, size_lo, size_hi, lo, hi):
         ok = wb.is_valid(wb.nodes[a]) and wb.is_valid(wb.nodes[b])
         wb.remove_obstacle("obstacle")
         if ok:
-            out.append((a, b, box))
+            out.append(("random", a, b, box))
     return out
+
+
+def _pose_problems(wb):
+    names = sorted(wb.node_names)
+    return [("pose", wb.node_names[a], wb.node_names[b], None) for a, b in itertools.permutations(names, 2)]
+
+
+def _plan_row(kind, k, a, b, box, planner, ok, time_s, **extra):
+    return {"kind": kind, "problem": k, "start": a, "goal": b, "box_m": box.size[0] if box else 0.0,
+            "planner": planner, "success": bool(ok), "time_s": time_s, **extra}
+
+
+def _flown(wb, kind, k, a, b, box, tries, budget_s):
+    """The README facade with its defaults, the plan the executive flies; a fallback answer is asked again."""
+    from ..errors import PlanningError
+
+    wb.defer_restore = False
+    t0 = time.perf_counter()
+    if box is not None:
+        wb.add_obstacle(box)
+    try:
+        plan = wb.plan_route([b], start=a, shortcut=tries, fallback_s=budget_s)
+    except PlanningError as err:
+        plan, why = None, err.reason
+    t = time.perf_counter() - t0
+    row = _plan_row(kind, k, a, b, box, FLOWN, plan is not None, t, solve_s=t, simplify_s=0.0,
+                    source=str(plan.source) if plan else why)
+    if plan is not None:
+        row.update(waypoints=len(plan.waypoints), path_length_rad=_path_length(plan.waypoints),
+                   executed_s=plan.duration_s)
+        if plan.source == "fallback":
+            t1 = time.perf_counter()
+            again = wb.plan_route([b], start=a, shortcut=tries, fallback_s=budget_s)
+            row.update(repeat_s=time.perf_counter() - t1, repeat_source=str(again.source))
+    return row
+
+
+def _graph(wb, kind, k, a, b, box):
+    """The paper's measurement: update to the active goal's exact path (restore deferred) + the QCP."""
+    from ..errors import PlanningError
+
+    wb.defer_restore = True
+    wb.set_active(a, b)
+    t0 = time.perf_counter()
+    rep = wb.add_obstacle(box) if box is not None else None
+    try:
+        plan = wb.plan(b, start=a, fallback_s=0)
+    except PlanningError:
+        plan = None
+    t = time.perf_counter() - t0
+    row = _plan_row(kind, k, a, b, box, GRAPH, plan is not None, t, solve_s=t, simplify_s=0.0,
+                    update_s=(rep.detection_s + rep.active_path_s) if rep else 0.0,
+                    edges_changed=rep.edges_changed if rep else 0)
+    if plan is not None:
+        row.update(waypoints=len(plan.waypoints), path_length_rad=_path_length(plan.waypoints),
+                   executed_s=plan.duration_s)
+    wb.set_active(None, None)
+    return row
+
+
+def _ompl_row(res, kind, k, a, b, box, name, limits, spec):
+    r = _plan_row(kind, k, a, b, box, name, res.success, res.solve_s + res.simplify_s, solve_s=res.solve_s,
+                  simplify_s=res.simplify_s, overhead_s=res.overhead_s)
+    if res.success:
+        r.update(waypoints=len(res.path), path_length_rad=_path_length(res.path),
+                 executed_s=_executed_duration(res.path, limits, spec))
+    return r
 
 
 def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLANNERS, progress=True):
     from ..collision import CollisionChecker
-    from ..errors import PlanningError
     from ..executive.executive import SHORTCUT_TRIES
-    from ..workbench import Workbench
     from ..roadmap.sampling_planner import OmplPlanner
+    from ..workbench import Workbench
 
-    wb = Workbench(scene, cache_dir=cache_dir, progress=progress, defer_restore=True)
-    for name in list(wb.obstacles):
-        wb.remove_obstacle(name)
-    wb.restore_all_pairs()
+    wb = Workbench(scene, cache_dir=cache_dir, progress=progress, keep_learned=False)  # README defaults, as flown
+    wg = Workbench(scene, cache_dir=cache_dir, learn=False)  # the paper protocol's graph, never taught by a fallback
+    for w in (wb, wg):
+        for name in list(w.obstacles):
+            w.remove_obstacle(name)
+        w.restore_all_pairs()
     rng = np.random.default_rng(seed)
     lo = np.asarray(scene.roadmap.workspace_lo, float)
     hi = np.asarray(scene.roadmap.workspace_hi, float)
-    probs = _problems(wb, rng, problems, 0.1, 0.3, lo, hi)
-    clean = wb.checkpoint()
+    probs = _problems(wb, rng, problems, 0.1, 0.3, lo, hi) + _pose_problems(wb)
+    clean, clean_g = wb.checkpoint(), wg.checkpoint()
     spec = wb._tube_spec()
     limits = wb.robot.limits
     checker = CollisionChecker(wb.robot, scene.static, (), margin_m=wb.margin_m,
                                base_dir=scene.path.parent if scene.path else None,
                                allowed_self_pairs=wb.roadmap.meta.get("allowed_self_pairs"))
     omplers = {p: OmplPlanner(checker, limits, p, resolution_rad=wb.resolution_rad) for p in planners}
+    kept_prm = OmplPlanner(checker, limits, "PRM", resolution_rad=wb.resolution_rad, reuse=True)
     rows = []
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(probs), desc="table2", unit="problem")
-    for k, (a, b, box) in enumerate(probs):
-        wb.set_active(a, b)
-        t0 = time.perf_counter()
-        rep = wb.add_obstacle(box)
-        try:
-            plan = wb.plan(b, start=a)
-            ok = True
-        except PlanningError:
-            plan, ok = None, False
-        t_total = time.perf_counter() - t0
-        row = {"problem": k, "start": a, "goal": b, "box_m": box.size[0], "planner": "Chekhov", "success": ok,
-               "time_s": t_total, "update_s": rep.detection_s + rep.active_path_s, "solve_s": t_total,
-               "simplify_s": 0.0, "edges_changed": rep.edges_changed}
-        if ok:
-            row.update(waypoints=len(plan.waypoints), path_length_rad=_path_length(plan.waypoints),
-                       executed_s=plan.duration_s)
-        rows.append(row)
-        # The same update, then the plan the executive flies: roadmap nodes skipped by checked straight tubes.
-        t1 = time.perf_counter()
-        try:
-            sc = wb.plan_route([b], start=a, shortcut=SHORTCUT_TRIES) if ok else None
-        except PlanningError:
-            sc = None
-        t_sc = rep.detection_s + rep.active_path_s + (time.perf_counter() - t1)
-        r = {**row, "planner": SHORTCUT, "success": sc is not None, "time_s": t_sc, "solve_s": t_sc,
-             "simplify_s": time.perf_counter() - t1}
-        if sc is not None:
-            r.update(waypoints=len(sc.waypoints), path_length_rad=_path_length(sc.waypoints), executed_s=sc.duration_s)
-        rows.append(r)
-        checker.add_obstacle(box)
+    for k, (kind, a, b, box) in enumerate(probs):
+        rows.append(_flown(wb, kind, k, a, b, box, SHORTCUT_TRIES, time_limit_s))
+        rows.append(_graph(wg, kind, k, a, b, box))
+        if box is not None:  # the box goes, and what the fallback learned with it (untimed); pose problems keep it
+            wb.rollback(clean)
+            wg.rollback(clean_g)
+            checker.add_obstacle(box)
         for p, op in omplers.items():
             res = op.solve(wb.nodes[a], wb.nodes[b], time_limit_s=time_limit_s, seed=k)
-            r = {"problem": k, "start": a, "goal": b, "box_m": box.size[0], "planner": p, "success": bool(res.success),
-                 "time_s": res.total_s, "update_s": 0.0, "solve_s": res.solve_s, "simplify_s": res.simplify_s,
-                 "edges_changed": 0}
-            if res.success:
-                r.update(waypoints=len(res.path), path_length_rad=_path_length(res.path),
-                         executed_s=_executed_duration(res.path, limits, spec))
-            rows.append(r)
-        checker.remove_obstacle("obstacle")
-        wb.rollback(clean)  # back to the obstacle-free roadmap (untimed; the restore is table 1's subject)
+            rows.append(_ompl_row(res, kind, k, a, b, box, _row_name(p), limits, spec))
+        if box is None:
+            res = kept_prm.solve(wb.nodes[a], wb.nodes[b], time_limit_s=time_limit_s, seed=k)
+            rows.append(_ompl_row(res, kind, k, a, b, box, REUSED, limits, spec))
+        else:
+            checker.remove_obstacle("obstacle")
         if bar:
             bar.update()
     if bar:
         bar.close()
-    pred = _predictability(wb, omplers.get("RRTConnect"), checker, probs, repeats, time_limit_s)
+    randoms = [p for p in probs if p[0] == "random"]
+    pred = _predictability(wg, omplers.get("RRTConnect"), checker, [p[1:] for p in randoms], repeats, time_limit_s)
     info = {"scene": scene.name, "nodes": int(len(wb.nodes)), "edges": int(len(wb.edges)), "problems": len(probs),
+            "random_problems": len(randoms), "pose_problems": len(probs) - len(randoms),
             "time_limit_s": time_limit_s, "roadmap": wb.roadmap_source}
     return rows, pred, info
 
@@ -150,7 +216,7 @@ def _predictability(wb, rrtc, checker, probs, repeats, time_limit_s):
     checker.add_obstacle(box)
     ch, om = [], []
     for r in range(repeats):
-        _, Q = wb.plan(b, start=a).sample(0.02)
+        _, Q = wb.plan(b, start=a, fallback_s=0).sample(0.02)
         ch.append(_tool_path(wb, Q))
         res = rrtc.solve(wb.nodes[a], wb.nodes[b], time_limit_s=time_limit_s, seed=1000 + r)
         if res.success:
@@ -184,29 +250,77 @@ def _spread(paths) -> float:
     return float(np.linalg.norm(A - A.mean(0), axis=2).max())
 
 
+ORDER = (FLOWN, "RRTConnect + simplify", GRAPH, "RRT", "PRM", REUSED)
+
+
 def summarize(rows):
+    """Per (problem kind, planner): success over the same problems, times, and quality on problems both it and
+    Chekhov as flown solved."""
     out = []
-    ch = {r["problem"]: r for r in rows if r["planner"] == "Chekhov"}
-    for p in ["Chekhov", SHORTCUT, *PLANNERS]:
-        rs = [r for r in rows if r["planner"] == p]
-        if not rs:
-            continue
-        t = np.array([r["time_s"] for r in rs])
-        solve = np.array([r["solve_s"] for r in rs])
-        both = [r for r in rs if r["success"] and ch.get(r["problem"], {}).get("success")]
-        s = {"planner": p, "problems": len(rs), "success_rate": float(np.mean([r["success"] for r in rs])),
-             "mean_s": t.mean(), "std_s": t.std(), "min_s": t.min(), "max_s": t.max(),
-             "p50_s": float(np.percentile(t, 50)), "p99_s": float(np.percentile(t, 99)),
-             "solve_p50_s": float(np.percentile(solve, 50)), "solve_p99_s": float(np.percentile(solve, 99)),
-             "path_length_rad_mean": float(np.mean([r["path_length_rad"] for r in both])) if both else float("nan"),
-             "executed_s_mean": float(np.mean([r["executed_s"] for r in both])) if both else float("nan"),
-             "both_solved": len(both)}
-        out.append(s)
-    base = next((s for s in out if s["planner"] == "Chekhov"), None)
-    for s in out:
-        s["p50_ratio_chekhov_over"] = base["p50_s"] / s["p50_s"] if base else float("nan")
-        s["p99_ratio_chekhov_over"] = base["p99_s"] / s["p99_s"] if base else float("nan")
+    for kind in ("all", "random", "pose"):
+        sel = [r for r in rows if kind == "all" or r["kind"] == kind]
+        flown = {r["problem"]: r for r in sel if r["planner"] == FLOWN}
+        for p in ORDER:
+            rs = [r for r in sel if r["planner"] == p]
+            if not rs:
+                continue
+            t = np.array([r["time_s"] for r in rs])
+            solve = np.array([r["solve_s"] for r in rs])
+            over = [r["overhead_s"] for r in rs if "overhead_s" in r]
+            both = [r for r in rs if r["success"] and flown.get(r["problem"], {}).get("success")]
+            s = {"kind": kind, "planner": p, "problems": len(rs), "solved": int(sum(r["success"] for r in rs)),
+                 "success_rate": float(np.mean([r["success"] for r in rs])),
+                 "mean_s": t.mean(), "std_s": t.std(), "min_s": t.min(), "max_s": t.max(),
+                 "p50_s": float(np.percentile(t, 50)), "p99_s": float(np.percentile(t, 99)),
+                 "solve_p50_s": float(np.percentile(solve, 50)), "solve_p99_s": float(np.percentile(solve, 99)),
+                 "overhead_p50_s": float(np.percentile(over, 50)) if over else 0.0,
+                 "path_length_rad_mean": float(np.mean([r["path_length_rad"] for r in both])) if both else float("nan"),
+                 "executed_s_mean": float(np.mean([r["executed_s"] for r in both])) if both else float("nan"),
+                 "both_solved": len(both)}
+            if p == FLOWN:
+                for src in ("graph", "graph+shortcut", "learned", "fallback"):
+                    s[f"source_{src}"] = sum(r.get("source") == src for r in rs)
+            out.append(s)
+        base = next((s for s in out if s["planner"] == FLOWN and s["kind"] == kind), None)
+        for s in out:
+            if s["kind"] == kind:
+                s["p50_ratio_flown_over"] = base["p50_s"] / s["p50_s"] if base and s["p50_s"] > 0 else float("nan")
+                s["p99_ratio_flown_over"] = base["p99_s"] / s["p99_s"] if base and s["p99_s"] > 0 else float("nan")
     return out
+
+
+def targets(rows, info) -> list[tuple[str, str, bool | None]]:
+    """(target, measured, met) of the complete-planning issue, from this run; met None = not applicable."""
+    out = []
+    solved = {p: sum(r["success"] for r in rows if r["planner"] == p) for p in (FLOWN, "RRTConnect + simplify")}
+    n = sum(r["planner"] == FLOWN for r in rows)
+    out.append((f"success >= RRTConnect's at a {info['time_limit_s']:g} s budget",
+                f"{solved[FLOWN]}/{n} vs {solved['RRTConnect + simplify']}/{n}",
+                solved[FLOWN] >= solved["RRTConnect + simplify"]))
+    poses = [r for r in rows if r["planner"] == FLOWN and r["kind"] == "pose"]
+    ok = sum(r["success"] for r in poses)
+    out.append(("every ordered pose pair plans with no obstacles", f"{ok}/{len(poses)}", ok == len(poses)))
+    fb = {r["problem"]: r for r in rows if r["planner"] == FLOWN and r.get("source") == "fallback"}
+    rc = {r["problem"]: r for r in rows if r["planner"] == "RRTConnect + simplify" and r["problem"] in fb}
+    if fb:
+        mine = float(np.percentile([r["time_s"] for r in fb.values()], 50))
+        theirs = float(np.percentile([r["time_s"] for r in rc.values()], 50)) if rc else float("nan")
+        out.append(("fallback answers at p50 <= 1.5x RRTConnect's own time (same problems)",
+                    f"{mine * 1e3:.1f} ms vs {theirs * 1e3:.1f} ms over {len(fb)} problems = {mine / theirs:.2f}x",
+                    bool(mine <= 1.5 * theirs)))
+        rep = [r for r in fb.values() if "repeat_s" in r]
+        graph = sum(r["repeat_source"] != "fallback" for r in rep)
+        p50 = float(np.percentile([r["repeat_s"] for r in rep], 50)) if rep else float("nan")
+        out.append(("a repeated query after learning is a graph answer, <= 2 ms p50",
+                    f"{graph}/{len(rep)} graph answers, p50 {p50 * 1e3:.2f} ms", bool(graph == len(rep) and p50 <= 2e-3)))
+    else:
+        out.append(("fallback answers at p50 <= 1.5x RRTConnect's own time", "no problem needed the fallback", None))
+        out.append(("a repeated query after learning is a graph answer, <= 2 ms p50", "no fallback answer to repeat", None))
+    return out
+
+
+def verdict(met: bool | None) -> str:
+    return "n/a" if met is None else "met" if met else "missed"
 
 
 def plot(rows, pred, path: Path, title: str) -> None:
@@ -216,13 +330,14 @@ def plot(rows, pred, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
-    names = ["Chekhov", SHORTCUT, *PLANNERS]
+    names = list(ORDER)
     data = [np.array([r["time_s"] for r in rows if r["planner"] == p]) * 1e3 for p in names]
     keep = [(n, d) for n, d in zip(names, data) if len(d)]
     ax[0].boxplot([d for _, d in keep], whis=(1, 99))
     ax[0].set_xticks(range(1, len(keep) + 1), [n for n, _ in keep])
     ax[0].set_yscale("log")
     ax[0].set_ylabel("planning time [ms] (whiskers p1-p99)")
+    ax[0].set_xticklabels([n.replace(" ", "\n", 1) for n, _ in keep], fontsize=7)
     ax[0].set_title("time per query (update + query for Chekhov)")
     for p in names:
         e = [r["executed_s"] for r in rows if r["planner"] == p and r["success"] and "executed_s" in r]
@@ -251,35 +366,49 @@ def write(rows, pred, info, summary, out: Path, stem: str) -> Path:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
+    goals = targets(rows, info)
     pj = {k: v for k, v in pred.items() if k not in ("chekhov", "rrtconnect")}
-    (out / f"{stem}.json").write_text(json.dumps({"info": info, "summary": summary, "predictability": pj, "rows": rows},
+    (out / f"{stem}.json").write_text(json.dumps({"info": info, "summary": summary, "predictability": pj,
+                                                  "targets": [{"target": t, "measured": m, "verdict": verdict(v)}
+                                                              for t, m, v in goals], "rows": rows},
                                                  indent=1, default=float))
     plot(rows, pred, out / f"{stem}.png", f"Table 2 protocol on {info['scene']} ({info['nodes']} nodes)")
-    lines = [f"# Table 2 protocol ({info['scene']}: {info['nodes']} nodes, {info['edges']} directed edges, "
-             f"{info['problems']} problems)", "",
-             f"Rerun: `chekhov bench table2 scenes/{info['scene']}.toml`. Times in ms, wall clock on this machine, same run. OMPL time = solve",
-             f"+ simplifyMax (time limit {info['time_limit_s']} s); Chekhov time = obstacle update to the exact path + QCP build.",
-             f"{SHORTCUT}: the same update, then the plan the executive flies (roadmap nodes skipped by checked straight",
-             "local tubes; simplify column = the shortcut pass). Executed duration: Chekhov's own schedule (rest at every",
-             "waypoint); OMPL paths get the same tubes per simplified segment.",
-             "Path length and executed duration are means over problems both Chekhov and that planner solved.", "",
-             "| planner | success | mean | std | min | max | p50 | p99 | solve-only p50 / p99 | path length rad | executed s | "
-             "Chekhov/this p50 | Chekhov/this p99 | paper mean / std / min / max s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for s in summary:
-        p = PAPER.get(s["planner"])
-        lines.append(
-            f"| {s['planner']} | {s['success_rate'] * 100:.1f} % | {s['mean_s'] * 1e3:.2f} | {s['std_s'] * 1e3:.2f} | "
-            f"{s['min_s'] * 1e3:.2f} | {s['max_s'] * 1e3:.1f} | {s['p50_s'] * 1e3:.2f} | {s['p99_s'] * 1e3:.1f} | "
-            f"{s['solve_p50_s'] * 1e3:.2f} / {s['solve_p99_s'] * 1e3:.1f} | {s['path_length_rad_mean']:.2f} | "
-            f"{s['executed_s_mean']:.2f} | {s['p50_ratio_chekhov_over']:.3f} | {s['p99_ratio_chekhov_over']:.3f} | "
-            + (f"{p[0]} / {p[1]} / {p[2]} / {p[3]} |" if p else "- |"))
+    lines = [f"# Table 2 protocol ({info['scene']}: {info['nodes']} nodes, {info['edges']} directed edges; "
+             f"{info['random_problems']} random problems with a box + {info['pose_problems']} ordered pose pairs)", "",
+             f"Rerun: `chekhov bench table2 scenes/{info['scene']}.toml`. Wall clock on this shared 2-core machine, one "
+             f"run; every planner gets the same problems and a {info['time_limit_s']:g} s budget; a refusal is a failure.",
+             f"*{FLOWN}*: a default `Workbench` (restore inside the obstacle call), `add_obstacle` + "
+             "`plan_route(shortcut=30)` with the sampling fallback at the same budget. OMPL time = solve + simplifyMax; "
+             "its setup and our final path check are the *overhead* column. Executed duration and path length are means "
+             f"over problems both that planner and {FLOWN} solved.", "", "## Targets", "",
+             "| target | measured | verdict |", "|---|---|---|"]
+    lines += [f"| {t} | {m} | **{verdict(v)}** |" for t, m, v in goals]
+    for kind, title in (("all", "All problems"), ("random", "Random node pairs with a box"),
+                        ("pose", "Every ordered pose pair, no obstacles")):
+        part = [x for x in summary if x["kind"] == kind]
+        if not part:
+            continue
+        lines += ["", f"## {title}", "",
+                  "| planner | solved | p50 ms | p99 ms | mean ms | max ms | solve-only p50 / p99 ms | overhead p50 ms | "
+                  "path rad | executed s | flown/this p50 | flown/this p99 | paper mean / std / min / max s |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for x in part:
+            p = PAPER.get(x["planner"]) if kind == "random" else None
+            lines.append(
+                f"| {x['planner']} | {x['solved']}/{x['problems']} | {x['p50_s'] * 1e3:.2f} | {x['p99_s'] * 1e3:.1f} | "
+                f"{x['mean_s'] * 1e3:.2f} | {x['max_s'] * 1e3:.1f} | {x['solve_p50_s'] * 1e3:.2f} / "
+                f"{x['solve_p99_s'] * 1e3:.1f} | {x['overhead_p50_s'] * 1e3:.2f} | {x['path_length_rad_mean']:.2f} | "
+                f"{x['executed_s_mean']:.2f} | {x['p50_ratio_flown_over']:.3f} | {x['p99_ratio_flown_over']:.3f} | "
+                + (f"{p[0]} / {p[1]} / {p[2]} / {p[3]} |" if p else "- |"))
+        fl = next(x for x in part if x["planner"] == FLOWN)
+        lines += ["", f"{FLOWN} answers by source: " + ", ".join(
+            f"{src} {fl[f'source_{src}']}" for src in ("graph", "graph+shortcut", "learned", "fallback")) + "."]
     if pred:
         lines += ["", f"Predictability (one query with a blocked straight line, {len(pred['chekhov'])} repeats): largest tool-path "
                       f"deviation from the mean path, Chekhov {pred['chekhov_spread_m'] * 100:.2f} cm, RRTConnect "
                       f"{pred['rrtconnect_spread_m'] * 100:.2f} cm."]
     lines += ["", "The paper's figures (MoveIt + OpenRAVE, 2015 laptop) include MoveIt's request overhead; the authors say",
-              "the bare APSP lookup was about three orders of magnitude faster than their table."]
+              "the bare APSP lookup was about three orders of magnitude faster than their table.", "", VAMP]
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     return out / f"{stem}.md"
 
@@ -298,13 +427,18 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--cache-dir", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--quick", action="store_true", help="small roadmap, 8 problems (smoke run)")
+    ap.add_argument("--planners", default=",".join(PLANNERS), help="OMPL planners to compare (comma-separated)")
     a = ap.parse_args(argv)
     scene = load_scene(a.scene)
     samples, problems, repeats = (80, 8, 3) if a.quick else (a.samples, a.problems, a.repeats)
     scene = replace(scene, roadmap=replace(scene.roadmap, samples=samples))
+    planners = tuple(p for p in a.planners.split(",") if p)
+    bad = [p for p in planners if p not in PLANNERS]
+    if bad or "RRTConnect" not in planners:
+        ap.error(f"--planners: expected a list of {', '.join(PLANNERS)} including RRTConnect (got {a.planners!r})")
     rows, pred, info = run(scene, problems=problems, repeats=repeats, seed=a.seed, cache_dir=a.cache_dir,
-                           time_limit_s=a.time_limit)
+                           time_limit_s=a.time_limit, planners=planners, progress=not a.quick)
     summary = summarize(rows)
     md = write(rows, pred, info, summary, a.out, f"table2_{scene.name}")
     print(md.read_text())
-    return 0
+    return 0  # a missed target is printed as missed; the run itself succeeded

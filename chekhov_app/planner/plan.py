@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -19,6 +20,17 @@ from ..tubes import FlowTube, reference, sample_reference
 from .schedule import Schedule, SegmentBounds, Windows, schedule
 
 Duration = float | tuple[float, float] | None
+
+
+class PlanSource(StrEnum):
+    """Where a plan's motion came from, shown to the user (status line, run report): a graph answer, one with
+    shortcut local tubes, a sampling-planner fallback (the graph had no unblocked path), or a graph answer that
+    uses nodes learned from an earlier fallback."""
+
+    GRAPH = "graph"
+    GRAPH_SHORTCUT = "graph+shortcut"
+    FALLBACK = "fallback"
+    LEARNED = "learned"
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +47,7 @@ class Plan:
     objective: str = "duration"
     goal: str = ""
     goal_events: tuple[int, ...] = ()
+    source: PlanSource = PlanSource.GRAPH
     _refs: list = field(default_factory=list, repr=False, compare=False)
 
     @property
@@ -135,7 +148,7 @@ def event_windows(n_events: int, windows: Mapping | None, names: Sequence[str], 
 def make_plan(nodes: Sequence[int], waypoints: np.ndarray, tubes: Sequence[FlowTube], edge_ids: Sequence[int],
               cost: float, *, objective: str = "duration", goal: str = "", names: Sequence[str] = (),
               duration: Duration = None, windows: Mapping | None = None, start_s: float = 0.0,
-              preferred_s: Sequence[float] | None = None) -> Plan:
+              preferred_s: Sequence[float] | None = None, source: PlanSource = PlanSource.GRAPH) -> Plan:
     """Schedule the segments' duration sets against the task constraints (PlanningError when infeasible)."""
     lo = np.array([t.duration_bounds[0] for t in tubes], float)
     hi = np.array([t.duration_bounds[1] for t in tubes], float)
@@ -145,4 +158,4 @@ def make_plan(nodes: Sequence[int], waypoints: np.ndarray, tubes: Sequence[FlowT
     sched = schedule(bounds, start_s=start_s, windows=event_windows(len(waypoints), windows, names, start_s),
                      total_s=total, preferred_s=preferred_s)
     return Plan(tuple(int(v) for v in nodes), np.asarray(waypoints, float), tuple(tubes), tuple(int(e) for e in edge_ids),
-                bounds, sched, float(cost), objective, goal)
+                bounds, sched, float(cost), objective, goal, source=PlanSource(source))

@@ -41,7 +41,7 @@ class OmplResult:
     """One OMPL query: the simplified path (start first, goal last; (0, 7) on failure) and where the time went.
 
     ``solve_s`` is the planner's solve call, ``simplify_s`` the PathSimplifier, ``total_s`` the whole query
-    (setup, both, and the final independent path check). ``raw_waypoints`` counts the planner's path before
+    (setup, both, and the final independent path check; ``overhead_s`` is that setup and check alone). ``raw_waypoints`` counts the planner's path before
     simplification; ``collision_checks`` the configurations our checker tested inside OMPL (solve + simplify).
     """
 
@@ -54,6 +54,10 @@ class OmplResult:
     planner: str
     status: str
     collision_checks: int = 0
+
+    @property
+    def overhead_s(self) -> float:
+        return max(self.total_s - self.solve_s - self.simplify_s, 0.0)
 
 
 def _check_order(steps: int) -> np.ndarray:
@@ -79,16 +83,23 @@ def _as_array(state, ndof: int) -> np.ndarray:
 class SegmentValidator(ob.MotionValidator):
     """OMPL motion validator with the roadmap's edge test (see the module docstring)."""
 
-    def __init__(self, si: ob.SpaceInformation, checker, resolution_rad: float, ndof: int):
+    def __init__(self, si: ob.SpaceInformation, checker, resolution_rad: float, ndof: int, motion_rule=None):
         super().__init__(si)
         self._checker = checker
+        self._motion_rule = motion_rule
         self._resolution_rad = float(resolution_rad)
         self._ndof = ndof
         self._orders: dict[int, np.ndarray] = {}
         self.checks = 0
 
     def segment_valid(self, qa: np.ndarray, qb: np.ndarray) -> bool:
-        """True when every roadmap check configuration of the straight segment qa -> qb is valid."""
+        """True when every roadmap check configuration of the straight segment qa -> qb is valid (or what the
+        ``motion_rule`` says, where it has a verdict)."""
+        if self._motion_rule is not None:
+            verdict = self._motion_rule(qa, qb)
+            if verdict is not None:
+                self.checks += 1
+                return bool(verdict)
         samples = segment_samples(qa, qb, self._resolution_rad)
         steps = len(samples) - 1
         order = self._orders.get(steps)
@@ -137,9 +148,14 @@ class OmplPlanner:
     """One OMPL world (our checker, joint limits, check resolution) and one planner type, for many queries.
 
     Not thread-safe (OMPL's seed generator and log level are process-wide; the checker is single-threaded).
+    ``motion_rule(qa, qb) -> bool | None`` may decide some motions itself (None: the edge test decides); the
+    planning fallback uses it for a start inside the margin, which may only be left by backing out.
+    ``reuse``: keep one planner across queries (``clearQuery`` between them), as PRM users do in a static world:
+    its roadmap grows over the queries. Only valid while the world does not change.
     """
 
-    def __init__(self, checker, limits, planner: str = "RRTConnect", resolution_rad: float = 0.05):
+    def __init__(self, checker, limits, planner: str = "RRTConnect", resolution_rad: float = 0.05, *,
+                 motion_rule=None, reuse: bool = False):
         if planner not in PLANNERS:
             raise ValueError(f"planner: expected one of {', '.join(PLANNERS)} (got {planner!r})")
         if not (np.isfinite(resolution_rad) and resolution_rad > 0):
@@ -148,6 +164,8 @@ class OmplPlanner:
         self.limits = limits
         self.planner = planner
         self.resolution_rad = float(resolution_rad)
+        self.reuse = bool(reuse)
+        self._kept = None
         lo = np.asarray(limits.position_lower, dtype=float)
         hi = np.asarray(limits.position_upper, dtype=float)
         self._ndof = ndof = len(lo)
@@ -162,7 +180,7 @@ class OmplPlanner:
         # invisible to Python's GC and nanobind reports it as a leak at exit.
         self._state_valid = _StateValidity(checker, ndof)
         si.setStateValidityChecker(self._state_valid)
-        self._validator = SegmentValidator(si, checker, self.resolution_rad, ndof)
+        self._validator = SegmentValidator(si, checker, self.resolution_rad, ndof, motion_rule)
         si.setMotionValidator(self._validator)
         with _ompl_log(ou.LogLevel.LOG_WARN):
             si.setup()
@@ -249,9 +267,16 @@ class OmplPlanner:
             _seed_ompl(int(seed))
             pdef = ob.ProblemDefinition(self._si)
             pdef.setStartAndGoalStates(self._state(qs), self._state(qg))
-            planner = self._make_planner()
-            planner.setProblemDefinition(pdef)
-            planner.setup()
+            if self.reuse and self._kept is not None:
+                planner = self._kept
+                planner.clearQuery()
+                planner.setProblemDefinition(pdef)
+            else:
+                planner = self._make_planner()
+                planner.setProblemDefinition(pdef)
+                planner.setup()
+                if self.reuse:
+                    self._kept = planner
             simplifier = og.PathSimplifier(self._si)
             t1 = time.perf_counter()
             status = planner.solve(float(time_limit_s))
