@@ -17,6 +17,7 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,17 @@ Goal = str | int | np.ndarray | Any
 START_TOUCH_M = 0.005
 #: The sampling fallback's time budget when the scene sets none [s] (a replan should not hold the arm longer).
 FALLBACK_BUDGET_S = 1.0
+
+
+class RestoreMode(StrEnum):
+    """When the all-pairs table catches up with an obstacle event. ``background`` (default): on a worker thread,
+    so an obstacle call returns after detection and the active path; ``inline``: inside the obstacle call (the
+    call's ``UpdateReport.restore_s`` times it); ``manual``: only when ``restore_all_pairs`` is called. Until it
+    has caught up, plans take the single-pair answer on the current weights (exact, never waiting)."""
+
+    BACKGROUND = "background"
+    INLINE = "inline"
+    MANUAL = "manual"
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,7 +133,7 @@ class Workbench:
 
     def __init__(self, scene, *, robot=None, roadmap=None, cache_dir: Path | None = None, executor=None,
                  progress: bool = False, defer_restore: bool = False, skip_invalid: bool = False, learn: bool = True,
-                 keep_learned: bool = True):
+                 keep_learned: bool = True, restore: str | RestoreMode = RestoreMode.BACKGROUND):
         from .collision import CollisionChecker
         from .robot import load_robot
         from .roadmap import Roadmap, cache_stem
@@ -139,7 +151,13 @@ class Workbench:
         self.margin_m = float(roadmap.margin_m)
         self.resolution_rad = float(roadmap.resolution_rad)
         self.objective = roadmap.objective
-        self.defer_restore = bool(defer_restore)
+        try:
+            #: ``defer_restore=True`` is the older spelling of ``restore="manual"``.
+            self.restore_mode = RestoreMode.MANUAL if defer_restore else RestoreMode(restore)
+        except ValueError:
+            raise ValueError(f"restore: expected one of {', '.join(m.value for m in RestoreMode)}, got {restore!r}") from None
+        self._restoring = False  # a restore thread is running (read and written under the lock)
+        self.last_restore_s: float | None = None  # seconds of the last background restore
         self._nodes = np.array(roadmap.nodes, float)
         self._names: dict[str, int] = dict(roadmap.node_names)
         self._poses: dict[str, Any] = {p.name: p for p in scene.poses}
@@ -350,8 +368,11 @@ class Workbench:
             path = self._edge_path_nodes(self._active[0], edges) if math.isfinite(cost) else []
         t2 = time.perf_counter()
         restore = None
-        if not self.defer_restore:
+        if self.restore_mode == RestoreMode.INLINE:
             restore = self.graph.restore()
+        elif self.restore_mode == RestoreMode.BACKGROUND and self.graph.pending and not self._restoring:
+            self._restoring = True
+            threading.Thread(target=self._restore_loop, name="chekhov-restore", daemon=True).start()
         self._seq += 1
         self.last_report = UpdateReport(self._seq, event, name, delta.blocked, delta.freed, t1 - t0, t2 - t1, restore,
                                         path, cost, candidates)
@@ -390,9 +411,32 @@ class Workbench:
             self._active = (self._node_id(start, "start"), self._node_id(goal, "goal"))
 
     def restore_all_pairs(self) -> float:
-        """Finish a deferred all-pairs restore; returns its seconds (0 when nothing was pending)."""
+        """Bring the all-pairs table up to date now (waiting for a background restore first); returns the seconds of
+        the part done here (0 when nothing was pending)."""
         with self._lock:
             return self.graph.restore()
+
+    @property
+    def defer_restore(self) -> bool:
+        return self.restore_mode == RestoreMode.MANUAL
+
+    def _restore_loop(self) -> None:
+        """The background restorer: snapshot the pending edges under the lock, update the APSP without it (events
+        go on meanwhile), then clear what did not change again; until nothing is pending."""
+        while True:
+            with self._lock:
+                graph = self.graph
+                job = graph.begin_restore()
+                if job is None and not graph.pending:
+                    self._restoring = False
+                    return
+            if job is None:  # a caller is restoring synchronously right now: let it finish
+                time.sleep(0.001)
+                continue
+            graph.run_restore(job)
+            with self._lock:
+                graph.finish_restore(job)
+                self.last_restore_s = job.seconds
 
     # -------------------------------------------------------------------------------- planning
 
@@ -574,19 +618,14 @@ class Workbench:
         k = 2 * self._base_scene.roadmap.neighbors
         starts = [(s_node, 0.0, None)] if s_node >= 0 else self._local_tubes(s_q, True, k)
         goals = [(g_node, 0.0, None)] if g_node >= 0 else self._local_tubes(g_q, False, k)
-        best = (math.inf, None, None)
-        known: dict[tuple[int, int], list[int]] = {}
-        if len(starts) == 1 and len(goals) == 1:  # node to node: no restore needed (single-pair when pending)
-            def dist(a, b):
-                c, known[(a, b)] = self.graph.shortest(a, b)
-                return c
+        # APSP lookups when restored, else one search on the current weights: never waits for a restore
+        if len(starts) == 1 and len(goals) == 1:
+            (a, wa, _), (b, wb, _) = starts[0], goals[0]
+            c, edges = (0.0, []) if a == b else self.graph.shortest(a, b)
+            found = (wa + wb + c, a, b, edges)
         else:
-            dist = self.graph.distance
-        for a, wa, _ in starts:
-            for b, wb, _ in goals:
-                c = wa + wb + (0.0 if a == b else dist(a, b))
-                if c < best[0]:
-                    best = (c, a, b)
+            found = self.graph.best_between([(v, w) for v, w, _ in starts], [(v, w) for v, w, _ in goals])
+        best = (found[0], found[1], found[2]) if math.isfinite(found[0]) else (math.inf, None, None)
         direct = None
         if s_node < 0 or g_node < 0:
             direct = self._direct(s_q, g_q)
@@ -600,7 +639,7 @@ class Workbench:
         if a is None:
             tube = direct[1]
             return cost, [s_node, g_node], np.array([s_q, g_q]), [tube], [-1], False
-        edges = [] if a == b else (known[(a, b)] if (a, b) in known else self.graph.apsp.path_edges(a, b))
+        edges = found[3]
         nodes = [a] + [int(self.graph.edges[e, 1]) for e in edges]
         tubes = [self.tube(e) for e in edges]
         eids = list(edges)
@@ -873,12 +912,18 @@ class Workbench:
         with self._lock:
             return self.robot.ik(T, self.current_q if seed_q is None else seed_q, check=self._synced().is_valid, restarts=5)
 
-    def add_pose(self, name: str, q) -> PoseReport:
-        """Insert a named pre-grasp pose as a node with checked edges and tubes to its nearest nodes."""
+    def add_pose(self, name: str, q, *, same_rad: float = 1e-3) -> PoseReport:
+        """Insert a named pre-grasp pose as a node with checked edges and tubes to its nearest nodes.
+
+        A ``q`` within ``same_rad`` (every joint) of a live node is refused (PlanningError "duplicate", naming the
+        pose there): that node already is the pose, and a tube needs two distinct configurations.
+        """
         from .roadmap.edges import segment_samples
         from .scene import Pose
         from .tubes import build_tube
 
+        if isinstance(same_rad, bool) or not isinstance(same_rad, (int, float)) or not 0.0 <= same_rad < 1.0:
+            raise PlanningError(f"same_rad: expected a tolerance in [0, 1) rad, got {same_rad!r}", reason="bad_input")
         with self._lock:
             t0 = time.perf_counter()
             pose = Pose(name=name, q=tuple(float(v) for v in np.asarray(q, float).reshape(-1)))
@@ -890,6 +935,12 @@ class Workbench:
             k = self._base_scene.roadmap.neighbors
             d = np.linalg.norm(self._nodes - qv, axis=1)
             d[~self.graph.alive] = np.inf
+            same = np.abs(self._nodes - qv).max(axis=1)
+            same[~self.graph.alive] = np.inf
+            if same.size and same.min() <= same_rad:
+                i = int(np.argmin(same))
+                there = next((f"pose {n!r}" for n, v in self._names.items() if v == i), f"roadmap node {i}")
+                raise PlanningError(f"{name}: {there} is already at this configuration", reason="duplicate")
             outs, ins, samples, tubes, neigh = [], [], [], [], []
             spec = self._tube_spec()
             for v in np.argsort(d)[: 2 * k]:

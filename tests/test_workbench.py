@@ -69,7 +69,7 @@ def test_scene_obstacles_are_loaded(wb, compiled):
 @pytest.mark.parametrize("defer", [False, True])
 def test_moves_update_only_the_delta_and_match_brute_force(compiled, defer):
     scene, _, rm = compiled
-    wb = Workbench(scene, roadmap=rm, defer_restore=defer)
+    wb = Workbench(scene, roadmap=rm, restore="manual" if defer else "inline")
     rng = np.random.default_rng(11)
     wb.set_active("home", "above_bin")
     wb.add_obstacle(_random_box(rng, "probe"))
@@ -243,3 +243,55 @@ def test_bad_shortcut_counts_are_one_line_errors(wb):
         with pytest.raises(PlanningError) as e:
             wb.plan_route(["above_bin"], start="home", shortcut=bad)
         assert e.value.reason == "bad_input" and str(e.value).startswith("bad_input: shortcut:")
+
+
+def test_background_restore_under_events_and_plans_from_two_threads(compiled):
+    """The default restore runs on a worker thread: obstacle events (one thread) and plans (another) interleave;
+    every plan equals scipy on the weights it saw, no call sees a half-applied table, and the final table is exact."""
+    import threading
+
+    scene, _, rm = compiled
+    wb = Workbench(scene, roadmap=rm)
+    assert wb.restore_mode == "background"
+    rng = np.random.default_rng(21)
+    names = sorted(wb.node_names)
+    wb.add_obstacle(_random_box(rng, "mover", size=0.3))
+    errors: list[str] = []
+    done = threading.Event()
+
+    def events():
+        r = np.random.default_rng(5)
+        try:
+            for _ in range(60):
+                box = _random_box(r, "mover", size=0.3)
+                wb.move_obstacle("mover", box.position, box.wxyz)
+        finally:
+            done.set()
+
+    def plans():
+        r = np.random.default_rng(6)
+        while not done.is_set():
+            a, b = (str(x) for x in r.choice(names, 2, replace=False))
+            with wb._lock:  # the weights the plan saw
+                try:
+                    cost = wb.plan(b, start=a, fallback_s=0).cost
+                except PlanningError:
+                    cost = np.inf
+                ref = _scipy_cost(wb, wb.node_names[a], wb.node_names[b])
+            if not (cost == pytest.approx(ref, abs=1e-5) if np.isfinite(ref) else not np.isfinite(cost)):
+                errors.append(f"{a}->{b}: plan {cost} vs scipy {ref}")
+
+    threads = [threading.Thread(target=events), threading.Thread(target=plans)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert not errors, errors[:3]
+    assert wb.last_restore_s is not None  # the worker did restore
+    wb.restore_all_pairs()
+    D = wb.graph.apsp.distances()
+    w = wb.edge_weights()
+    f = np.isfinite(w)
+    n = len(wb.nodes)
+    np.testing.assert_allclose(D, dijkstra(csr_matrix((w[f], (wb.edges[f, 0], wb.edges[f, 1])), shape=(n, n))),
+                               atol=1e-4)

@@ -61,7 +61,7 @@ NEED_ROOM = 1
 # A list is given by the column of its head (LH or RH) and of its links (LN/LP or RN/RP).
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _append(P, owner, p, head, nx, pv):
     h = P[owner, head]
     if h < 0:
@@ -76,7 +76,7 @@ def _append(P, owner, p, head, nx, pv):
         P[h, pv] = p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _unlink(P, owner, p, head, nx, pv):
     n = P[p, nx]
     if n == p:
@@ -89,7 +89,7 @@ def _unlink(P, owner, p, head, nx, pv):
             P[owner, head] = n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _to_front(P, owner, p, head, nx, pv):
     h = P[owner, head]
     if h != p:
@@ -99,12 +99,12 @@ def _to_front(P, owner, p, head, nx, pv):
         P[owner, head] = p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _less(w1, h1, w2, h2):
     return w1 < w2 or (w1 == w2 and h1 < h2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _heap_push(hp, st, w, h, p):
     """4-ary min-heap on (w, h): half the depth of a binary heap, and the children share cache lines."""
     i = st[HEAPN]
@@ -123,7 +123,7 @@ def _heap_push(hp, st, w, h, p):
     hp[i, HID] = p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _heap_pop(hp, st):
     """Remove the minimum; returns (path, weight, tie-break)."""
     top = hp[0, HID]
@@ -157,7 +157,7 @@ def _heap_pop(hp, st):
     return top, tw, th
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _grow(a, n):
     b = np.empty(max(2 * len(a), n, 16), a.dtype)
     b[: len(a)] = a
@@ -167,7 +167,7 @@ def _grow(a, n):
 # ---------------------------------------------------------------- path creation
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _new_path(P, Q, pairs, st, x, y, l, r, w, h, ncap):
     """Allocate and link a path into P_xy, L(r) and R(l); the caller guarantees room."""
     p = st[FREE]
@@ -198,7 +198,7 @@ def _new_path(P, Q, pairs, st, x, y, l, r, w, h, ncap):
     return p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def init_trivial(s, v0, v1):
     """Create the permanent historical paths <v> for vertices v0..v1-1 (room guaranteed by the caller)."""
     st = s.st
@@ -211,7 +211,7 @@ def init_trivial(s, v0, v1):
         st[NSP] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def insert_edges(s, edges):
     """Fixup phase 1: the single-edge path of every (now finite) edge, offered to the heap."""
     P = s.p32
@@ -232,7 +232,7 @@ def insert_edges(s, edges):
             _heap_push(s.heap, st, w, h, p)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def seed_pairs(s, affected):
     """Fixup phase 2: offer the best surviving stored path of every affected pair."""
     P = s.p32
@@ -248,7 +248,7 @@ def seed_pairs(s, affected):
             _heap_push(s.heap, s.st, Q[best, W], Q[best, H], best)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_heap(s, max_ext):
     """Fixup phase 3: settle pairs in key order, extending every path that newly becomes historical.
 
@@ -326,7 +326,7 @@ def run_heap(s, max_ext):
 # ---------------------------------------------------------------- cleanup and purge
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cleanup(s, starts):
     """Delete every stored path that contains one of the start paths, all at once (the batch cleanup).
 
@@ -416,7 +416,7 @@ def cleanup(s, starts):
     return affected[:na], qn, nz, per_start
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def find_zombies(s):
     """Historical paths that are no longer the shortest path of their pair (a full scan of the arena)."""
     P = s.p32
@@ -432,7 +432,7 @@ def find_zombies(s):
     return out[:k]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def oldest_zombies(s, k):
     """Up to k current zombies from the head of the zombie log, consuming it (stale entries are skipped)."""
     P = s.p32
@@ -455,7 +455,7 @@ def oldest_zombies(s, k):
     return out[:j]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def compact_zlog(s):
     """Keep only the log entries that are still zombies (once each), in order, at the front of the log."""
     P = s.p32
@@ -474,7 +474,7 @@ def compact_zlog(s):
     st[ZTAIL] = j
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def extensions_of(s, paths):
     """Every stored path whose l or r is one of ``paths`` (the starts of a purge)."""
     P = s.p32
@@ -498,7 +498,7 @@ def extensions_of(s, paths):
     return out[:k]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def demote(s, paths):
     """Clear the historical flag of the still-stored ``paths`` (zombies), moving them behind the historical prefix.
 
@@ -522,7 +522,7 @@ def demote(s, paths):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def reset(s):
     """Empty the store in place (a rebuild reuses the arena instead of allocating a second one)."""
     st = s.st
@@ -544,7 +544,7 @@ def reset(s):
 # ---------------------------------------------------------------- queries
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def path_vertices(s, pair):
     """Vertices of the shortest path of ``pair``, following r pointers (the r of a shortest path is one too)."""
     P = s.p32
@@ -565,7 +565,7 @@ def path_vertices(s, pair):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def distances_fixed(s, n):
     """(n, n) fixed-point distances, -1 where unreachable."""
     ncap = s.st[NCAP]

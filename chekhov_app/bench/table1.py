@@ -45,7 +45,7 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, remove_every=1
     from ..workbench import Workbench
 
     t0 = time.perf_counter()
-    wb = Workbench(scene, cache_dir=cache_dir, progress=progress)
+    wb = Workbench(scene, cache_dir=cache_dir, progress=progress, restore="inline")  # the restore is timed in the call
     setup_s = time.perf_counter() - t0
     for name in list(wb.obstacles):
         wb.remove_obstacle(name)
@@ -106,9 +106,10 @@ def _drags(wb, rng, lo, hi, drags: int = 30, steps: int = 20, step_m: float = 0.
     with the all-pairs restore deferred to the end of the drag as ``chekhov serve`` does (it restores when idle).
     Unlike the table's independent random cubes, each query finds the index data of the last one in cache."""
     from ..scene import Box
+    from ..workbench import RestoreMode
 
     out = []
-    deferred, wb.defer_restore = wb.defer_restore, True
+    mode, wb.restore_mode = wb.restore_mode, RestoreMode.MANUAL
     for _ in range(drags):
         p = rng.uniform(lo, hi)
         d = rng.normal(size=3)
@@ -119,7 +120,7 @@ def _drags(wb, rng, lo, hi, drags: int = 30, steps: int = 20, step_m: float = 0.
             out.append(r.detection_s + r.active_path_s)
         wb.remove_obstacle("drag")
         wb.restore_all_pairs()
-    wb.defer_restore = deferred
+    wb.restore_mode = mode
     return out
 
 

@@ -93,7 +93,6 @@ def _flown(wb, kind, k, a, b, box, tries, budget_s):
     """The README facade with its defaults, the plan the executive flies; a fallback answer is asked again."""
     from ..errors import PlanningError
 
-    wb.defer_restore = False
     t0 = time.perf_counter()
     if box is not None:
         wb.add_obstacle(box)
@@ -118,7 +117,6 @@ def _graph(wb, kind, k, a, b, box):
     """The paper's measurement: update to the active goal's exact path (restore deferred) + the QCP."""
     from ..errors import PlanningError
 
-    wb.defer_restore = True
     wb.set_active(a, b)
     t0 = time.perf_counter()
     rep = wb.add_obstacle(box) if box is not None else None
@@ -153,7 +151,8 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
     from ..workbench import Workbench
 
     wb = Workbench(scene, cache_dir=cache_dir, progress=progress, keep_learned=False)  # README defaults, as flown
-    wg = Workbench(scene, cache_dir=cache_dir, learn=False)  # the paper protocol's graph, never taught by a fallback
+    # the paper protocol's graph: restore deferred (untimed), never taught by a fallback
+    wg = Workbench(scene, cache_dir=cache_dir, learn=False, restore="manual")
     for w in (wb, wg):
         for name in list(w.obstacles):
             w.remove_obstacle(name)

@@ -4,12 +4,19 @@ Obstacles change which edges are blocked; each edge counts the obstacles blockin
 changes only the edges entering or leaving its own blocked set. After such a delta the active goal's exact path
 comes first from a single-pair Dijkstra on the current weights; the all-pairs structure is restored in one
 cleanup + fixup batch, immediately or later (``restore``). Both answers are exact: they have the same cost.
+
+The restore may run on another thread (``begin_restore`` / ``run_restore`` / ``finish_restore``) while events keep
+arriving: it works on a snapshot of the changed edges, holding only the APSP's own lock, and afterwards clears
+just the edges that did not change again since the snapshot (a per-edge change stamp). While anything is pending,
+queries take the single-pair answer and never read the APSP, so no query sees a half-applied batch.
 """
 
 from __future__ import annotations
 
+import copy
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,6 +36,16 @@ class Delta:
         return int(self.blocked.size + self.freed.size)
 
 
+@dataclass(eq=False)
+class RestoreJob:
+    """A snapshot of the pending edges (ids, their weights at the snapshot, its change generation)."""
+
+    ids: np.ndarray
+    weights: np.ndarray
+    gen: int
+    seconds: float = field(default=0.0)
+
+
 class ReactiveGraph:
     """Directed graph over ``n`` vertices with base weights (inf = never usable, e.g. an invalid tube)."""
 
@@ -42,6 +59,10 @@ class ReactiveGraph:
         self._pending = np.zeros(len(self.edges), bool)  # edges changed since the last restore (a mask: an event
         self._n_pending = 0  # blocks thousands of edges, and a set of ints cost 0.1-0.4 ms to update)
         self._tails = np.ascontiguousarray(self.edges[:, 0])
+        self._stamp = np.zeros(len(self.edges), np.int64)  # change generation of each edge's last weight change
+        self._gen = 0
+        self._apsp_lock = threading.RLock()  # held while the APSP is updated (possibly on a restore thread)
+        self._job_open = False  # a begin_restore whose run_restore has not ended
         # built now, so checkpoints (deep copies) share the immutable CSR and the per-target heuristics
         self._search = SinglePair(CSRGraph.from_edges(n, self.edges), self.base)
         self._csr_dirty = False
@@ -83,22 +104,62 @@ class ReactiveGraph:
         dead = ~(self.alive[self.edges[newly_freed, 0]] & self.alive[self.edges[newly_freed, 1]])
         self._w[newly_freed[dead]] = np.inf
         if newly_blocked.size or newly_freed.size:
+            self._gen += 1
+            self._stamp[newly_blocked] = self._gen
+            self._stamp[newly_freed] = self._gen
             self._pending[newly_blocked] = True
             self._pending[newly_freed] = True
             self._n_pending += newly_blocked.size + newly_freed.size  # an upper bound; only "> 0" is read
         return Delta(np.sort(newly_blocked), np.sort(newly_freed))
 
     def restore(self) -> float:
-        """Bring the APSP up to the current weights (one batch); returns the seconds it took."""
-        if not self._n_pending:
-            return 0.0
-        t0 = time.perf_counter()
+        """Bring the APSP up to the current weights (one batch), waiting for a restore running on another
+        thread first; returns the seconds it took."""
+        with self._apsp_lock:
+            if not self._n_pending:
+                return 0.0
+            t0 = time.perf_counter()
+            ids = np.flatnonzero(self._pending)
+            w = self._w[ids]
+            self.apsp.update(ids, w)
+            self._pending[ids] = False
+            self._n_pending = 0
+            return time.perf_counter() - t0
+
+    # The caller serialises begin/finish with its own lock (the one that guards ``change``); run needs none.
+
+    def begin_restore(self) -> RestoreJob | None:
+        """Snapshot the pending edges and take the APSP for ``run_restore`` (None: nothing pending, or a restore
+        already holds the APSP)."""
+        if not self._n_pending or self._job_open or not self._apsp_lock.acquire(blocking=False):
+            return None
+        self._job_open = True
         ids = np.flatnonzero(self._pending)
-        w = self._w[ids]
-        self.apsp.update(ids, w)
-        self._pending[ids] = False
-        self._n_pending = 0
-        return time.perf_counter() - t0
+        return RestoreJob(ids, self._w[ids].copy(), self._gen)
+
+    def run_restore(self, job: RestoreJob) -> None:
+        """Apply the snapshot to the APSP and release it; same thread as ``begin_restore``."""
+        try:
+            t0 = time.perf_counter()
+            self.apsp.update(job.ids, job.weights)
+            job.seconds = time.perf_counter() - t0
+        finally:
+            self._job_open = False
+            self._apsp_lock.release()
+
+    def finish_restore(self, job: RestoreJob) -> None:
+        """Clear the snapshot's edges that did not change after it (the others stay pending for the next one)."""
+        done = job.ids[self._stamp[job.ids] <= job.gen]
+        self._pending[done] = False
+        self._n_pending = int(np.count_nonzero(self._pending))
+
+    def __deepcopy__(self, memo) -> "ReactiveGraph":
+        with self._apsp_lock:  # never copy an APSP in the middle of an update
+            other = self.__class__.__new__(self.__class__)
+            memo[id(self)] = other
+            for k, v in self.__dict__.items():
+                setattr(other, k, threading.RLock() if k == "_apsp_lock" else copy.deepcopy(v, memo))
+            return other
 
     # ------------------------------------------------------------------------------------ queries
 
@@ -113,13 +174,34 @@ class ReactiveGraph:
 
     def single_pair(self, source: int, target: int, weights: np.ndarray | None = None) -> tuple[float, list[int]]:
         """Goal-directed (A*) on the current weights, which never fall below the base; plain Dijkstra on ``weights``."""
+        search = self._searcher()
+        if weights is None:
+            return search.search(self._w, self._tails, source, target, goal_directed=True)
+        return search.search(weights, self._tails, source, target)
+
+    def _searcher(self) -> SinglePair:
+        """The single-pair search on the current CSR (rebuilt after vertex edits)."""
         if self._csr_dirty or self._search is None:
             self._search = SinglePair(CSRGraph.from_edges(self.n, self.edges), self.base)
             self._tails = np.ascontiguousarray(self.edges[:, 0])
             self._csr_dirty = False
-        if weights is None:
-            return self._search.search(self._w, self._tails, source, target, goal_directed=True)
-        return self._search.search(weights, self._tails, source, target)
+        return self._search
+
+    def best_between(self, sources, goals) -> tuple[float, int, int, list[int]]:
+        """Cheapest (cost, source, goal, edge ids) from any (vertex, extra cost) in ``sources`` to any in ``goals``,
+        on the current weights: APSP lookups when restored, else one multi-source Dijkstra (never waits)."""
+        if not self._n_pending:
+            best = (np.inf, -1, -1)
+            for a, wa in sources:
+                for b, wb in goals:
+                    c = wa + wb + (0.0 if a == b else self.apsp.distance(a, b))
+                    if c < best[0]:
+                        best = (c, a, b)
+            if not np.isfinite(best[0]):
+                return np.inf, -1, -1, []
+            a, b = best[1], best[2]
+            return best[0], a, b, ([] if a == b else self.apsp.path_edges(a, b))
+        return self._searcher().search_many(self._w, self._tails, sources, goals)
 
     def distance(self, source: int, target: int) -> float:
         if self._n_pending:
@@ -134,11 +216,11 @@ class ReactiveGraph:
 
     def add_vertex(self, out_edges: list[tuple[int, float, int]], in_edges: list[tuple[int, float, int]]) -> tuple[int, np.ndarray]:
         """Append a vertex; edges as (other vertex, base weight, obstacles blocking it now). Returns (id, edge ids)."""
-        if self._n_pending:
+        with self._apsp_lock:
             self.restore()
-        cur_out = [(u, np.inf if c else w) for u, w, c in out_edges]
-        cur_in = [(u, np.inf if c else w) for u, w, c in in_edges]
-        v = self.apsp.add_vertex(cur_out, cur_in)
+            cur_out = [(u, np.inf if c else w) for u, w, c in out_edges]
+            cur_in = [(u, np.inf if c else w) for u, w, c in in_edges]
+            v = self.apsp.add_vertex(cur_out, cur_in)
         m0 = len(self.edges)
         new = np.array([[v, u] for u, _, _ in out_edges] + [[u, v] for u, _, _ in in_edges], np.int64).reshape(-1, 2)
         base = np.array([w for _, w, _ in out_edges] + [w for _, w, _ in in_edges], float)
@@ -149,13 +231,14 @@ class ReactiveGraph:
         self._w = np.concatenate([self._w, np.where(counts > 0, np.inf, base)])
         self.alive = np.append(self.alive, True)
         self._pending = np.concatenate([self._pending, np.zeros(len(new), bool)])
+        self._stamp = np.concatenate([self._stamp, np.zeros(len(new), np.int64)])
         self._csr_dirty = True
         return v, np.arange(m0, m0 + len(new))
 
     def remove_vertex(self, v: int) -> None:
-        if self._n_pending:
+        with self._apsp_lock:
             self.restore()
-        self.apsp.remove_vertex(v)
+            self.apsp.remove_vertex(v)
         self.alive[v] = False
         touch = (self.edges[:, 0] == v) | (self.edges[:, 1] == v)
         self._w[touch] = np.inf

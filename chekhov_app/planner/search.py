@@ -66,7 +66,7 @@ class CSRGraph:
         return self  # immutable: a checkpoint need not copy it
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _sift_down(heap_d, heap_v, size):
     """Remove the root: move the last element down from it (binary min-heap on heap_d)."""
     ld, lv = heap_d[size], heap_v[size]
@@ -86,7 +86,7 @@ def _sift_down(heap_d, heap_v, size):
     heap_v[i] = lv
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _push(heap_d, heap_v, size, key, v):
     i = size
     while i > 0:
@@ -100,7 +100,7 @@ def _push(heap_d, heap_v, size, key, v):
     heap_v[i] = v
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap_d, heap_v):
     """A* (Dijkstra when h is all zero) with an admissible h; inf h prunes. Returns the cost, +inf if none.
 
@@ -147,7 +147,7 @@ def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap
     return np.inf
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _to_target(in_indptr, in_tails, in_edge_ids, weights, target, slack, out, heap_d, heap_v):
     """out[v] = (1 - slack) * (shortest v -> target distance under ``weights``), +inf where unreachable."""
     n = in_indptr.size - 1
@@ -180,7 +180,68 @@ def _to_target(in_indptr, in_tails, in_edge_ids, weights, target, slack, out, he
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
+def _many(indptr, heads, edge_ids, weights, src, src_cost, exit_cost, dist, pred, heap_d, heap_v):
+    """Dijkstra seeded at every ``src[i]`` with cost ``src_cost[i]``, ending where ``d(v) + exit_cost[v]`` is least
+    (exit_cost inf where v is no goal). Returns (cost, end vertex), (inf, -1) if none; pred[v] = -1 at a seed."""
+    n = indptr.size - 1
+    for v in range(n):
+        dist[v] = np.inf
+        pred[v] = -1
+    size = 0
+    for i in range(src.size):
+        v = src[i]
+        if src_cost[i] < dist[v]:
+            dist[v] = src_cost[i]
+            _push(heap_d, heap_v, size, src_cost[i], v)
+            size += 1
+    best, end = np.inf, -1
+    while size > 0:
+        d = heap_d[0]
+        u = heap_v[0]
+        size -= 1
+        if size > 0:
+            _sift_down(heap_d, heap_v, size)
+        if d > dist[u]:
+            continue
+        if d >= best:
+            break
+        t = d + exit_cost[u]
+        if t < best:
+            best, end = t, u
+        for k in range(indptr[u], indptr[u + 1]):
+            w = weights[edge_ids[k]]
+            if not w < np.inf:
+                continue
+            v = heads[k]
+            nd = d + w
+            if nd < dist[v]:
+                dist[v] = nd
+                pred[v] = edge_ids[k]
+                if size == heap_d.size:
+                    return -1.0, -1
+                _push(heap_d, heap_v, size, nd, v)
+                size += 1
+    return best, end
+
+
+@nb.njit(cache=True, nogil=True)
+def _seed_path(pred, tails, target, out):
+    """Edge ids from the seed the search reached ``target`` from, written to the front of ``out``; returns
+    (count, seed vertex)."""
+    m = 0
+    v = target
+    while pred[v] >= 0:
+        e = pred[v]
+        out[m] = e
+        m += 1
+        v = tails[e]
+    for i in range(m // 2):
+        out[i], out[m - 1 - i] = out[m - 1 - i], out[i]
+    return m, v
+
+
+@nb.njit(cache=True, nogil=True)
 def _path_edges(pred, tails, source, target, out):
     """Edge ids source -> target from the predecessor edges, written to the front of ``out``; returns the count."""
     m = 0
@@ -274,12 +335,40 @@ class SinglePair:
         m = _path_edges(self._pred, tails, source, target, self._path)
         return float(cost), self._path[:m].tolist()
 
+    def search_many(self, weights: np.ndarray, tails: np.ndarray, sources, goals) -> tuple[float, int, int, list[int]]:
+        """The cheapest way from any of ``sources`` to any of ``goals`` (each a list of (vertex, extra cost)):
+        (cost including both extras, source vertex, goal vertex, edge ids); (inf, -1, -1, []) when none.
+
+        One Dijkstra instead of one search per pair: how off-graph ends (k local tubes each side) are joined
+        while the all-pairs table is being restored."""
+        g = self.graph
+        src = np.array([int(v) for v, _ in sources], np.int64)
+        cost = np.array([float(c) for _, c in sources], float)
+        exit_cost = np.full(g.n, np.inf)
+        for v, c in goals:
+            exit_cost[int(v)] = min(exit_cost[int(v)], float(c))
+        if not src.size or not np.isfinite(exit_cost).any():
+            return np.inf, -1, -1, []
+        if src.min() < 0 or src.max() >= g.n:
+            raise ValueError(f"sources: vertex ids must lie in [0, {g.n})")
+        # the heap may hold the seeds on top of one entry per edge
+        if self._heap_d.size < g.heads.size + 1 + src.size:
+            self._heap_d = np.empty(g.heads.size + 1 + src.size)
+            self._heap_v = np.empty(g.heads.size + 1 + src.size, np.int64)
+        best, end = _many(g.indptr, g.heads, g.edge_ids, weights, src, cost, exit_cost, self._dist, self._pred,
+                          self._heap_d, self._heap_v)
+        if not best < np.inf:
+            return np.inf, -1, -1, []
+        m, start = _seed_path(self._pred, tails, end, self._path)
+        return float(best), int(start), int(end), self._path[:m].tolist()
+
 
 def _warm() -> None:
     g = CSRGraph.from_edges(2, np.array([[0, 1]]))
     sp = SinglePair(g, np.array([1.0]))
     sp.search(np.array([1.0]), np.array([0]), 0, 1)
     sp.search(np.array([1.0]), np.array([0]), 0, 1, goal_directed=True)
+    sp.search_many(np.array([1.0]), np.array([0]), [(0, 0.0)], [(1, 0.0)])
 
 
 _warm()

@@ -72,3 +72,58 @@ def test_vertex_add_and_remove():
     ref = _oracle(n + 1, g.edges, cur)
     alive = np.flatnonzero(g.alive)
     np.testing.assert_allclose(D[np.ix_(alive, alive)], ref[np.ix_(alive, alive)], atol=1e-5)
+
+
+def test_a_restore_on_a_snapshot_keeps_later_changes_pending_and_stays_exact():
+    """begin/run/finish with events in between (what the background restorer does, here in one thread so every
+    interleaving is chosen): edges changed after the snapshot stay pending, and the final table is exact."""
+    rng, n, edges, w = _graph(2)
+    g = ReactiveGraph(n, edges, w)
+    sets = {k: np.zeros(0, np.int64) for k in range(3)}
+
+    def event():
+        k = int(rng.integers(3))
+        now = np.unique(rng.choice(len(edges), int(rng.integers(0, 25)), replace=False))
+        g.change(np.setdiff1d(now, sets[k]), np.setdiff1d(sets[k], now))
+        sets[k] = now
+
+    for step in range(40):
+        event()
+        job = g.begin_restore()
+        assert job is not None and g.begin_restore() is None  # one restore holds the APSP at a time
+        later = [event() for _ in range(int(rng.integers(0, 3)))]
+        g.run_restore(job)
+        g.finish_restore(job)
+        cur = np.asarray(g.weights())
+        if not later:
+            assert not g.pending
+        if not g.pending:  # queries read the table only when nothing is pending
+            np.testing.assert_allclose(g.apsp.distances(), _oracle(n, edges, cur), atol=1e-5)
+        s, t = (int(x) for x in rng.integers(0, n, 2))
+        c, path = g.best_between([(s, 0.0)], [(t, 0.0)])[::3]
+        ref = _oracle(n, edges, cur)[s, t]
+        assert c == pytest.approx(ref, abs=1e-5) if np.isfinite(ref) else not np.isfinite(c)
+    g.restore()
+    np.testing.assert_allclose(g.apsp.distances(), _oracle(n, edges, np.asarray(g.weights())), atol=1e-5)
+
+
+def test_best_between_many_ends_equals_the_best_pair():
+    rng, n, edges, w = _graph(3)
+    g = ReactiveGraph(n, edges, w)
+    g.change(rng.choice(len(edges), 30, replace=False), np.zeros(0, np.int64))
+    D = _oracle(n, edges, np.asarray(g.weights()))
+    for _ in range(20):
+        S = [(int(v), float(rng.uniform(0, 0.3))) for v in rng.choice(n, 4, replace=False)]
+        G = [(int(v), float(rng.uniform(0, 0.3))) for v in rng.choice(n, 4, replace=False)]
+        ref = min(ws + wg + (0.0 if a == b else D[a, b]) for a, ws in S for b, wg in G)
+        assert g.pending
+        c, a, b, path = g.best_between(S, G)  # pending: one multi-source search
+        assert c == pytest.approx(ref, abs=1e-9) if np.isfinite(ref) else not np.isfinite(c)
+        if np.isfinite(c):
+            wts = np.asarray(g.weights())
+            assert (path == [] and a == b) or (edges[path[0], 0] == a and edges[path[-1], 1] == b)
+            assert dict(S)[a] + dict(G)[b] + sum(wts[e] for e in path) == pytest.approx(c, abs=1e-9)
+    g.restore()
+    S, G = [(0, 0.1), (1, 0.0)], [(n - 1, 0.0), (n - 2, 0.2)]
+    ref = min(ws + wg + D[a, b] for a, ws in S for b, wg in G)
+    assert g.best_between(S, G)[0] == pytest.approx(ref, abs=1e-5)  # restored: the table's answer
