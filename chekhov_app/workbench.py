@@ -46,6 +46,11 @@ class RestoreMode(StrEnum):
     MANUAL = "manual"
 
 
+#: The background restore starts once obstacles have been still this long [s]: during a drag (an event every
+#: frame) the events keep the CPU, and one restore then covers the whole burst.
+RESTORE_QUIET_S = 0.02
+
+
 @dataclass(frozen=True, eq=False)
 class UpdateReport:
     """What one obstacle event did, with the seconds of each stage (``restore_s`` None when deferred)."""
@@ -157,6 +162,7 @@ class Workbench:
         except ValueError:
             raise ValueError(f"restore: expected one of {', '.join(m.value for m in RestoreMode)}, got {restore!r}") from None
         self._restoring = False  # a restore thread is running (read and written under the lock)
+        self._last_event_t = 0.0
         self.last_restore_s: float | None = None  # seconds of the last background restore
         self._nodes = np.array(roadmap.nodes, float)
         self._names: dict[str, int] = dict(roadmap.node_names)
@@ -191,6 +197,21 @@ class Workbench:
         self.last_report: UpdateReport | None = None
         for box in scene.movable:
             self.add_obstacle(box)
+        self._warm()
+
+    def _warm(self) -> None:
+        """Run every compiled kernel an obstacle event or a plan uses once, on this roadmap's arrays, without
+        changing any state: numba loads a kernel from its cache on first call (~10 ms each), and that belongs
+        here, not in the user's first drag or plan."""
+        from .scene import Box
+
+        lo, hi = np.asarray(self._base_scene.roadmap.workspace_lo), np.asarray(self._base_scene.roadmap.workspace_hi)
+        self.roadmap.blocked_by(Box("warm-up", (0.05, 0.05, 0.05), tuple(0.5 * (lo + hi))), self.robot)
+        n = self.graph.n
+        if n >= 2:
+            self.graph.single_pair(0, n - 1)
+            self.graph._searcher().search_many(np.asarray(self.graph.weights()), self.graph._tails, [(0, 0.0)],
+                                               [(n - 1, 0.0)])
 
     @classmethod
     def from_scene(cls, path: str | Path, **kw) -> "Workbench":
@@ -368,6 +389,7 @@ class Workbench:
             path = self._edge_path_nodes(self._active[0], edges) if math.isfinite(cost) else []
         t2 = time.perf_counter()
         restore = None
+        self._last_event_t = time.perf_counter()
         if self.restore_mode == RestoreMode.INLINE:
             restore = self.graph.restore()
         elif self.restore_mode == RestoreMode.BACKGROUND and self.graph.pending and not self._restoring:
@@ -424,6 +446,10 @@ class Workbench:
         """The background restorer: snapshot the pending edges under the lock, update the APSP without it (events
         go on meanwhile), then clear what did not change again; until nothing is pending."""
         while True:
+            wait = self._last_event_t + RESTORE_QUIET_S - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+                continue
             with self._lock:
                 graph = self.graph
                 job = graph.begin_restore()
@@ -1004,13 +1030,16 @@ class Workbench:
             self._base_scene = replace(self._base_scene, tasks=scene.tasks, scenarios=scene.scenarios)
 
     def save_scene(self, path: str | Path | None = None):
-        """Write the current scene atomically (poses, obstacles where they are now); returns the saved Scene."""
+        """Write the current scene atomically (poses, obstacles where they are now); returns the saved Scene.
+
+        A file already at the target keeps its comments and layout: only the lines of what changed are rewritten.
+        """
         from .scene import save_scene
 
         with self._lock:
             target = path or self._base_scene.path
             if target is None:
                 raise ValueError("path: the scene has no file yet; pass path=")
-            saved = save_scene(self.scene, target)
+            saved = save_scene(self.scene, target, keep_layout=True)
             self._base_scene = replace(self._base_scene, path=saved.path)
             return saved

@@ -234,9 +234,13 @@ class OmplPlanner:
     # ------------------------------------------------------------------------------------------ query
 
     def solve(self, q_start, q_goal, time_limit_s: float = 5.0, seed: int = 0, *, simplify: bool = True,
-              simplify_time_s: float | None = None) -> OmplResult:
+              simplify_time_s: float | None = None, max_checks: int | None = None) -> OmplResult:
         """Plan q_start -> q_goal within ``time_limit_s``; simplify for at most ``simplify_time_s`` (None: to
-        convergence, OMPL's simplifyMax). Infeasible or unsolved queries come back with ``success`` False."""
+        convergence, OMPL's simplifyMax). Infeasible or unsolved queries come back with ``success`` False.
+
+        ``max_checks`` also stops the planner once our checker has tested that many configurations: a cap that
+        does not depend on the machine's speed, so a seeded query answers the same everywhere (compile bridging).
+        """
         t0 = time.perf_counter()
         qs, qg = self._config(q_start, "q_start"), self._config(q_goal, "q_goal")
         if not (np.isfinite(time_limit_s) and time_limit_s > 0):
@@ -245,6 +249,9 @@ class OmplPlanner:
             raise ValueError(f"simplify_time_s: must be None or a finite value > 0 (got {simplify_time_s!r})")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed: must be an integer >= 0 (got {seed!r})")
+        if max_checks is not None and (isinstance(max_checks, bool) or not isinstance(max_checks, (int, np.integer))
+                                       or max_checks < 1):
+            raise ValueError(f"max_checks: must be None or an integer >= 1 (got {max_checks!r})")
         self._state_valid.checks = 0
         self._validator.checks = 0
 
@@ -263,7 +270,7 @@ class OmplPlanner:
             if why is not None:
                 return result(False, [], 0.0, 0.0, 0, f"invalid {which}: {why}")
 
-        with _ompl_log(ou.LogLevel.LOG_WARN):
+        with _ompl_log(ou.LogLevel.LOG_ERROR):
             _seed_ompl(int(seed))
             pdef = ob.ProblemDefinition(self._si)
             pdef.setStartAndGoalStates(self._state(qs), self._state(qg))
@@ -279,7 +286,12 @@ class OmplPlanner:
                     self._kept = planner
             simplifier = og.PathSimplifier(self._si)
             t1 = time.perf_counter()
-            status = planner.solve(float(time_limit_s))
+            if max_checks is None:
+                status = planner.solve(float(time_limit_s))
+            else:
+                deadline = t1 + float(time_limit_s)
+                status = planner.solve(ob.PlannerTerminationCondition(
+                    lambda: checks() >= max_checks or time.perf_counter() >= deadline))
             solve_s = time.perf_counter() - t1
             code = status.getStatus()
             text = status.asString().lower()
