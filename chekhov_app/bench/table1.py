@@ -3,11 +3,12 @@
 Protocol (Hofmann et al. 2015, Table 1 and Figs. 5-6): for each cube edge length, 300 trials each add one
 axis-aligned cube at a uniformly random point of the workspace box and then remove it. Each event is split into
 detection (swept-volume index + confirmation), the active goal's exact path (single-pair search on the current
-weights) and the all-pairs restore (dynamic APSP cleanup + fixup). The baseline, in the same run, is a scipy
-all-pairs Dijkstra recompute on the same weights (every ``--baseline-every``-th trial). Between trials the
-roadmap returns to its obstacle-free state from a checkpoint; every 10th trial instead removes the cube through
-the normal update path and times that too (``remove_update_s``). Lookup queries (no change in
-the world) are timed too. Results: docs/benchmarks/table1.{csv,json,md,png}.
+weights) and the all-pairs restore (dynamic APSP cleanup + fixup, run inside the call here so it can be timed;
+the Workbench's default runs it on a background thread). The baseline, in the same run and on every trial, is a
+scipy all-pairs Dijkstra recompute on the same weights. Every trial then removes the cube through the normal
+update path and times that too (``remove_update_s``). Trials whose cube encloses the robot's base block every
+edge; they are reported as their own row, not mixed into the percentiles. Lookup queries (no change in the
+world) are timed too. Every target is printed with met or missed. Results: docs/benchmarks/table1.{csv,json,md,png}.
 """
 
 from __future__ import annotations
@@ -36,7 +37,23 @@ def _pct(a, q):
     return float(np.percentile(np.asarray(a, float), q)) if len(a) else float("nan")
 
 
-def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, remove_every=10, active=("home", "above_bin"),
+#: (label, measured key, bound, "<=" or ">="): the targets this table reports, each with met or missed.
+TARGETS = (("event -> active path p50 (all sizes) [ms]", "event_p50_ms", 0.7, "<="),
+           ("event -> active path p99 (all sizes) [ms]", "event_p99_ms", 3.0, "<="),
+           ("lookup query p50 [us]", "lookup_p50_us", 20.0, "<="),
+           ("restore speed vs scipy recompute, worst cube size (p50 ratio)", "restore_speedup_min", 1.0, ">="))
+
+
+def verdicts(rows, info, summary) -> list[tuple[str, float, float, str, bool]]:
+    allp = [x["event_to_path_s"] for x in rows if not x["all_blocked"]]
+    got = {"event_p50_ms": _pct(allp, 50) * 1e3, "event_p99_ms": _pct(allp, 99) * 1e3,
+           "lookup_p50_us": info["lookup_p50_us"],
+           "restore_speedup_min": min((s["restore_speedup_p50"] for s in summary), default=float("nan"))}
+    return [(label, got[key], bound, op, bool(got[key] <= bound if op == "<=" else got[key] >= bound))
+            for label, key, bound, op in TARGETS]
+
+
+def run(scene, *, sizes, trials, seed, cache_dir, baseline_every=1, remove_every=1, active=("home", "above_bin"),
         progress=True):
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
@@ -79,6 +96,7 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every, remove_every=1
                 rem_s = float("nan")
                 wb.rollback(clean)  # untimed reset: a removal's restore is measured on every remove_every-th trial
             rows.append({"size_m": size, "trial": k, "x": c[0], "y": c[1], "z": c[2], "candidates": add.candidates,
+                         "all_blocked": bool(add.blocked.size == m),
                          "edges_updated": add.edges_changed, "detection_s": add.detection_s,
                          "active_path_s": add.active_path_s, "restore_s": add.restore_s,
                          "event_to_path_s": add.detection_s + add.active_path_s, "update_s": add.total_s,
@@ -125,9 +143,13 @@ def _drags(wb, rng, lo, hi, drags: int = 30, steps: int = 20, step_m: float = 0.
 
 
 def summarize(rows, sizes):
+    """Per cube size over the trials that left some edge free; one more row of the trials that blocked all."""
     out = []
-    for size in sizes:
-        r = [x for x in rows if x["size_m"] == size]
+    groups = [(size, [x for x in rows if x["size_m"] == size and not x["all_blocked"]]) for size in sizes]
+    groups.append(("all edges blocked (cube encloses the base)", [x for x in rows if x["all_blocked"]]))
+    for size, r in groups:
+        if not r:
+            continue
         e = np.array([x["edges_updated"] for x in r])
         col = {k: np.array([x[k] for x in r], float) for k in ("detection_s", "active_path_s", "restore_s",
                                                                "event_to_path_s", "update_s", "scipy_recompute_s")}
@@ -171,9 +193,12 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    (out / "table1.json").write_text(json.dumps({"info": info, "summary": summary, "rows": rows}, indent=1, default=float))
-    plot(rows, [s["size_m"] for s in summary], out / "table1.png")
-    allp = [x["event_to_path_s"] for x in rows]
+    goals = [{"target": t, "measured": g, "bound": f"{op} {b:g}", "verdict": "met" if ok else "missed"}
+             for t, g, b, op, ok in verdicts(rows, info, summary)]
+    (out / "table1.json").write_text(json.dumps({"info": info, "summary": summary, "targets": goals, "rows": rows},
+                                                indent=1, default=float))
+    plot(rows, [s["size_m"] for s in summary if isinstance(s["size_m"], float)], out / "table1.png")
+    allp = [x["event_to_path_s"] for x in rows if not x["all_blocked"]]
     lines = [f"# Table 1 protocol ({scene_name}: {info['nodes']} nodes, {info['edges']} directed edges)", "",
              f"Rerun: `chekhov bench table1` (defaults: samples=1000, 300 trials per size; this run: "
              f"{len(rows) // max(len(summary), 1)} per size). One axis-aligned cube at a random",
@@ -183,23 +208,26 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
              "event->path p50 / p99 | scipy APSP p50 | restore speed-up | removal p50 / max | paper edges avg/min/max | paper time avg/min/max s |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
-        p = PAPER.get(round(s["size_m"], 2))
+        p = PAPER.get(round(s["size_m"], 2)) if isinstance(s["size_m"], float) else None
         paper = (f"{p[0]} / {p[1]} / {p[2]} | {p[3]} / {p[4]} / {p[5]}" if p else "- | -")
         lines.append(
-            f"| {s['size_m']} | {s['edges_mean']:.0f} | {s['edges_min']} | {s['edges_max']} | "
+            f"| {s['size_m']} ({s['trials']} trials) | {s['edges_mean']:.0f} | {s['edges_min']} | {s['edges_max']} | "
             f"{s['detection_s_p50'] * 1e3:.2f} / {s['detection_s_p99'] * 1e3:.2f} / {s['detection_s_max'] * 1e3:.1f} | "
             f"{s['active_path_s_p50'] * 1e3:.3f} / {s['active_path_s_p99'] * 1e3:.3f} | "
             f"{s['restore_s_mean'] * 1e3:.1f} / {s['restore_s_p50'] * 1e3:.1f} / {s['restore_s_max'] * 1e3:.0f} | "
             f"{s['event_to_path_s_p50'] * 1e3:.2f} / {s['event_to_path_s_p99'] * 1e3:.2f} | {s['scipy_p50_s'] * 1e3:.0f} | "
             f"{s['restore_speedup_p50']:.1f}x | {s['remove_p50_s'] * 1e3:.0f} / {s['remove_max_s'] * 1e3:.0f} | {paper} |")
-    lines += ["", f"All sizes, obstacle event to the active goal's exact path: p50 {_pct(allp, 50) * 1e3:.2f} ms, "
-                  f"p99 {_pct(allp, 99) * 1e3:.2f} ms (target p50 <= 1 ms, p99 <= 5 ms).",
+    lines += ["", f"All sizes (trials with an edge left free), obstacle event to the active goal's exact path: p50 "
+                  f"{_pct(allp, 50) * 1e3:.2f} ms, p99 {_pct(allp, 99) * 1e3:.2f} ms.",
               f"Lookup query (no change in the world, APSP path of a random pair): p50 {info['lookup_p50_us']:.1f} us, "
-              f"p99 {info['lookup_p99_us']:.1f} us (target p50 <= 20 us).",
+              f"p99 {info['lookup_p99_us']:.1f} us.",
               f"Dragging (a 0.3 m cube moved in 1 cm steps, restore deferred as in `chekhov serve`, {info['drag_moves']} "
               f"moves): event to the active goal's path "
               f"p50 {info['drag_p50_ms']:.2f} ms, p99 {info['drag_p99_ms']:.2f} ms.",
-              "The paper's roadmap size is not published; its times are for the whole update on a 2015 laptop."]
+              "The paper's roadmap size is not published; its times are for the whole update on a 2015 laptop.",
+              "", "## Targets", "", "| target | measured | bound | verdict |", "|---|---|---|---|"]
+    lines += [f"| {label} | {got:.2f} | {op} {bound:g} | **{'met' if ok else 'missed'}** |"
+              for label, got, bound, op, ok in verdicts(rows, info, summary)]
     (out / "table1.md").write_text("\n".join(lines) + "\n")
 
 
@@ -213,7 +241,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--trials", type=int, default=300)
     ap.add_argument("--sizes", default="0.2,0.3,0.4,0.5,0.6")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--baseline-every", type=int, default=10)
+    ap.add_argument("--baseline-every", type=int, default=1, help="time the scipy recompute every k-th trial")
     ap.add_argument("--cache-dir", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--quick", action="store_true", help="small roadmap, 10 trials per size (smoke run)")
