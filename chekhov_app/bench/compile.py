@@ -62,7 +62,8 @@ def run_one(scene, samples: int, workers: int | None, n_boxes: int, seed: int) -
 
 
 EDGES_M = (0.2, 0.3, 0.4, 0.5, 0.6)
-BRUTE_BOXES = 4
+BRUTE_BOXES = 4  # per edge length: the first 4 cubes of each size are also checked by brute force
+COMPILE_TARGET_S = 5.0  # the default scene (its own samples) compiles within this on 2 cores
 
 
 def index_queries(rm, robot, scene, n_per_edge: int, seed: int) -> dict:
@@ -106,7 +107,8 @@ def index_queries(rm, robot, scene, n_per_edge: int, seed: int) -> dict:
     ms = lambda a, q: 1e3 * float(np.percentile(a, q))  # noqa: E731
     out = {"query_p50_ms": ms(every, 50), "query_p95_ms": ms(every, 95), "query_p99_ms": ms(every, 99),
            "query_max_ms": 1e3 * float(every.max()), "queries": len(every),
-           "queries_needing_coal": coal_queries, "brute_force_ms_median": 1e3 * float(np.median(brute)),
+           "queries_needing_coal": coal_queries, "brute_force_boxes": len(brute),
+           "brute_force_ms_median": 1e3 * float(np.median(brute)),
            "brute_force_mismatches": mismatches, "speedup_vs_brute_p50": float(np.median(brute) / np.percentile(every, 50)),
            "edges_blocked_mean": float(np.mean(blocked))}
     for edge, v in times.items():
@@ -144,16 +146,24 @@ def main(argv: list[str]) -> int:
         lines.append(f"| {r['samples']} | {r['nodes']} | {r['directed_edges']} | {r['check_configs']} | {r['compile_s']:.1f} | "
                      f"{r['stage_sampling_s']:.1f} | {r['stage_edge_checks_s']:.1f} | {r['stage_tubes_s']:.1f} | {r['stage_index_s']:.1f} | "
                      f"{r['peak_rss_mb']:.0f} | {r['cache_mb']:.1f} | {r['cache_load_s_median']:.2f} |")
+    first = rows[0]
+    ok = first["compile_s"] <= COMPILE_TARGET_S
+    lines += ["", f"Target: the scene's own roadmap ({first['samples']} samples) compiles in <= {COMPILE_TARGET_S:g} s: "
+                  f"{first['compile_s']:.1f} s, **{'met' if ok else 'missed'}**."]
     lines += ["", f"`Roadmap.blocked_by(box)` end to end, {rows[0]['queries']} random cubes per roadmap (edge "
-              f"{', '.join(f'{e:g}' for e in EDGES_M)} m, random orientation, in the workspace box); brute force = "
-              "coal on every check configuration, which the result must equal (mismatches).", "",
+              f"{', '.join(f'{e:g}' for e in EDGES_M)} m, random orientation, in the workspace box). Brute force = "
+              f"coal on every check configuration, which the result must equal (mismatches): the first "
+              f"{BRUTE_BOXES} cubes of each edge length, {rows[0]['brute_force_boxes']} cubes per roadmap; the "
+              "index result of every other cube is not compared here (tests/roadmap/test_index.py compares "
+              "random boxes against brute force).", "",
               "| sampled | p50 ms | p95 ms | p99 ms | max ms | " + " | ".join(f"{e:g} m p50/p99" for e in EDGES_M)
-              + " | needing coal | brute force ms | mismatches | speedup p50 |",
-              "|---|---|---|---|---|" + "---|" * len(EDGES_M) + "---|---|---|---|"]
+              + " | needing coal | brute-force cubes | brute force ms | mismatches | speedup p50 |",
+              "|---|---|---|---|---|" + "---|" * len(EDGES_M) + "---|---|---|---|---|"]
     for r in rows:
         per = " | ".join(f"{r[f'query_{e:.1f}m_p50_ms']:.2f}/{r[f'query_{e:.1f}m_p99_ms']:.2f}" for e in EDGES_M)
         lines.append(f"| {r['samples']} | {r['query_p50_ms']:.2f} | {r['query_p95_ms']:.2f} | {r['query_p99_ms']:.2f} | "
-                     f"{r['query_max_ms']:.1f} | {per} | {r['queries_needing_coal']} | {r['brute_force_ms_median']:.0f} | "
+                     f"{r['query_max_ms']:.1f} | {per} | {r['queries_needing_coal']} | {r['brute_force_boxes']} | "
+                     f"{r['brute_force_ms_median']:.0f} | "
                      f"{r['brute_force_mismatches']} | {r['speedup_vs_brute_p50']:.0f}x |")
     (a.out / "compile.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -144,7 +144,8 @@ def _ompl_row(res, kind, k, a, b, box, name, limits, spec):
     return r
 
 
-def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLANNERS, progress=True):
+def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLANNERS, progress=True,
+        pose_pairs: int | None = None):
     from ..collision import CollisionChecker
     from ..executive.executive import SHORTCUT_TRIES
     from ..roadmap.sampling_planner import OmplPlanner
@@ -160,7 +161,7 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
     rng = np.random.default_rng(seed)
     lo = np.asarray(scene.roadmap.workspace_lo, float)
     hi = np.asarray(scene.roadmap.workspace_hi, float)
-    probs = _problems(wb, rng, problems, 0.1, 0.3, lo, hi) + _pose_problems(wb)
+    probs = _problems(wb, rng, problems, 0.1, 0.3, lo, hi) + _pose_problems(wb)[:pose_pairs]
     clean, clean_g = wb.checkpoint(), wg.checkpoint()
     spec = wb._tube_spec()
     limits = wb.robot.limits
@@ -427,6 +428,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--quick", action="store_true", help="small roadmap, 8 problems (smoke run)")
     ap.add_argument("--planners", default=",".join(PLANNERS), help="OMPL planners to compare (comma-separated)")
+    ap.add_argument("--pose-pairs", type=int, default=None, help="only the first N ordered pose pairs (default: all)")
     a = ap.parse_args(argv)
     scene = load_scene(a.scene)
     samples, problems, repeats = (80, 8, 3) if a.quick else (a.samples, a.problems, a.repeats)
@@ -436,7 +438,8 @@ def main(argv: list[str]) -> int:
     if bad or "RRTConnect" not in planners:
         ap.error(f"--planners: expected a list of {', '.join(PLANNERS)} including RRTConnect (got {a.planners!r})")
     rows, pred, info = run(scene, problems=problems, repeats=repeats, seed=a.seed, cache_dir=a.cache_dir,
-                           time_limit_s=a.time_limit, planners=planners, progress=not a.quick)
+                           time_limit_s=a.time_limit, planners=planners, progress=not a.quick,
+                           pose_pairs=a.pose_pairs)
     summary = summarize(rows)
     md = write(rows, pred, info, summary, a.out, f"table2_{scene.name}")
     print(md.read_text())
