@@ -144,6 +144,74 @@ def _ompl_row(res, kind, k, a, b, box, name, limits, spec):
     return r
 
 
+#: The speed targets at the facade (issue 14): (label, key, bound, op).
+FACADE_TARGETS = (("facade move + plan p50 [ms]", "p50_ms", 1.5, "<="),
+                  ("facade move + plan p99 [ms]", "p99_ms", 6.0, "<="),
+                  ("facade / (RRTConnect + simplify) at p50", "ratio_p50", 0.1, "<="),
+                  ("facade / (RRTConnect + simplify) at p99", "ratio_p99", 0.15, "<="),
+                  ("first move + plan after construction [ms]", "first_ms", 50.0, "<="))
+
+
+def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
+    """The call a user makes, timed as made: a default ``Workbench`` (README), one 0.3 m box dragged to random
+    places (``move_obstacle``), then ``plan_route(..., shortcut=30)`` between random roadmap nodes, the plan the
+    executive flies; RRTConnect + simplify with the same checker on the same problems. The first move + plan after
+    construction is timed on its own."""
+    from ..collision import CollisionChecker
+    from ..errors import PlanningError
+    from ..executive.executive import SHORTCUT_TRIES
+    from ..roadmap.sampling_planner import OmplPlanner
+    from ..scene import Box
+    from ..workbench import Workbench
+
+    rng = np.random.default_rng(seed + 1)
+    lo = np.asarray(scene.roadmap.workspace_lo, float)
+    hi = np.asarray(scene.roadmap.workspace_hi, float)
+    t0 = time.perf_counter()
+    wb = Workbench(scene, cache_dir=cache_dir, keep_learned=False)
+    build_s = time.perf_counter() - t0
+    wb.add_obstacle(Box("dragged", (size_m,) * 3, tuple(rng.uniform(lo, hi))))
+    checker = CollisionChecker(wb.robot, scene.static, (), margin_m=wb.margin_m,
+                               base_dir=scene.path.parent if scene.path else None,
+                               allowed_self_pairs=wb.roadmap.meta.get("allowed_self_pairs"))
+    checker.add_obstacle(wb.obstacles["dragged"])
+    rrtc = OmplPlanner(checker, wb.robot.limits, "RRTConnect", resolution_rad=wb.resolution_rad)
+    n = len(wb.nodes)
+    rows, first_s = [], None
+    while len(rows) < problems:
+        p = tuple(rng.uniform(lo, hi))
+        a, b = (int(x) for x in rng.choice(n, 2, replace=False))
+        t = time.perf_counter()
+        wb.move_obstacle("dragged", p)
+        try:
+            plan = wb.plan_route([b], start=a, shortcut=SHORTCUT_TRIES)
+            ok, src = True, str(plan.source)
+        except PlanningError as err:
+            ok, src = False, err.reason
+        dt = time.perf_counter() - t
+        if first_s is None:
+            first_s = dt
+            continue  # the first call is its own figure
+        if not (wb.is_valid(wb.nodes[a]) and wb.is_valid(wb.nodes[b])):
+            continue  # the box covers an end: no planner can answer; not a problem of this table
+        checker.move_obstacle("dragged", p)
+        res = rrtc.solve(wb.nodes[a], wb.nodes[b], time_limit_s=time_limit_s, seed=len(rows))
+        rows.append({"facade_s": dt, "facade_ok": ok, "source": src, "rrtc_s": res.solve_s + res.simplify_s,
+                     "rrtc_ok": bool(res.success)})
+    f = np.array([r["facade_s"] for r in rows])
+    o = np.array([r["rrtc_s"] for r in rows])
+    out = {"problems": len(rows), "build_s": build_s, "first_ms": first_s * 1e3,
+           "p50_ms": float(np.percentile(f, 50)) * 1e3, "p99_ms": float(np.percentile(f, 99)) * 1e3,
+           "rrtc_p50_ms": float(np.percentile(o, 50)) * 1e3, "rrtc_p99_ms": float(np.percentile(o, 99)) * 1e3,
+           "facade_solved": sum(r["facade_ok"] for r in rows), "rrtc_solved": sum(r["rrtc_ok"] for r in rows),
+           "sources": {k: sum(r["source"] == k for r in rows) for k in {r["source"] for r in rows}}}
+    out["ratio_p50"] = out["p50_ms"] / out["rrtc_p50_ms"]
+    out["ratio_p99"] = out["p99_ms"] / out["rrtc_p99_ms"]
+    out["targets"] = [(label, out[key], bound, op, bool(out[key] <= bound if op == "<=" else out[key] >= bound))
+                      for label, key, bound, op in FACADE_TARGETS]
+    return out
+
+
 def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLANNERS, progress=True,
         pose_pairs: int | None = None):
     from ..collision import CollisionChecker
@@ -359,7 +427,7 @@ def plot(rows, pred, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def write(rows, pred, info, summary, out: Path, stem: str) -> Path:
+def write(rows, pred, info, summary, out: Path, stem: str, fac: dict | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k) if k in rows[0] else 99)
     with open(out / f"{stem}.csv", "w", newline="") as f:
@@ -368,7 +436,7 @@ def write(rows, pred, info, summary, out: Path, stem: str) -> Path:
         w.writerows(rows)
     goals = targets(rows, info)
     pj = {k: v for k, v in pred.items() if k not in ("chekhov", "rrtconnect")}
-    (out / f"{stem}.json").write_text(json.dumps({"info": info, "summary": summary, "predictability": pj,
+    (out / f"{stem}.json").write_text(json.dumps({"info": info, "summary": summary, "predictability": pj, "facade": fac,
                                                   "targets": [{"target": t, "measured": m, "verdict": verdict(v)}
                                                               for t, m, v in goals], "rows": rows},
                                                  indent=1, default=float))
@@ -383,6 +451,17 @@ def write(rows, pred, info, summary, out: Path, stem: str) -> Path:
              f"over problems both that planner and {FLOWN} solved.", "", "## Targets", "",
              "| target | measured | verdict |", "|---|---|---|"]
     lines += [f"| {t} | {m} | **{verdict(v)}** |" for t, m, v in goals]
+    if fac:
+        lines += [f"| {label} | {got:.3g} | **{verdict(ok)}** (bound {op} {bound:g}) |"
+                  for label, got, bound, op, ok in fac["targets"]]
+        lines += ["", f"Facade ({fac['problems']} problems, README defaults, a 0.3 m box moved then "
+                      f"`plan_route(shortcut=30)`): p50 {fac['p50_ms']:.2f} ms, p99 {fac['p99_ms']:.2f} ms, "
+                      f"solved {fac['facade_solved']}/{fac['problems']}; RRTConnect + simplify, same checker and "
+                      f"problems: p50 {fac['rrtc_p50_ms']:.2f} ms, p99 {fac['rrtc_p99_ms']:.2f} ms, solved "
+                      f"{fac['rrtc_solved']}/{fac['problems']}. Sources: "
+                      + ", ".join(f"{k} {v}" for k, v in sorted(fac["sources"].items()))
+                      + f". Workbench construction (cache load + warm-up) {fac['build_s']:.2f} s; first move + plan "
+                        f"after it {fac['first_ms']:.1f} ms."]
     for kind, title in (("all", "All problems"), ("random", "Random node pairs with a box"),
                         ("pose", "Every ordered pose pair, no obstacles")):
         part = [x for x in summary if x["kind"] == kind]
@@ -429,6 +508,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--quick", action="store_true", help="small roadmap, 8 problems (smoke run)")
     ap.add_argument("--planners", default=",".join(PLANNERS), help="OMPL planners to compare (comma-separated)")
     ap.add_argument("--pose-pairs", type=int, default=None, help="only the first N ordered pose pairs (default: all)")
+    ap.add_argument("--facade", type=int, default=200, help="problems of the facade timing (0: skip it)")
     a = ap.parse_args(argv)
     scene = load_scene(a.scene)
     samples, problems, repeats = (80, 8, 3) if a.quick else (a.samples, a.problems, a.repeats)
@@ -441,6 +521,7 @@ def main(argv: list[str]) -> int:
                            time_limit_s=a.time_limit, planners=planners, progress=not a.quick,
                            pose_pairs=a.pose_pairs)
     summary = summarize(rows)
-    md = write(rows, pred, info, summary, a.out, f"table2_{scene.name}")
+    fac = facade(scene, problems=a.facade, seed=a.seed, cache_dir=a.cache_dir, time_limit_s=a.time_limit) if a.facade else None
+    md = write(rows, pred, info, summary, a.out, f"table2_{scene.name}", fac)
     print(md.read_text())
     return 0  # a missed target is printed as missed; the run itself succeeded
