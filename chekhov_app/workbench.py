@@ -109,6 +109,12 @@ class _Extra:
             self.bounds[int(e)] = bounds
         self._table = None
 
+    def drop(self, e: int) -> None:
+        """An edge of a removed vertex: it can never be used again, so events need not check it."""
+        self.samples.pop(e, None)
+        self.bounds.pop(e, None)
+        self._table = None
+
     def candidates(self, lo: np.ndarray, hi: np.ndarray) -> list[int]:
         """Added edges an obstacle with world box [lo, hi] may touch (every edge without a bounds box)."""
         if self._table is None or self._table[4] != len(self.samples):  # add_pose writes ``samples`` directly
@@ -760,9 +766,15 @@ class Workbench:
             self._learned.add(v, q, links)
             prev = v
         for v in self._learned.over_cap():
-            self.graph.remove_vertex(v)
-            self._learned.remove(v)
+            self._forget_vertex(v)
         self._persist_learned()
+
+    def _forget_vertex(self, v: int) -> None:
+        """Evict a learned vertex: out of the graph, and its edges out of the per-event obstacle checks."""
+        self.graph.remove_vertex(v)
+        self._learned.remove(v)
+        for e in np.flatnonzero((self.graph.edges[:, 0] == v) | (self.graph.edges[:, 1] == v)):
+            self._extra.drop(int(e))
 
     def _nearest_links(self, q: np.ndarray, k: int, *, skip: set, tube) -> dict[int, tuple]:
         """Links to up to ``k`` nearest live nodes whose straight motion is free in the static scene and whose

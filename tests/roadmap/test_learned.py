@@ -2,7 +2,6 @@
 obstacle detection on their edges equals coal brute force, the vertex invariant holds, and the cap evicts the
 least recently used."""
 
-import json
 from dataclasses import replace
 
 import numpy as np
@@ -92,15 +91,15 @@ def test_detection_on_learned_edges_equals_coal_and_the_vertex_invariant_holds(s
 def test_the_cap_evicts_the_least_recently_used(scene):
     wb, _ = _taught(scene, keep_learned=False)
     n = wb.learned_nodes
-    first = sorted(wb._learned.nodes)
+    order = sorted(wb._learned.nodes, key=lambda v: wb._learned.nodes[v].last_used)
     wb._learned.cap = max(n - 1, 0)
-    wb.remove_obstacle("cutter")
-    wb.add_obstacle(replace(CUT, name="cutter2"))
     for v in wb._learned.over_cap():
-        wb.graph.remove_vertex(v)
-        wb._learned.remove(v)
-    assert wb.learned_nodes == n - 1 and not wb.graph.alive[first[0]]
+        wb._forget_vertex(v)
+    assert wb.learned_nodes == n - 1 and not wb.graph.alive[order[0]]
+    gone = np.flatnonzero((wb.edges[:, 0] == order[0]) | (wb.edges[:, 1] == order[0]))
+    assert gone.size and not set(gone.tolist()) & set(wb._extra.samples)  # events no longer check its edges
+    assert not np.isfinite(wb.edge_weights()[gone]).any()
     with pytest.raises(ValueError, match="cap: expected a count"):
         learned.LearnedStore(n_compiled=3, cap=-1)
     arrays = wb._learned.to_arrays()
-    assert json.dumps({k: v.shape for k, v in arrays.items()})  # plain arrays, nothing to unpickle
+    assert all(a.dtype != object for a in arrays.values())  # plain arrays: nothing to unpickle
