@@ -30,11 +30,13 @@ def _cmd_scene_check(args: argparse.Namespace) -> int:
     for path in args.files:
         try:
             summary = check_scene(path)
+            roadmap = import_module("chekhov_app.roadmap.cli").scene_roadmap_status(
+                path, compile=args.compile, allow_unconnected=args.allow_unconnected)
         except ChekhovError as err:
             print(f"FAIL {err}", file=sys.stderr)
             failed += 1
         else:
-            print(f"ok   {path}: {summary}")
+            print(f"ok   {path}: {summary}; {roadmap}")
     return 2 if failed else 0
 
 
@@ -75,8 +77,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser("scene", help="scene file tools")
     scs = sc.add_subparsers(dest="scene_command", metavar="SUBCOMMAND")
-    chk = scs.add_parser("check", help="load and validate scene files (IK-solves tool poses)")
+    chk = scs.add_parser("check", help="load and validate scene files (IK-solves tool poses); with a current "
+                         "roadmap cache, also check that every pose is connected")
     chk.add_argument("files", nargs="+", type=Path)
+    chk.add_argument("--compile", action="store_true",
+                     help="compile a missing or stale roadmap cache to check connectivity (else it is skipped)")
+    chk.add_argument("--allow-unconnected", action="store_true",
+                     help="pre-grasp poses the roadmap does not connect are not a failure")
     chk.set_defaults(func=_cmd_scene_check)
 
     cp = sub.add_parser("compile", help="compile a scene's tube roadmap into its cache")
@@ -85,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--workers", type=int, default=None, help="local process-pool size (default: CPU count)")
     cp.add_argument("--skip-invalid", action="store_true", help="drop invalid pre-grasp poses instead of failing")
     cp.add_argument("--force", action="store_true", help="rebuild even when the cache is valid")
+    cp.add_argument("--allow-unconnected", action="store_true",
+                    help="exit 0 even if bridging could not connect every pre-grasp pose within its budget")
     cp.set_defaults(func=_cmd_compile)
 
     rp = sub.add_parser("run", help="run a scene's task with scripted disturbances")

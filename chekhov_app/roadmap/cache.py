@@ -86,6 +86,27 @@ def save(stem: Path, key: str, arrays: Mapping[str, np.ndarray], meta: Mapping[s
         raise
 
 
+def peek(stem: Path, key: str) -> dict[str, Any] | str:
+    """The metadata of a current cache for ``key`` without reading the arrays (the npz digest is not checked:
+    ``load`` does that); else why there is none. Lets ``chekhov scene check`` report connectivity cheaply."""
+    try:
+        head = json.loads(_p(stem, ".json").read_text())
+    except FileNotFoundError:
+        return "missing"
+    except (OSError, ValueError) as err:
+        return f"unreadable ({type(err).__name__})"
+    if not isinstance(head, dict) or head.get("format") != FORMAT_VERSION:
+        return "other format version"
+    if head.get("key") != key:
+        return "stale"
+    meta = head.get("meta")
+    if not isinstance(meta, dict) or digest(meta) != head.get("meta_sha256"):
+        return "corrupt (metadata)"
+    if not _p(stem, ".npz").is_file():
+        return "missing"
+    return meta
+
+
 def load(stem: Path, key: str) -> tuple[dict[str, np.ndarray], dict[str, Any]] | tuple[None, str]:
     """(arrays, meta) when the cache is present and valid for ``key``; else (None, reason)."""
     jpath, npath = _p(stem, ".json"), _p(stem, ".npz")

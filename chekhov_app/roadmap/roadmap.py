@@ -2,8 +2,10 @@
 
 Pipeline (``Roadmap.compile``): resolve and check the pre-grasp poses -> sample nodes near the work ->
 symmetric kNN pairs -> check every pair's straight motion at ``edge_resolution_rad`` with the margin ->
-a flow tube per directed edge -> voxel index of the checked configurations. Per-edge work goes through an
-executor (local process pool by default, Dask with ``--dask``); the result does not depend on which.
+a flow tube per directed edge (a pair stays only if both tubes are valid) -> bridge the components that hold
+pre-grasp poses with OMPL paths whose pairs go through the same checks and tubes (``bridge.py``) -> voxel
+index of the checked configurations. Per-edge work goes through an executor (local process pool by default,
+Dask with ``--dask``); the result does not depend on which.
 """
 
 from __future__ import annotations
@@ -21,13 +23,14 @@ from ..collision.checker import MIN_SECURITY_MARGIN_M
 from ..errors import CompileError
 from . import cache
 from .cache import _p
+from .bridge import BridgeParams, bridge_components
 from .edges import edge_sample_table, knn_pairs, select_pairs
 from .executor import Executor, SerialExecutor, local_pool, run_all
 from .index import HIT, UNDECIDED, GeomTable, SweptIndex, fixed_geoms_collide
 from .sampling import sample_nodes
 from .worker import capsule_chunk, check_chunk, make_recipe, obstacle_to_dict, world
 
-CODE_REVISION = 1  # bump when compile output changes for the same inputs
+CODE_REVISION = 2  # bump when compile output changes for the same inputs (2: bridging)
 
 
 def code_digest() -> str:
@@ -67,7 +70,18 @@ class CompileStats:
     check_configs: int = 0
     index_entries: int = 0
     unconnected_poses: list[str] = field(default_factory=list)
+    unconnected_to: list[list[str]] = field(default_factory=list)
+    """[pose, pose] pairs: the first cannot reach (or be reached from) the second, a pose of the main component."""
     skipped_poses: list[str] = field(default_factory=list)
+    bridge_budget_s: float = 0.0
+    bridge_planner: str = ""
+    bridges: int = 0
+    bridge_attempts: int = 0
+    bridge_nodes: int = 0
+    bridge_edges: int = 0
+    bridge_pairs_refused: int = 0
+    """Bridge candidate pairs (path segments, kNN links, bisection halves) the edge check or a tube refused."""
+    bridge_ompl_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -75,6 +89,98 @@ class CompileStats:
 
 def _progress(enabled: bool, total: int, desc: str):
     return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit="chunk")
+
+
+def _ompl_version() -> str:
+    """OMPL shapes the bridges (its planners and RNG), so its version is part of the cache key."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ompl")
+    except PackageNotFoundError:  # pragma: no cover - ompl is a core dependency
+        return "none"
+
+
+@dataclass(frozen=True, eq=False)
+class _Batch:
+    """One ``_PairPipeline.link`` call: the pairs it kept, their check configurations and both tubes."""
+
+    pairs: np.ndarray
+    samples: np.ndarray
+    counts: np.ndarray
+    forward: dict[str, np.ndarray]
+    backward: dict[str, np.ndarray]
+    considered: int
+    checked: int
+    tubes_invalid: int
+    check_s: float
+    tube_s: float
+
+
+class _PairPipeline:
+    """What every roadmap pair goes through, sampled or bridge, so the two are indistinguishable afterwards:
+    its straight motion checked at ``edge_resolution_rad`` with the margin, then a flow tube each way; the pair
+    stays only if both tubes are valid. Kept pairs accumulate per call until ``assemble``."""
+
+    def __init__(self, recipe: dict, executor: Executor, limits, spec, rp, progress: bool):
+        self.recipe, self.executor, self.limits, self.spec, self.rp = recipe, executor, limits, spec, rp
+        self.progress = progress
+        self.inv_dyn = RecipeInverseDynamics(recipe) if rp.objective == "energy" else None
+        self.batches: list[_Batch] = []
+
+    def link(self, Q: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        """Keep mask over ``pairs`` (m, 2) of nodes ``Q``; the kept ones join the roadmap."""
+        from ..tubes import build_tubes
+
+        b = len(self.batches)
+        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+        t = time.perf_counter()
+        samples, offsets = edge_sample_table(Q, pairs, self.rp.edge_resolution_rad)
+        chunks = [{"recipe": self.recipe, "Q": samples[s:s + CHUNK_CONFIGS]} for s in range(0, len(samples), CHUNK_CONFIGS)]
+        with _progress(self.progress and b == 0, len(chunks), "edge checks") as bar:
+            ok = np.concatenate(run_all(self.executor, check_chunk, chunks, bar)) if chunks else np.zeros(0, bool)
+        pair_ok = np.logical_and.reduceat(ok, offsets[:-1]) if len(pairs) else np.zeros(0, bool)
+        checked = pairs[pair_ok]
+        samples, offsets = select_pairs(samples, offsets, pair_ok)
+        check_s = time.perf_counter() - t
+
+        t = time.perf_counter()
+        n = len(checked)
+        directed = np.vstack([checked, checked[:, ::-1]])
+        # the sampled pairs (batch 0) keep the seed they always had; bridge batches draw their own streams
+        seed = self.rp.seed if b == 0 else int(np.random.SeedSequence([self.rp.seed, b]).generate_state(1)[0])
+        tubes = build_tubes(Q, directed, self.limits, self.spec, seed=seed, inverse_dynamics=self.inv_dyn,
+                            executor=self.executor)
+        valid = np.asarray(tubes.valid, bool)
+        both = valid[:n] & valid[n:]
+        cols = tubes.to_arrays()
+        samples, offsets = select_pairs(samples, offsets, both)
+        self.batches.append(_Batch(
+            checked[both], samples, np.diff(offsets), {k: v[:n][both] for k, v in cols.items()},
+            {k: v[n:][both] for k, v in cols.items()}, len(pairs), n, int((~valid).sum()), check_s,
+            time.perf_counter() - t))
+        keep = np.zeros(len(pairs), bool)
+        keep[np.flatnonzero(pair_ok)[both]] = True
+        return keep
+
+    def assemble(self, Q: np.ndarray, n_fixed: int):
+        """(nodes, pairs, check configurations, CSR offsets, tubes of [pairs, reversed pairs]) of all batches.
+
+        Nodes past ``n_fixed`` (bridge nodes) that no kept pair touches are dropped and the ids renumbered.
+        """
+        from ..tubes import TubeTable
+
+        pairs = np.concatenate([b.pairs for b in self.batches]).reshape(-1, 2)
+        used = np.bincount(pairs.ravel(), minlength=len(Q)) > 0
+        keep = used | (np.arange(len(Q)) < n_fixed)
+        pairs = (np.cumsum(keep) - 1)[pairs]
+        counts = np.concatenate([b.counts for b in self.batches])
+        offsets = np.zeros(len(counts) + 1, np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        samples = np.concatenate([b.samples for b in self.batches]).reshape(-1, Q.shape[1])
+        halves = [b.forward for b in self.batches] + [b.backward for b in self.batches]
+        tubes = TubeTable({k: np.concatenate([h[k] for h in halves]) for k in halves[0]})
+        return Q[keep], pairs.astype(np.int64), samples, offsets, tubes
 
 
 class Roadmap:
@@ -119,16 +225,17 @@ class Roadmap:
         poses = {p.name: scene.pose_q(p.name).tolist() for p in scene.poses}
         rp = scene.roadmap
         return cache.digest({
-            "code": [__version__, CODE_REVISION, cache.FORMAT_VERSION, code_digest()], "robot": robot.model_hash,
-            "static": [obstacle_to_dict(o) for o in scene.static], "poses": poses,
-            "roadmap": {k: getattr(rp, k) for k in rp.__dataclass_fields__}, "tubes": spec.to_dict(),
+            "code": [__version__, CODE_REVISION, cache.FORMAT_VERSION, code_digest(), _ompl_version()],
+            "robot": robot.model_hash, "static": [obstacle_to_dict(o) for o in scene.static], "poses": poses,
+            "roadmap": {k: getattr(rp, k) for k in rp.__dataclass_fields__ if k not in rp.RUNTIME_FIELDS},
+            "tubes": spec.to_dict(),
         })
 
     @classmethod
     def compile(cls, scene, robot, executor: Executor | str | None = None, *, skip_invalid: bool = False,
                 progress: bool = False, tube_spec=None) -> "Roadmap":
         from ..collision import CollisionChecker
-        from ..tubes import TubeSpec, build_tubes
+        from ..tubes import TubeSpec
 
         spec = tube_spec or TubeSpec()
         rp = scene.roadmap
@@ -161,43 +268,38 @@ class Roadmap:
             poses_q = np.array(poses_q, float).reshape(-1, 7)
             sampled, _ = sample_nodes(robot, checker.is_valid, poses_q, rp, rp.samples, rp.seed)
             Q = np.vstack([poses_q, sampled])
-            stats.nodes, stats.pregrasp = len(Q), len(poses_q)
+            stats.pregrasp = len(poses_q)
             stats.seconds["sampling"] = time.perf_counter() - t
 
-            t = time.perf_counter()
-            pairs = knn_pairs(Q, rp.neighbors)
-            samples, offsets = edge_sample_table(Q, pairs, rp.edge_resolution_rad)
-            chunks = [{"recipe": recipe, "Q": samples[s:s + CHUNK_CONFIGS]} for s in range(0, len(samples), CHUNK_CONFIGS)]
-            with _progress(progress, len(chunks), "edge checks") as bar:
-                ok = np.concatenate(run_all(executor, check_chunk, chunks, bar)) if chunks else np.zeros(0, bool)
-            pair_ok = np.logical_and.reduceat(ok, offsets[:-1]) if len(pairs) else np.zeros(0, bool)
-            stats.pairs_considered = len(pairs)
-            pairs = pairs[pair_ok]
-            samples, offsets = select_pairs(samples, offsets, pair_ok)
-            stats.pairs_valid = len(pairs)
-            stats.seconds["edge_checks"] = time.perf_counter() - t
+            pipe = _PairPipeline(recipe, executor, robot.limits, spec, rp, progress)
+            pipe.link(Q, knn_pairs(Q, rp.neighbors))
+            first = pipe.batches[0]
+            stats.pairs_considered, stats.pairs_valid = first.considered, first.checked
+            stats.tubes_invalid = first.tubes_invalid
+            stats.seconds["edge_checks"], stats.seconds["tubes"] = first.check_s, first.tube_s
 
             t = time.perf_counter()
+            stats.bridge_budget_s, stats.bridge_planner = rp.bridge_budget_s, rp.planner
+            if rp.bridge_budget_s > 0 and len(names) > 1:
+                bridged = bridge_components(Q, first.pairs, range(len(names)), checker, robot.limits,
+                                            BridgeParams.of(rp), pipe.link)
+                Q = np.vstack([Q, bridged.nodes])
+                stats.bridges, stats.bridge_attempts = bridged.bridges, bridged.attempts
+                stats.bridge_ompl_s = bridged.ompl_s
+            n_fixed = len(poses_q) + len(sampled)
+            Q, pairs, samples, offsets, tubes = pipe.assemble(Q, n_fixed)
+            stats.bridge_nodes = len(Q) - n_fixed
+            stats.bridge_edges = 2 * (len(pairs) - len(first.pairs))
+            stats.bridge_pairs_refused = sum(b.considered - len(b.pairs) for b in pipe.batches[1:])
+            stats.seconds["bridging"] = time.perf_counter() - t
+            stats.nodes = len(Q)
             directed = np.vstack([pairs, pairs[:, ::-1]]) if len(pairs) else np.zeros((0, 2), np.int64)
             edge_pair = np.concatenate([np.arange(len(pairs)), np.arange(len(pairs))])
-            inv_dyn = RecipeInverseDynamics(recipe) if rp.objective == "energy" else None
-            tubes = build_tubes(Q, directed, robot.limits, spec, seed=rp.seed, inverse_dynamics=inv_dyn, executor=executor)
-            valid = np.asarray(tubes.valid, bool)
-            stats.tubes_invalid = int((~valid).sum())
             weights = tubes.weights(rp.objective)
-            weights = np.where(valid, weights, np.inf)
-            # a pair stays only if both directions have a certified tube
-            keep_pair = np.bincount(edge_pair[valid], minlength=len(pairs)) == 2
-            new_id = np.cumsum(keep_pair) - 1
-            keep_edge = keep_pair[edge_pair]
-            directed, edge_pair, weights = directed[keep_edge], new_id[edge_pair[keep_edge]], weights[keep_edge]
-            tube_cols = {k: v[keep_edge] for k, v in tubes.to_arrays().items()}
-            pairs = pairs[keep_pair]
+            tube_cols = tubes.to_arrays()
             stats.edges = len(directed)
-            stats.seconds["tubes"] = time.perf_counter() - t
 
             t = time.perf_counter()
-            samples, offsets = select_pairs(samples, offsets, keep_pair)
             chunks = [{"recipe": recipe, "Q": samples[s:s + CHUNK_CONFIGS]} for s in range(0, len(samples), CHUNK_CONFIGS)]
             table = GeomTable.of(robot)
             with _progress(progress, len(chunks), "swept index") as bar:
@@ -209,7 +311,9 @@ class Roadmap:
         finally:
             if own_pool is not None:
                 own_pool.shutdown()
-        stats.unconnected_poses = _unconnected(len(Q), pairs, names)
+        apart = _unconnected(len(Q), directed, names)
+        stats.unconnected_poses = [a for a, _ in apart]
+        stats.unconnected_to = [[a, b] for a, b in apart]
         stats.seconds["total"] = time.perf_counter() - t_all
         arrays = {"nodes": Q, "edges": directed, "weights": weights, "pairs": pairs, "edge_pair": edge_pair,
                   "sample_q": samples, "sample_offsets": offsets, **index.arrays(),
@@ -329,15 +433,18 @@ def cache_stem(scene, cache_dir: Path | None = None) -> Path:
     return Path(cache_dir) / f"{stem}.roadmap"
 
 
-def _unconnected(n: int, pairs: np.ndarray, names: list[str]) -> list[str]:
-    """Pre-grasp poses (ids 0..len(names)-1) outside the component holding most of them."""
+def _unconnected(n: int, edges: np.ndarray, names: list[str]) -> list[tuple[str, str]]:
+    """(pose, pose of the main component) for each pre-grasp pose (ids 0..len(names)-1) outside the strongly
+    connected component of the directed ``edges`` that holds most poses: no path one way or the other."""
     if not names:
         return []
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else coo_matrix((n, n))
-    _, labels = connected_components(g, directed=False)
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    g = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    _, labels = connected_components(g, directed=True, connection="strong")
     pose_labels = labels[: len(names)]
     main = np.bincount(pose_labels).argmax()
-    return [nm for nm, lab in zip(names, pose_labels) if lab != main]
+    rep = names[int(np.flatnonzero(pose_labels == main)[0])]
+    return [(nm, rep) for nm, lab in zip(names, pose_labels) if lab != main]

@@ -49,6 +49,11 @@ A scene is a TOML file (``scenes/wam_table.toml`` is the default). Every section
     edge_resolution_rad = 0.05          # max joint step between edge checks [0.05]
     workspace_lo = [0.0, -0.8, 0.75]    # optional region of interest for sampled tool positions
     workspace_hi = [1.0, 0.8, 1.6]      # (both or neither)
+    planner = "RRTConnect"              # OMPL planner: RRTConnect | RRT | PRM ["RRTConnect"]; bridges
+                                        # unconnected poses at compile and plans the run-time fallback
+    bridge_budget_s = 20.0              # total compile seconds for bridging [20], 0..3600 (0 = none);
+                                        # a pose still unconnected after it fails the compile
+    fallback_budget_s = 1.0             # default cap of one run-time fallback query [1.0], (0, 3600]
 
     [[task]]
     name = "pick_and_place"

@@ -34,6 +34,10 @@ from .disturbance import (
 from .obstacle import Box, Obstacle, OBSTACLE_TYPES
 
 OBJECTIVES = ("duration", "path_length", "energy")
+PLANNERS = ("RRTConnect", "RRT", "PRM")
+"""OMPL planners a scene may name; equal to ``roadmap.sampling_planner.PLANNERS`` (tested), kept here so that
+loading a scene does not import OMPL."""
+MAX_BUDGET_S = 3600.0
 MAX_OBSTACLES = 256  # static + movable
 MAX_POSES = 256
 MAX_TASKS = 64
@@ -229,6 +233,10 @@ class RoadmapParams:
     ``objective``: edge weight (duration | path_length | energy); ``edge_resolution_rad``: max joint
     step between collision checks; ``workspace_lo``/``workspace_hi``: optional world box [m] the tool
     of sampled nodes must lie in (None = anywhere reachable).
+
+    ``planner``: the OMPL planner that bridges unconnected poses at compile time and plans the run-time
+    fallback; ``bridge_budget_s``: total compile seconds for bridging (0 = no bridging);
+    ``fallback_budget_s``: default cap of one run-time fallback query (not part of the roadmap cache key).
     """
 
     samples: int = 300
@@ -239,6 +247,12 @@ class RoadmapParams:
     edge_resolution_rad: float = 0.05
     workspace_lo: tuple[float, float, float] | None = None
     workspace_hi: tuple[float, float, float] | None = None
+    planner: str = "RRTConnect"
+    bridge_budget_s: float = 20.0
+    fallback_budget_s: float = 1.0
+
+    RUNTIME_FIELDS: ClassVar[tuple[str, ...]] = ("fallback_budget_s",)
+    """Fields the compiled roadmap does not depend on (left out of its cache key)."""
 
     def __post_init__(self) -> None:
         _set(self, "samples", c.integer(self.samples, "samples", lo=0, hi=MAX_SAMPLES))
@@ -258,6 +272,10 @@ class RoadmapParams:
                     c.fail(f"workspace_hi[{i}]", f"{hi[i]:g} is not above workspace_lo[{i}] = {lo[i]:g}")
             _set(self, "workspace_lo", lo)
             _set(self, "workspace_hi", hi)
+        _set(self, "planner", c.choice(self.planner, "planner", PLANNERS))
+        _set(self, "bridge_budget_s", c.number(self.bridge_budget_s, "bridge_budget_s", lo=0.0, hi=MAX_BUDGET_S))
+        _set(self, "fallback_budget_s", c.number(self.fallback_budget_s, "fallback_budget_s", lo=0.0, hi=MAX_BUDGET_S,
+                                                 lo_open=True))
 
 
 # ------------------------------------------------------------------------------------------- tasks

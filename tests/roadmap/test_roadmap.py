@@ -123,7 +123,11 @@ def test_process_pool_and_dask_give_identical_roadmaps(robot, make_scene):
 def test_unconnected_poses_are_reported_by_name():
     from chekhov_app.roadmap.roadmap import _unconnected
 
-    # poses 0, 1, 2; node 1 and 2 linked through samples 3-4, pose 0 alone with sample 5
+    # poses 0, 1, 2; node 1 and 2 linked both ways through samples 3-4, pose 0 alone with sample 5
     pairs = np.array([[1, 3], [3, 4], [4, 2], [0, 5]])
-    assert _unconnected(6, pairs, ["a", "b", "c"]) == ["a"]
+    both = np.vstack([pairs, pairs[:, ::-1]])
+    assert _unconnected(6, both, ["a", "b", "c"]) == [("a", "b")]
     assert _unconnected(6, np.zeros((0, 2), np.int64), ["a"]) == []
+    # reachable one way only is not connected: the roadmap must take the arm there and back
+    assert _unconnected(6, np.vstack([both, [[5, 1]]]), ["a", "b", "c"]) == [("a", "b")]
+    assert _unconnected(6, np.vstack([both, [[5, 1], [2, 0]]]), ["a", "b", "c"]) == []

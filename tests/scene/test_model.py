@@ -176,3 +176,29 @@ def test_scene_rejects_wrong_member_types():
         Scene(name="s", poses=("home",))  # type: ignore[arg-type]
     with pytest.raises(SceneError, match=r"^movable\[0\]: expected boxes"):
         Scene(name="s", movable=(Pose.joints("p", [0] * 7),))  # type: ignore[arg-type]
+
+
+def test_roadmap_planning_budgets_default_validate_and_load(tmp_path):
+    from chekhov_app.roadmap.sampling_planner import PLANNERS
+    from chekhov_app.scene import RoadmapParams
+    from chekhov_app.scene.model import PLANNERS as SCENE_PLANNERS
+
+    assert SCENE_PLANNERS == PLANNERS  # the scene's copy, kept so that loading a scene does not import OMPL
+    rp = RoadmapParams()
+    assert (rp.planner, rp.bridge_budget_s, rp.fallback_budget_s) == ("RRTConnect", 20.0, 1.0)
+    assert RoadmapParams(bridge_budget_s=0).bridge_budget_s == 0.0  # 0 turns bridging off
+    for kw, msg in (
+        ({"planner": "RRTStar"}, r'^planner: "RRTStar" is not one of RRTConnect, RRT, PRM$'),
+        ({"planner": 3}, r"^planner: expected a string, got an integer"),
+        ({"bridge_budget_s": -1.0}, r"^bridge_budget_s: -1.0 is outside \[0, 3600\]$"),
+        ({"bridge_budget_s": float("nan")}, r"^bridge_budget_s: nan is not a finite number$"),
+        ({"fallback_budget_s": 0.0}, r"^fallback_budget_s: 0.0 is outside \(0, 3600\]$"),
+        ({"fallback_budget_s": "1"}, r'^fallback_budget_s: expected a number, got a string "1"$'),
+    ):
+        with pytest.raises(SceneError, match=msg):
+            RoadmapParams(**kw)
+    text = '[scene]\nname = "s"\n[roadmap]\nplanner = "PRM"\nbridge_budget_s = 5\nfallback_budget_s = 0.25\n'
+    rp = scene_from_toml(text).roadmap
+    assert (rp.planner, rp.bridge_budget_s, rp.fallback_budget_s) == ("PRM", 5.0, 0.25)
+    with pytest.raises(SceneError, match=r'^x.toml: roadmap.planner: "rrt" is not one of RRTConnect, RRT, PRM$'):
+        scene_from_toml('[scene]\nname = "s"\n[roadmap]\nplanner = "rrt"\n', file="x.toml")

@@ -1,11 +1,13 @@
 """The shipped scenes: they load, round-trip, and every pose is reachable, in limits and collision-free.
 
 Collision-freeness is judged by an oracle independent of chekhov_app.collision: MuJoCo's own signed
-geom distances (mj_geomDistance) on the robot's MJCF with the scene's obstacles added.
+geom distances (mj_geomDistance) on the robot's MJCF with the scene's obstacles added. Connectivity is judged
+on the compiled roadmap (the scene's own cache, so a checkout compiles each scene once) by scipy's Dijkstra.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -100,6 +102,24 @@ def test_every_pose_is_collision_free(shipped):
         assert env >= margin, f"{pose.name}: {env_pair} only {env:.4f} m apart (margin {margin})"
         assert own > 0.0, f"{pose.name}: self-collision {own_pair} ({own:.4f} m)"
         assert contacts == 0, pose.name
+
+
+def test_every_ordered_pose_pair_has_a_roadmap_path(shipped):
+    """The paper's premise: the roadmap covers every pre-grasp pose, both ways, in the static scene."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from chekhov_app.roadmap import Roadmap
+
+    scene, robot, _ = shipped
+    rm, _ = Roadmap.load_or_compile(scene, robot)
+    assert rm.stats["unconnected_poses"] == [] and set(rm.node_names) == {p.name for p in scene.poses}
+    n = len(rm.nodes)
+    graph = coo_matrix((rm.weights, (rm.edges[:, 0], rm.edges[:, 1])), shape=(n, n)).tocsr()
+    ids = list(rm.node_names.values())
+    cost = dijkstra(graph, directed=True, indices=ids)[:, ids]
+    missing = [(a, b) for (i, a), (j, b) in itertools.product(enumerate(rm.node_names), repeat=2) if not np.isfinite(cost[i, j])]
+    assert not missing, f"{scene.name}: no roadmap path for {missing}"
 
 
 def test_oracle_sees_a_collision_when_there_is_one(shipped):
