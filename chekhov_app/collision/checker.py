@@ -5,8 +5,11 @@ against every movable box, and arm self-collision between links that are not adj
 (the allowed-collision matrix is computed once by sampling, as MoveIt's setup assistant does).
 
 A configuration is valid when every robot-environment distance is at least ``margin_m`` and every self pair at
-least ``self_margin_m``. The security margin is applied inside coal's collision request, so ``is_valid`` costs a
-narrow-phase test, not a distance query.
+least ``self_margin_m``. ``is_valid``, ``is_valid_batch`` and ``all_valid`` go through the numba kernel
+(``kernel.CollisionKernel``: forward kinematics and every pair in one loop, well under a microsecond per
+configuration); the few configurations it leaves UNDECIDED (a distance within ``kernel.BAND_M`` of its margin, or
+bounds that do not decide) are confirmed by coal with the margin inside its collision request, so every answer is
+coal's. ``clearance`` and ``contacts`` are coal distance queries (not hot).
 
 GJK warm start: pinocchio enables ``enable_cached_gjk_guess`` on every request, and after a far query a deep
 overlap can come back collision-free (see docs/collision.md). Every (re)built GeometryData goes through
@@ -26,6 +29,8 @@ import warnings
 import coal
 import numpy as np
 import pinocchio as pin
+
+from .kernel import INVALID, UNDECIDED, VALID, CollisionKernel, obstacle_row
 
 BASE_LINK = 0
 DEFAULT_MARGIN_M = 0.02
@@ -120,6 +125,10 @@ class CollisionChecker:
         self._movable: dict[str, object] = {}
         self._self_enabled = self_collision
         self._allowed = None if allowed_self_pairs is None else {frozenset(p) for p in allowed_self_pairs}
+        self._kernel = CollisionKernel(robot, margin_m=self.margin_m, self_margin_m=self.self_margin_m,
+                                       min_margin_m=MIN_SECURITY_MARGIN_M)
+        self._static_rows = [obstacle_row(o.geometry, o.placement.rotation, o.placement.translation, False)
+                             for o in self._static_objs]
         self._rebuild()
         for box in movable:
             self._movable[box.name] = box
@@ -128,6 +137,8 @@ class CollisionChecker:
         if self._self_enabled and self._allowed is None:
             self._allowed = self._sample_always_colliding()
             self._rebuild()
+        index = {name: i for i, name in enumerate(self._arm_names)}
+        self._kernel.set_self_pairs([(index[a], index[b]) for a, b in self.self_pairs])
 
     # ----------------------------------------------------------------------------------- building
 
@@ -184,6 +195,17 @@ class CollisionChecker:
         for k, req in enumerate(self._gd.collisionRequests):
             req.security_margin = max(MIN_SECURITY_MARGIN_M, self.self_margin_m if kinds[k] else self.margin_m)
         self._env_pairs = np.flatnonzero(~kinds)
+        self._sync_kernel()
+
+    def _sync_kernel(self) -> None:
+        """Kernel obstacle table = static rows, then the movable boxes in insertion order (slots by name)."""
+        rows = list(self._static_rows)
+        self._mov_slot: dict[str, int] = {}
+        for name, gid in self._mov_ids.items():
+            obj = self._gm.geometryObjects[gid]
+            self._mov_slot[name] = len(rows)
+            rows.append(obstacle_row(obj.geometry, obj.placement.rotation, obj.placement.translation, True))
+        self._kernel.set_obstacles(rows)
 
     def _sample_always_colliding(self) -> set[frozenset[str]]:
         """Self pairs in contact in >= 95 % of random configurations are structural, not motion, contacts."""
@@ -219,7 +241,9 @@ class CollisionChecker:
             raise KeyError(f"no movable obstacle named {name!r}")
         box = self._movable[name]
         self._movable[name] = type(box)(box.name, box.size, tuple(position), tuple(wxyz))
-        self._gm.geometryObjects[self._mov_ids[name]].placement = _se3(position, wxyz)
+        M = _se3(position, wxyz)
+        self._gm.geometryObjects[self._mov_ids[name]].placement = M
+        self._kernel.place(self._mov_slot[name], M.rotation, M.translation)  # O(1): no rebuild
 
     def remove_obstacle(self, name: str) -> None:
         if name not in self._movable:
@@ -235,18 +259,51 @@ class CollisionChecker:
             raise ValueError(f"q: expected {self._model.nq} finite joint angles, got shape {q.shape}")
         return q
 
-    def is_valid(self, q) -> bool:
-        """True when no pair is closer than its margin (``margin_m`` to the scene, ``self_margin_m`` to itself)."""
-        return not pin.computeCollisions(self._model, self._data, self._gm, self._gd, self._q(q), True)
+    @property
+    def kernel(self) -> CollisionKernel:
+        """The numba kernel behind ``is_valid`` (its states before coal confirms the UNDECIDED ones)."""
+        return self._kernel
 
-    def is_valid_batch(self, Q) -> np.ndarray:
-        Q = np.asarray(Q, dtype=float)
+    def _Q(self, Q) -> np.ndarray:
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
         if Q.ndim != 2 or Q.shape[1] != self._model.nq:
             raise ValueError(f"Q: expected shape (N, {self._model.nq}), got {Q.shape}")
-        out = np.empty(len(Q), dtype=bool)
-        for i, q in enumerate(Q):
-            out[i] = not pin.computeCollisions(self._model, self._data, self._gm, self._gd, q, True)
+        return Q if Q.flags.writeable else Q.copy()  # the kernel's compiled signatures take writeable arrays
+
+    def _coal_valid(self, q: np.ndarray) -> bool:
+        return not pin.computeCollisions(self._model, self._data, self._gm, self._gd, q, True)
+
+    def _coal_valid_batch(self, Q) -> np.ndarray:
+        """The coal-only path (what ``is_valid_batch`` was before the kernel): the reference for benchmarks."""
+        return np.array([self._coal_valid(q) for q in self._Q(Q)], dtype=bool)
+
+    def is_valid(self, q) -> bool:
+        """True when no pair is closer than its margin (``margin_m`` to the scene, ``self_margin_m`` to itself)."""
+        q = np.asarray(q, dtype=np.float64)
+        try:
+            st = self._kernel.state(q)
+        except ValueError:
+            raise ValueError(f"q: expected {self._model.nq} finite joint angles, got shape {q.shape}") from None
+        return self._coal_valid(q) if st == UNDECIDED else st == VALID
+
+    def is_valid_batch(self, Q) -> np.ndarray:
+        Q = self._Q(Q)
+        states = self._kernel.classify(Q)
+        out = states == VALID
+        for i in np.flatnonzero(states == UNDECIDED):
+            out[i] = self._coal_valid(Q[i])
         return out
+
+    def all_valid(self, Q) -> bool:
+        """``is_valid_batch(Q).all()`` with early exit: the motion check of a straight segment's samples.
+
+        The kernel stops at the first INVALID row; only then are the UNDECIDED rows before it confirmed by coal.
+        """
+        Q = self._Q(Q)
+        first, undecided = self._kernel.scan(Q)
+        if first >= 0:
+            return False
+        return all(self._coal_valid(Q[i]) for i in undecided)
 
     def contacts(self, q) -> list[Contact]:
         """Every pair closer than its margin, with the distance coal reports."""
@@ -292,8 +349,8 @@ class CollisionChecker:
 class ObstacleProbe:
     """Does the robot come within ``margin_m`` of one box at each of many configurations?
 
-    Confirms swept-volume index candidates: only the arm-vs-this-box pairs are tested, so a configuration
-    costs a few microseconds instead of a full scene check.
+    Confirms swept-volume index candidates: only the arm-vs-this-box pairs (base geoms included) are tested, by
+    the kernel first and coal for the configurations it leaves undecided.
     """
 
     def __init__(self, robot, box, margin_m: float):
@@ -309,10 +366,16 @@ class ObstacleProbe:
         _disable_warm_start(self._gd)
         for req in self._gd.collisionRequests:
             req.security_margin = max(MIN_SECURITY_MARGIN_M, float(margin_m))
+        self._kernel = CollisionKernel(robot, margin_m=float(margin_m), self_margin_m=0.0,
+                                       min_margin_m=MIN_SECURITY_MARGIN_M)
+        obj = gm.geometryObjects[ib]
+        self._kernel.set_obstacles([obstacle_row(obj.geometry, obj.placement.rotation, obj.placement.translation,
+                                                 True)])
 
     def collides(self, Q) -> np.ndarray:
-        Q = np.asarray(Q, dtype=float).reshape(-1, self._model.nq)
-        out = np.empty(len(Q), dtype=bool)
-        for i, q in enumerate(Q):
-            out[i] = pin.computeCollisions(self._model, self._data, self._gm, self._gd, q, True)
+        Q = np.ascontiguousarray(Q, dtype=np.float64).reshape(-1, self._model.nq)
+        states = self._kernel.classify(Q)
+        out = states == INVALID
+        for i in np.flatnonzero(states == UNDECIDED):
+            out[i] = pin.computeCollisions(self._model, self._data, self._gm, self._gd, Q[i], True)
         return out

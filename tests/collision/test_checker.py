@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 
 from chekhov_app.collision import CollisionChecker, ObstacleProbe
 from chekhov_app.robot import load_robot
 from chekhov_app.scene import Box, Cylinder, Sphere
-from chekhov_app.sim.world import build_world_spec
 
 MARGIN = 0.02
 BAND = 2e-3  # coal and MuJoCo may disagree only when the true distance is this close to the margin
@@ -40,34 +38,10 @@ def _clutter(seed: int):
     return static, movable
 
 
-def _mujoco_judge(robot, checker, static, movable):
-    spec = build_world_spec(robot, static, movable, margin_m=MARGIN)
-    for a, b in checker.self_pairs:
-        spec.add_pair(geomname1=a, geomname2=b, margin=checker.self_margin_m)
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    base_geoms = {model.geom(n).id for n in ("wam_base_plate", "wam_base_housing")}
-    static_geoms = {model.geom(f"obstacle_{o.name}").id for o in static} | {model.geom("floor").id}
-    qadr = [model.jnt_qposadr[model.joint(f"j{i}").id] for i in range(1, 8)]
-
-    def judge(q) -> bool:
-        data.qpos[qadr] = q
-        mujoco.mj_forward(model, data)
-        for c in data.contact[: data.ncon]:
-            g = {int(c.geom1), int(c.geom2)}
-            if g & base_geoms and g & static_geoms:
-                continue  # the fixed base sits on the scene; the checker does not test it against static geometry
-            if c.dist < c.includemargin + 1e-12 or c.dist < c.margin:
-                return False
-        return True
-
-    return judge
-
-
-def test_agrees_with_mujoco_contacts_in_a_cluttered_scene(robot):
+def test_agrees_with_mujoco_contacts_in_a_cluttered_scene(robot, mujoco_judge):
     static, movable = _clutter(1)
     checker = CollisionChecker(robot, static, movable, margin_m=MARGIN)
-    judge = _mujoco_judge(robot, checker, static, movable)
+    judge = mujoco_judge(robot, checker, static, movable, MARGIN)
     rng = np.random.default_rng(7)
     lim = robot.limits
     Q = rng.uniform(lim.position_lower, lim.position_upper, (2500, 7))
