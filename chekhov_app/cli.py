@@ -94,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--force", action="store_true", help="rebuild even when the cache is valid")
     cp.add_argument("--allow-unconnected", action="store_true",
                     help="exit 0 even if bridging could not connect every pre-grasp pose within its budget")
+    cp.add_argument("--forget-learned", action="store_true",
+                    help="drop the nodes learned from fallback plans (kept next to the roadmap cache)")
     cp.set_defaults(func=_cmd_compile)
 
     rp = sub.add_parser("run", help="run a scene's task with scripted disturbances")
@@ -101,7 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--scenario", default=None, help="scenario name (default: 'nominal' if the scene has one)")
     rp.add_argument("--headless", action="store_true")
     rp.add_argument("--report", type=Path)
-    rp.add_argument("--plot", type=Path, metavar="DIR")
+    rp.add_argument("--plot", type=Path, metavar="DIR", help="joint and schedule plots (PNG) into DIR")
+    rp.add_argument("--trace", action="store_true",
+                    help="keep joint traces (100 Hz) and put them in the report; --plot keeps them as well")
     rp.add_argument("--no-shortcut", action="store_true",
                     help="fly the roadmap's own paths (rest at every node) instead of shortcut plans")
     rp.set_defaults(func=_cmd_run)

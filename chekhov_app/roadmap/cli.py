@@ -66,6 +66,7 @@ def scene_roadmap_status(path: Path, *, compile: bool = False, allow_unconnected
 def main(args: argparse.Namespace) -> int:
     from ..robot import load_robot
     from ..scene import load_scene
+    from . import learned
     from .executor import dask_client, local_pool
     from .roadmap import Roadmap, cache_stem
 
@@ -101,6 +102,15 @@ def main(args: argparse.Namespace) -> int:
     for key, label in (("unconnected_poses", "unconnected pre-grasp poses"), ("skipped_poses", "skipped (invalid) poses")):
         if st.get(key):
             print(f"  {label}: {', '.join(st[key])}")
+    learned_file = learned.learned_stem(cache_stem(scene))
+    if getattr(args, "forget_learned", False):
+        gone = learned.forget(learned_file)
+        print(f"  learned nodes {'dropped' if gone else 'none to drop'} ({learned_file}.npz)")
+    else:
+        records, why = learned.load(learned_file, rm.key)
+        if records:
+            print(f"  learned: {len(records)} nodes from fallback plans kept in {learned_file}.npz "
+                  "(--forget-learned drops them)")
     line = unconnected_line(args.scene, st)
     if line is not None and not getattr(args, "allow_unconnected", False):
         sys.stdout.flush()

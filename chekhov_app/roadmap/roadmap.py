@@ -41,9 +41,16 @@ def code_digest() -> str:
     h = hashlib.sha256()
     for sub in ("roadmap", "tubes", "collision", "robot"):
         for f in sorted((root / sub).glob("*.py")):
+            if f"{sub}/{f.name}" in RUNTIME_ONLY:
+                continue
             h.update(f.name.encode())
             h.update(f.read_bytes())
     return h.hexdigest()
+
+
+#: Modules under the hashed folders that never shape what a compile writes (the CLI's printing, the run-time
+#: learned-node store), so editing them keeps caches valid.
+RUNTIME_ONLY = frozenset({"roadmap/cli.py", "roadmap/learned.py"})
 CHUNK_CONFIGS = 4096
 
 

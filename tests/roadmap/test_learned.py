@@ -103,3 +103,18 @@ def test_the_cap_evicts_the_least_recently_used(scene):
         learned.LearnedStore(n_compiled=3, cap=-1)
     arrays = wb._learned.to_arrays()
     assert all(a.dtype != object for a in arrays.values())  # plain arrays: nothing to unpickle
+
+
+def test_compile_forget_learned_drops_them(scene):
+    import subprocess
+    import sys
+
+    wb, plan = _taught(scene)
+    assert wb.learned_nodes >= 1
+    run = lambda *a: subprocess.run([sys.executable, "-m", "chekhov_app.cli", "compile", str(scene.path), *a],  # noqa: E731
+                                    capture_output=True, text=True, timeout=300)
+    out = run()
+    assert out.returncode == 0 and f"learned: {wb.learned_nodes} nodes" in out.stdout
+    out = run("--forget-learned")
+    assert out.returncode == 0 and "learned nodes dropped" in out.stdout
+    assert Workbench(scene).learned_status == "missing"
