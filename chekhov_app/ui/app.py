@@ -24,16 +24,19 @@ import math
 import sys
 import threading
 import time
+import traceback
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import viser
 
-from ..errors import ChekhovError, PlanningError
+from ..errors import ChekhovError, PlanningError, SceneError
 from ..robot.limits import NDOF
-from ..scene import Box, Delay, Freeze, Push
+from ..scene import Box, Delay, Freeze, GoalChange, Pose, Push
 from .bounds import InputBounds, check_bindable, one_line, save_target
 from .driver import Driver, DriverEvent, KinematicPreviewDriver
 from .tasks import TaskRun
@@ -48,6 +51,29 @@ NEW_BOX_POSITION = (0.45, 0.0, 1.35)
 RESTORE_QUIET_S = 0.3  # obstacle stillness before the deferred all-pairs restore runs
 #: Planning failures that no relaxation of the timing can fix.
 _STRUCTURAL = ("blocked", "disconnected", "unknown_pose", "collision", "bad_input", "limits")
+#: A new pose whose joints are all within this of a roadmap node's [rad] is that node (a tube needs two configurations).
+SAME_POSE_RAD = 1e-3
+#: Why the tool gizmo's spot cannot be a pose, by IK failure (robot.ik.IKResult.reason) or bounds refusal.
+_IK_WHY = {
+    "unreachable": "out of reach: the arm cannot reach the tool gizmo there",
+    "limits": "out of the joint limits: the arm reaches the gizmo there only beyond its joint limits",
+    "collision": "in collision: the arm would hit something there",
+    "workspace": "out of reach: the tool gizmo is outside the workspace",
+}
+#: Why Workbench.add_pose refused, by PlanningError.reason.
+_ADD_WHY = {
+    "collision": "the arm would be in collision there; drag the gizmo to a free spot",
+    "disconnected": "no collision-free edge joins it to the roadmap; drag it closer to the other poses",
+    "duplicate": "a roadmap node is already here; drag the tool gizmo to a new spot first",
+}
+
+
+class _Refused(Exception):
+    """An authoring request the page turns down; the text says why in the user's words."""
+
+
+def _quoted(name) -> str:
+    return '"' + one_line(str(name), 64) + '"'
 
 
 @dataclass
@@ -91,7 +117,9 @@ class WorkbenchApp:
         #: What the browser may create, move and name (the page has no authentication; see bounds.py).
         self.bounds = bounds or InputBounds.around(wb.scene.robot.mount_position)
         path = wb.scene.path
-        self.scene_dir = Path(path).resolve().parent if path is not None else None  # the only folder saves go to
+        # Absolute now: the path the command line gave is relative to the working directory at start (issue 19).
+        self.scene_file = Path(path).resolve() if path is not None else None
+        self.scene_dir = self.scene_file.parent if self.scene_file is not None else None  # the only folder saves go to
         self.frame_hz = float(frame_hz)
         self.driver: Driver = driver or KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
         self._self_planning = bool(getattr(self.driver, "plans_itself", False))  # the executive plans on its own
@@ -114,6 +142,9 @@ class WorkbenchApp:
         self._plan_t0 = 0.0  # task time at which the current plan's clock starts
         self._ik_q: np.ndarray | None = None
         self._ik_ok = False
+        self._ik_why: str | None = None  # key of _IK_WHY while the gizmo's spot cannot be a pose
+        self._ik_detail = ""
+        self._gizmo_on = False
         self._box_counter = 0
         self._stop = threading.Event()
         self._since_track = 0.0
@@ -434,13 +465,14 @@ class WorkbenchApp:
         return True
 
     def _job_failed(self, err: BaseException) -> None:
-        user = isinstance(err, (ChekhovError, ValueError))
-        msg = one_line(str(err) if user else f"{type(err).__name__}: {err}")
-        self._event(f"error: {msg}")
-        if user:  # a refused request: say why where the user looks (the state did not change)
-            self._set_status(f"error: {msg}")
-        else:
-            print(f"chekhov serve: internal error in a UI job: {type(err).__name__}: {err}", file=sys.stderr)
+        """A job raised. A ChekhovError is a refused request: its one line says why (the state did not change).
+        Anything else is a bug: the page says so, the detail goes to stderr (internal texts mean nothing to a user)."""
+        if isinstance(err, ChekhovError):
+            self._report(f"error: {one_line(str(err))}")
+            return
+        print(f"chekhov serve: internal error in a UI job: {type(err).__name__}: {err}", file=sys.stderr)
+        traceback.print_exception(err, file=sys.stderr)
+        self._report("error: could not finish that request: internal error, see the server log")
 
     # ------------------------------------------------------------------------------ planning
 
@@ -752,65 +784,212 @@ class WorkbenchApp:
         self._status_plan()
 
     # ------------------------------------------------------------------------------ poses
+    # Every authoring action reports its own outcome, on the status line and in the events list: what it did, or
+    # why not, in the user's words. Known refusals are worded here (_Refused); any other exception is a bug, so
+    # the page says "internal error" and the detail goes to the server's stderr, never to the page.
+
+    def _outcome(self, action: str, job: Callable[[], str]) -> None:
+        try:
+            text = job()
+        except _Refused as why:
+            text = f"error: {why}"
+        except Exception as err:  # noqa: BLE001 -- reported, with the traceback on stderr
+            print(f"chekhov serve: could not {action}: {type(err).__name__}: {err}", file=sys.stderr)
+            traceback.print_exc(file=sys.stderr)
+            text = f"error: could not {action}: internal error, see the server log"
+        self._report(text)
+
+    def _report(self, text: str) -> None:
+        text = one_line(text)
+        self._set_status(text)
+        self._event(text)
 
     def _authoring(self, on: bool) -> None:
-        if on:
-            tool = self._robot.fk(self.driver.state().q)
-            self.tool_gizmo.position = tool[:3, 3]
-            self.tool_gizmo.wxyz = _wxyz(tool[:3, :3])
-            self._ik_q = np.array(self.driver.state().q)
-            self._ik_ok = self.wb.is_valid(self._ik_q)
-            self.ghost_ik.set_q(self._ik_q)
-            self.ghost_ik.set_color(GHOST_OK if self._ik_ok else GHOST_BAD)
-        self.tool_gizmo.visible = on
-        self.ghost_ik.set_visible(on)
+        self._outcome(f"turn the tool gizmo {'on' if on else 'off'}", lambda: self._toggle_gizmo(on))
+
+    def _toggle_gizmo(self, on: bool) -> str:
+        self._gizmo_on = bool(on)
+        if not on:
+            self.tool_gizmo.visible = False
+            self.ghost_ik.set_visible(False)
+            return "tool gizmo off"
+        q = np.array(self.driver.state().q, float)
+        tool = self._robot.fk(q)
+        self.tool_gizmo.position = tool[:3, 3]
+        self.tool_gizmo.wxyz = _wxyz(tool[:3, :3])
+        self._ik_q = q
+        self._ik_ok = self.wb.is_valid(q)
+        self._ik_why = None if self._ik_ok else "collision"
+        self.ghost_ik.set_q(q)
+        self.ghost_ik.set_color(GHOST_OK if self._ik_ok else GHOST_BAD)
+        self.tool_gizmo.visible = True
+        self.ghost_ik.set_visible(True)
+        self.ik_md.content = self._ik_text()
+        if not self._ik_ok:
+            return "tool gizmo on: the arm is in collision where it stands; drag the gizmo to a free spot"
+        here = self._pose_here(q)
+        if here is not None:
+            return f"tool gizmo on at the arm's tool, where {here} is; drag it to where the new pose should go"
+        return "tool gizmo on: drag it to where the new pose should go, then press Add pre-grasp pose"
 
     def _ik(self, position, wxyz) -> None:
-        res = self.wb.ik(position, wxyz, seed_q=self._ik_q if self._ik_q is not None else self.wb.current_q)
-        self._ik_ok = bool(res.success)
+        try:
+            position = self.bounds.check_position("tool gizmo", position)
+            wxyz = self.bounds.check_wxyz("tool gizmo", wxyz)
+        except ChekhovError as err:  # dragged off the workspace (or junk from a browser): nothing to solve
+            res, why, detail = None, "workspace", one_line(str(err).removeprefix("tool gizmo: "), 120)
+        else:
+            res = self.wb.ik(position, wxyz, seed_q=self._ik_q if self._ik_q is not None else self.wb.current_q)
+            why = None if res.success else res.reason
+            detail = f"{res.position_error_m * 1e3:.0f} mm short" if why == "unreachable" else ""
+        self._ik_ok, self._ik_why, self._ik_detail = why is None, why, detail
         with self.server.atomic():
-            if res.success:
+            if why is None:
                 self._ik_q = np.array(res.q)
                 self.ghost_ik.set_q(self._ik_q)
                 self.ghost_ik.set_color(GHOST_OK)
-                self.ik_md.content = f"IK ok: q = [{', '.join(f'{v:.2f}' for v in self._ik_q)}]"
             else:
                 self.ghost_ik.set_color(GHOST_BAD)
-                self.ik_md.content = (f"IK failed: **{res.reason}** (position error {res.position_error_m * 1e3:.0f} mm);"
-                                      " the ghost shows the last valid solution")
+            self.ik_md.content = self._ik_text()
         self.server.flush()
 
+    def _ik_text(self) -> str:
+        """What the Poses folder says about where the tool gizmo is."""
+        if self._ik_why is not None:
+            detail = f" ({self._ik_detail})" if self._ik_detail else ""
+            return f"**{_IK_WHY[self._ik_why]}**{detail}; the ghost shows the last reachable pose"
+        here = self._pose_here(self._ik_q) if self._ik_q is not None else None
+        if here is not None:
+            return f"reachable, but {here} is already here: drag the gizmo to a new spot"
+        return f"reachable: q = [{', '.join(f'{v:.2f}' for v in self._ik_q)}]"
+
+    def _pose_here(self, q) -> str | None:
+        """``pose "home"`` (or ``a roadmap node``) when a node sits within SAME_POSE_RAD of ``q``, else None."""
+        d = np.abs(self.wb.nodes - np.asarray(q, float)).max(axis=1)
+        alive = np.asarray(self.wb.graph.alive)
+        d[~alive[: len(d)]] = np.inf
+        i = int(np.argmin(d))
+        if d[i] > SAME_POSE_RAD:
+            return None
+        name = next((n for n, v in self.wb.node_names.items() if v == i), None)
+        return f'pose "{name}"' if name is not None else "a roadmap node"
+
+    def _scene_pose_names(self) -> set[str]:
+        return {p.name for p in self.wb.scene.poses} | set(self.wb.node_names)
+
+    def _new_name(self, what: str, raw) -> str:
+        """``raw`` as a pose name, or _Refused saying what is wrong with it."""
+        try:
+            name = self.bounds.check_name(what, raw)
+        except ChekhovError as err:
+            raise _Refused(str(err)) from None
+        try:
+            Pose(name, q=(0.0,) * NDOF)  # the scene's own rule for names
+        except SceneError as err:
+            raise _Refused(f"{what}: {getattr(err, 'problem', err)}") from None
+        return name
+
     def _add_pose(self, name: str) -> None:
-        name = self.bounds.check_name("add pose", name)
-        self.bounds.check_pose_count(len(self.wb.node_names))
-        if self._ik_q is None or not self._ik_ok:
-            self._event("add pose: enable the tool gizmo and reach a valid (green) IK solution first")
-            return
-        rep = self.wb.add_pose(name, self._ik_q)
-        self._event(f"pose {name!r} added as node {rep.node} with {len(rep.edges)} edges ({rep.seconds * 1e3:.0f} ms)")
+        self._outcome("add pose", lambda: self._try_add_pose(name))
+
+    def _try_add_pose(self, raw) -> str:
+        name = self._new_name("cannot add pose", raw)
+        what = f'cannot add pose "{name}"'
+        if name in self._scene_pose_names():
+            raise _Refused(f"{what}: that name is taken; pick another")
+        try:
+            self.bounds.check_pose_count(len(self.wb.node_names), what)
+        except ChekhovError as err:
+            raise _Refused(str(err)) from None
+        if not self._gizmo_on or self._ik_q is None:
+            raise _Refused(f"{what}: turn on the tool gizmo and drag it to where the pose should be")
+        if not self._ik_ok:
+            raise _Refused(f"{what}: {_IK_WHY[self._ik_why]}; drag the gizmo back until the ghost is green")
+        here = self._pose_here(self._ik_q)
+        if here is not None:
+            raise _Refused(f"{what}: {here} is already here; drag the tool gizmo to a new spot first")
+        try:
+            rep = self.wb.add_pose(name, self._ik_q, same_rad=SAME_POSE_RAD)
+        except PlanningError as err:
+            if err.reason in _ADD_WHY:
+                raise _Refused(f"{what}: {_ADD_WHY[err.reason]}") from None
+            raise
         self._poses_changed(select=name)
+        self.pose_name.value = self._free_pose_name()
+        return f'added pose "{name}" ({len(rep.edges)} edges to the roadmap, {rep.seconds * 1e3:.0f} ms)'
+
+    def _free_pose_name(self) -> str:
+        taken, k = self._scene_pose_names(), 1
+        while f"pose{k}" in taken:
+            k += 1
+        return f"pose{k}"
 
     def _rename_pose(self, old: str, new: str) -> None:
-        new = self.bounds.check_name("rename", new)
+        self._outcome("rename pose", lambda: self._try_rename_pose(old, new))
+
+    def _try_rename_pose(self, old: str, raw) -> str:
+        if old not in self._scene_pose_names():
+            raise _Refused(f"cannot rename: there is no pose {_quoted(old)}")
+        what = f'cannot rename pose "{old}"'
+        new = self._new_name(what, raw)
+        if new == old:
+            raise _Refused(f"{what}: it already has that name")
+        if new in self._scene_pose_names():
+            raise _Refused(f'{what} to "{new}": that name is taken; pick another')
         self.wb.rename_pose(old, new)
         if self.task is not None:
             self.task.rename(old, new)
-        self._event(f"pose {old!r} renamed to {new!r}")
         self._poses_changed(select=new)
+        return f'renamed pose "{old}" to "{new}"'
 
     def _delete_pose(self, name: str) -> None:
+        self._outcome("delete pose", lambda: self._try_delete_pose(name))
+
+    def _try_delete_pose(self, name: str) -> str:
+        if name not in self._scene_pose_names():
+            raise _Refused(f"cannot delete: there is no pose {_quoted(name)}")
+        what = f'cannot delete pose "{name}"'
         if self.task is not None and (name in self.task.goals or name == self.task.start):
-            self._event(f"delete: {name!r} is a goal of the running task; let it finish first")
-            return
+            raise _Refused(f"{what}: the running task goes there; let it finish first")
+        users = self._pose_users(name)
+        if users:
+            more = f" and {len(users) - 3} more" if len(users) > 3 else ""
+            raise _Refused(f"{what}: it is used by {', '.join(users[:3])}{more}")
         self.wb.remove_pose(name)
-        self._event(f"pose {name!r} deleted")
         self._poses_changed()
+        return f'deleted pose "{name}"'
+
+    def _pose_users(self, name: str) -> list[str]:
+        scene = self.wb.scene
+        users = [f'task "{t.name}"' for t in scene.tasks if t.start == name or any(g.pose == name for g in t.goals)]
+        users += [f'scenario "{s.name}"' for s in scene.scenarios
+                  if any(isinstance(d, GoalChange) and d.pose == name for d in s.disturbances)]
+        return users
 
     def _save(self, path) -> None:
-        target = save_target(path, self.scene_dir, self.wb.scene.path)
-        saved = self.wb.save_scene(target)
+        self._outcome("save the scene", lambda: self._try_save(path))
+
+    def _try_save(self, path) -> str:
+        try:
+            target = save_target(path, self.scene_dir, self.scene_file)
+        except ChekhovError as err:
+            raise _Refused(f"cannot save: {str(err).removeprefix('save: ')}") from None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            try:
+                saved = self.wb.save_scene(target)
+            except SceneError as err:
+                problem = getattr(err, "problem", str(err))
+                if problem.startswith("internal error"):
+                    raise
+                field = f"{err.field}: " if err.field else ""
+                raise _Refused(f"cannot save {target.name}: {field}{problem}") from None
+        lost = [w for w in caught if "comments and layout not kept" in str(w.message)]
+        for w in lost:
+            print(f"chekhov serve: {w.message}", file=sys.stderr)
         self.save_md.content = f"saved {saved.path}"
-        self._event(f"scene saved to {saved.path}")
+        note = " (its comments could not be kept, see the server log)" if lost else ""
+        return f"saved the scene to {target.name}{note}"
 
     def _poses_changed(self, select: str | None = None) -> None:
         poses = self._pose_names()

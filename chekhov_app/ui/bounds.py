@@ -91,9 +91,9 @@ class InputBounds:
         if have >= self.max_boxes:
             raise ChekhovError(f"add box: already {have} movable boxes (at most {self.max_boxes}); remove one first")
 
-    def check_pose_count(self, have: int) -> None:
+    def check_pose_count(self, have: int, what: str = "add pose") -> None:
         if have >= self.max_poses:
-            raise ChekhovError(f"add pose: already {have} named poses (at most {self.max_poses}); delete one first")
+            raise ChekhovError(f"{what}: already {have} named poses (at most {self.max_poses}); delete one first")
 
     def check_name(self, what: str, name) -> str:
         if not isinstance(name, str):
@@ -120,10 +120,12 @@ def _numbers(what: str, field: str, value, n: int) -> tuple[float, ...]:
 
 
 def save_target(path, folder: Path | None, default: Path | None) -> Path:
-    """Where ``save scene`` may write: a ``.toml`` file directly in ``folder`` (the loaded scene's folder).
+    """Where ``save scene`` may write: a ``<name>.toml`` file directly in ``folder`` (the loaded scene's folder).
 
-    ``path`` None means ``default`` (the scene's own file); a relative path is taken relative to ``folder``,
-    not to the server's working directory. Symlinks are resolved before the check, so a link cannot lead out.
+    ``path`` None means ``default``, the scene's own file: absolute, or relative to the working directory (it is
+    the path the command line was given, so it is *not* joined to ``folder``). A relative ``path`` from the page
+    is taken relative to ``folder``, never to the server's working directory. Symlinks and ``..`` are resolved
+    before the check, so neither can lead out of the folder. Refusals are one line starting ``save: ``.
     """
     if folder is None:
         raise ChekhovError("save: the scene was not loaded from a file, so there is no scenes folder to save into")
@@ -135,7 +137,13 @@ def save_target(path, folder: Path | None, default: Path | None) -> Path:
     if not text.strip() or "\x00" in text or len(text) > 4096:
         raise ChekhovError(f"save: {_show(text)} is not a file name")
     p = Path(text)
-    target = (p if p.is_absolute() else folder / p).resolve()
+    try:
+        if path is None:
+            target = p.resolve()  # the scene's own file, as the process was given it
+        else:
+            target = (p if p.is_absolute() else folder / p).resolve()
+    except (OSError, RuntimeError) as err:  # a symlink loop, a name the file system refuses
+        raise ChekhovError(f"save: {_show(text)} cannot be resolved ({type(err).__name__})") from None
     if target.parent != folder or target.suffix != ".toml" or target.name.startswith("."):
         raise ChekhovError(f"save: {_show(text)} is outside the scenes folder; only <name>.toml directly in "
                            f"{one_line(str(folder), 120)} may be written")

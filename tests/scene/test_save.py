@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import os
+import shutil
 import stat
+import tomllib
+import warnings
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -217,16 +221,48 @@ def test_failed_replace_leaves_the_old_file_byte_identical(existing, monkeypatch
     assert _only(path) == ["scene.toml"]  # the temporary file is gone
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores directory permissions")
-def test_read_only_directory_leaves_the_old_file(existing):
-    path, before, scene = existing
-    path.parent.chmod(0o555)
-    try:
-        with pytest.raises(SceneError, match="cannot write"):
-            save_scene(scene.with_pose(Pose.joints("extra", [0.1] * 7)), path)
-    finally:
-        path.parent.chmod(0o755)
-    assert path.read_bytes() == before
+def test_a_folder_where_no_temporary_file_can_be_made_leaves_the_old_file(write, base):
+    """What a read-only folder does to a save (the temporary file cannot be created), for any user, root included
+    (root ignores directory permissions): the folder's file-name limit. The target's name fits (241 characters),
+    its hidden temporary sibling does not (NAME_MAX is 255)."""
+    path = write(base, "s" * 236 + ".toml")
+    before, scene = path.read_bytes(), load_scene(path, resolve=False)
+    with pytest.raises(SceneError) as info:
+        save_scene(scene.with_pose(Pose.joints("extra", [0.1] * 7)), path)
+    assert str(info.value) == f"{path}: cannot write: File name too long (creating a temporary file in {path.parent})"
+    assert path.read_bytes() == before and _only(path) == [path.name]
+
+
+def test_no_free_file_descriptor_leaves_the_old_file(existing):
+    """The same refusal from the process side, no mocks: a save in a child whose open-file limit is used up."""
+    import subprocess
+    import sys
+    import textwrap
+
+    path, before, _ = existing
+    script = textwrap.dedent(
+        f"""
+        import os, resource, sys, warnings
+        from chekhov_app import SceneError
+        from chekhov_app.scene import Pose, load_scene, save_scene
+        scene = load_scene({str(path)!r}, resolve=False).with_pose(Pose.joints("extra", [0.1] * 7))
+        warnings.simplefilter("ignore")  # the file cannot even be read, so its layout is not kept; it is not written
+        free = os.open(os.devnull, os.O_RDONLY)
+        os.close(free)
+        resource.setrlimit(resource.RLIMIT_NOFILE, (free, resource.getrlimit(resource.RLIMIT_NOFILE)[1]))
+        try:
+            save_scene(scene, {str(path)!r})
+        except SceneError as err:
+            print(err)
+            sys.exit(0)
+        sys.exit("save_scene did not fail")
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", script], cwd=Path(__file__).resolve().parents[2], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == f"{path}: cannot write: Too many open files (creating a temporary file in {path.parent})\n"
+    assert path.read_bytes() == before and _only(path) == ["scene.toml"]
 
 
 def test_invalid_scene_is_never_written(existing, tmp_path):
@@ -308,3 +344,160 @@ def test_write_failing_midway_leaves_the_old_file(existing):
     assert done.returncode == 0, done.stderr
     assert done.stdout == f"{path}: cannot write: File too large\n"
     assert path.read_bytes() == before and _only(path) == ["scene.toml"]
+
+
+# ------------------------------------------------------------------- comments and layout (issue 19, bug 3)
+
+REPO = Path(__file__).resolve().parents[2]
+ROADMAP_COMMENT = "# " + "-" * 94 + " roadmap\n"
+
+
+@pytest.fixture
+def table(tmp_path):
+    """A copy of the shipped default scene (a hand-written file full of comments): path, text, scene."""
+    path = tmp_path / "wam_table.toml"
+    shutil.copy(REPO / "scenes" / "wam_table.toml", path)
+    text = path.read_text()
+    assert text.count(ROADMAP_COMMENT) == 1 and "size = [0.30, 0.24, 0.01]\n" in text
+    return path, text, load_scene(path, resolve=False)
+
+
+def _saved(scene, path: Path) -> str:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a save that could not keep the layout would warn
+        save_scene(scene, path)
+    return path.read_text()
+
+
+def test_saving_an_unchanged_scene_keeps_the_file_byte_identical(table):
+    """Bug 3: a save dropped every comment and rewrote numbers (``[0.30, 0.24, 0.01]`` became ``[0.3, ...]``)."""
+    path, text, scene = table
+    before = path.read_bytes()
+    save_scene(scene, path)
+    assert path.read_bytes() == before
+
+
+def test_a_moved_box_changes_only_its_position_line(table):
+    path, text, scene = table
+    crate = scene.obstacle("crate")
+    out = _saved(scene.with_movable(replace(crate, position=(0.35, 0.45, 0.9))), path)
+    assert out == text.replace("position = [0.30, 0.45, 0.81]\n", "position = [0.35, 0.45, 0.9]\n")
+
+
+def test_an_added_pose_adds_only_its_lines(table):
+    path, text, scene = table
+    out = _saved(scene.with_pose(Pose.joints("new_pose", [0.1, 0.5, 0.0, 1.5, 0.0, 0.25, 0.0])), path)
+    block = '[[pose]]\nname = "new_pose"\nq = [0.1, 0.5, 0.0, 1.5, 0.0, 0.25, 0.0]\n\n'
+    assert out == text.replace(ROADMAP_COMMENT, block + ROADMAP_COMMENT)
+
+
+def test_a_renamed_pose_changes_its_name_line_and_the_goals_that_name_it(table):
+    path, text, scene = table
+    out = _saved(scene.rename_pose("handover", "hand_out"), path)
+    assert out == text.replace('name = "handover" ', 'name = "hand_out" ').replace('{ pose = "handover" }',
+                                                                                 '{ pose = "hand_out" }')
+    out = _saved(load_scene(path, resolve=False).rename_pose("hand_out", "give"), path)  # shorter: comment column kept
+    assert out == text.replace('name = "handover"                   #', 'name = "give"                       #'
+                               ).replace('{ pose = "handover" }', '{ pose = "give" }')
+
+
+SPARE = '[[pose]]\nname = "spare"                      # a hand-written spare pose\nq = [0.0, 0.5, 0.0, 1.5, 0.0, 0.3, 0.0]\n\n'
+
+
+@pytest.mark.parametrize("before", ['[[pose]]\nname = "home"', '[[pose]]\nname = "above_bin"', ROADMAP_COMMENT],
+                         ids=["first", "middle", "last"])
+def test_a_deleted_pose_loses_only_its_lines(table, before):
+    path, text, _ = table
+    with_spare = text.replace(before, SPARE + before, 1)
+    path.write_text(with_spare)
+    scene = load_scene(path, resolve=False)
+    assert scene.pose("spare").q is not None
+    assert _saved(scene.without_pose("spare"), path) == text
+
+
+def test_fields_the_file_leaves_out_are_not_added(write):
+    """A field whose value is the default stays out of a file that left it out, whatever fields the dataclasses have
+    (written from ``dataclasses.fields``, so a field added later to RoadmapParams is covered too)."""
+    path = write('[scene]\nname = "bare"   # nothing else\n\n[roadmap]\nsamples = 50  # few\n')
+    scene = load_scene(path, resolve=False)
+    assert all(getattr(scene.roadmap, f.name) == f.default for f in fields(RoadmapParams) if f.name != "samples")
+    out = _saved(scene.with_pose(Pose.joints("p", [0.1] * 7)), path)
+    assert out == ('[scene]\nname = "bare"   # nothing else\n\n[roadmap]\nsamples = 50  # few\n\n'
+                   '[[pose]]\nname = "p"\nq = [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]\n')
+    out = _saved(replace(load_scene(path, resolve=False), roadmap=RoadmapParams(samples=60, neighbors=5)), path)
+    assert out.startswith('[scene]\nname = "bare"   # nothing else\n\n[roadmap]\nsamples = 60  # few\nneighbors = 5\n\n')
+    assert set(tomllib.loads(out)["roadmap"]) == {"samples", "neighbors"}
+
+
+def test_a_new_file_gets_the_canonical_layout(table, tmp_path):
+    _, _, scene = table
+    out = tmp_path / "fresh.toml"
+    assert _saved(scene, out) == scene_to_toml(scene)
+    assert scene_to_toml(scene).startswith(save_module.HEADER) and "not kept" not in save_module.HEADER
+    assert "keeps them" in save_module.HEADER
+
+
+def test_the_old_header_that_said_comments_are_lost_is_replaced(base, write):
+    path = write(save_module.OLD_HEADERS[0] + "\n" + base)
+    scene = load_scene(path, resolve=False)
+    assert _saved(scene, path) == save_module.HEADER + "\n" + base
+
+
+def test_a_file_the_editor_cannot_follow_gets_the_canonical_layout_with_a_warning(write):
+    path = write('# poses as one inline array, not [[pose]] sections\n'
+                 'pose = [{ name = "a", q = [0.0, 0.5, 0.0, 1.5, 0.0, 0.3, 0.0] }]\n\n[scene]\nname = "inline"\n')
+    scene = load_scene(path, resolve=False).with_pose(Pose.joints("b", [0.1] * 7))
+    with pytest.warns(RuntimeWarning, match=r"comments and layout not kept, wrote the canonical layout \(pose is not"):
+        save_scene(scene, path)
+    assert path.read_text() == scene_to_toml(scene) and load_scene(path, resolve=False) == scene
+
+
+def _commented(text: str) -> str:
+    """``text`` with a comment after every value line and a comment line in front of every header."""
+    out = []
+    for i, line in enumerate(text.splitlines()):
+        if line.startswith("["):
+            out += [f"# about the next {line}", line]
+        elif " = " in line and not line.endswith("["):
+            out.append(f"{line}   # c{i}")
+        else:
+            out.append(line)
+    return "\n".join(out) + "\n"
+
+
+@st.composite
+def edits(draw):
+    """A scene, and the same scene with poses added, renamed and moved and movable boxes moved."""
+    a = draw(scenes())
+    b = a
+    for p in a.poses:
+        op = draw(st.sampled_from(["keep", "rename", "move"]))
+        if op == "rename" and p.name + "_r" not in {q.name for q in b.poses}:
+            b = b.rename_pose(p.name, p.name + "_r")
+        elif op == "move" and p.q is not None:
+            b = b.with_pose(Pose.joints(p.name, [v * 0.5 for v in p.q]))
+    for k in range(draw(st.integers(0, 3))):
+        if f"added{k}" not in {q.name for q in b.poses}:
+            b = b.with_pose(Pose.joints(f"added{k}", [0.25] * 7))
+    for m in a.movable:
+        if draw(st.booleans()):
+            b = b.with_movable(replace(m, position=draw(positions)))
+    return a, b
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(edits())
+def test_edits_of_a_commented_file_load_back_equal_and_undo_to_the_same_bytes(ab):
+    a, b = ab
+    text = _commented(scene_to_toml(a))
+    assert scene_from_toml(text) == a and save_module.edit_toml(text, a) == text
+    edited = save_module.edit_toml(text, b)  # raises LayoutError instead of falling back
+    assert scene_from_toml(edited) == b
+    assert save_module.edit_toml(edited, a) == text  # every comment and line of a came through
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenes(), scenes())
+def test_any_scene_can_be_written_over_any_commented_file(a, b):
+    edited = save_module.edit_toml(_commented(scene_to_toml(a)), b)
+    assert scene_from_toml(edited) == b

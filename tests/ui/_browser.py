@@ -167,3 +167,150 @@ def percentile(values, q: float) -> float:
     import numpy as np
 
     return float(np.percentile(np.asarray(values, float), q)) if len(values) else float("nan")
+
+
+# ------------------------------------------------------------------------- the real server and its GUI panel
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def chekhov_command() -> list[str]:
+    """The ``chekhov`` console script of this environment (what a user types), or ``python -m`` as a fallback."""
+    import os
+    import sys
+
+    exe = shutil.which("chekhov", path=os.path.dirname(sys.executable)) or shutil.which("chekhov")
+    return [exe] if exe else [sys.executable, "-c", "import sys; from chekhov_app.cli import main; sys.exit(main())"]
+
+
+class Served:
+    """``chekhov serve <scene> --port <free>`` as its own process, started in ``cwd`` exactly as a user would (so a
+    relative ``scene`` is what the command line gets); output goes to ``log``. Stopped with SIGTERM (its clean exit)."""
+
+    def __init__(self, cwd, scene: str, log, *, timeout_s: float = 600.0):
+        import re
+        import subprocess
+
+        self.port = free_port()
+        self.log = log
+        self._out = open(log, "w")
+        self.proc = subprocess.Popen([*chekhov_command(), "serve", scene, "--port", str(self.port)], cwd=cwd,
+                                     stdout=self._out, stderr=subprocess.STDOUT, start_new_session=True)
+        deadline = time.monotonic() + timeout_s  # the first start of a changed scene compiles its roadmap
+        while True:
+            m = re.search(r"chekhov serve: open (http://\S+)", self.output())
+            if m:
+                self.url = m.group(1)
+                return
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                raise AssertionError(f"chekhov serve did not come up (exit {self.proc.returncode}):\n{self.output()[-3000:]}")
+            time.sleep(0.2)
+
+    def output(self) -> str:
+        with open(self.log, errors="replace") as fh:
+            return fh.read()
+
+    def stop(self) -> None:
+        import signal
+        import subprocess
+
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(30)
+        self._out.close()
+
+
+def wait_loaded(page, *, timeout_ms: int = 120000) -> None:
+    """Until the page has the arm, the roadmap and the movable boxes (after a goto or a reload)."""
+    page.wait_for_function("() => { const n = window.__viserMutable?.nodeRefFromName;"
+                           " return n && n['/arm/link4'] && n['/roadmap/edges'] && n['/movable/crate']; }",
+                           timeout=timeout_ms)
+    dismiss_toasts(page)
+
+
+def wait_until(fn, what: str, timeout_s: float = 90.0, every_s: float = 0.2):
+    """Poll ``fn()`` until it returns something truthy; fail naming ``what`` and its last value."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = fn()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what} (last: {value!r})")
+        time.sleep(every_s)
+
+
+_TITLE = """(title) => [...document.querySelectorAll('body *')].find(e => e.tagName !== 'SCRIPT'
+  && [...e.childNodes].some(n => n.nodeType === 3 && n.textContent.trim() === title))"""
+
+
+def open_folder(page, title: str, inside: str, *, timeout_ms: int = 30000) -> None:
+    """Expand the GUI folder ``title`` (a click on its title, as a user does) unless the text ``inside`` of it is
+    visible already, then wait until it is."""
+    shown = page.get_by_text(inside, exact=True).first
+    if not shown.is_visible():
+        page.get_by_text(title, exact=True).first.click()
+    shown.wait_for(state="visible", timeout=timeout_ms)
+
+
+def gui_input(page, label: str):
+    """The input of the GUI row labelled ``label`` (viser's label is not tied to its input, so find it by row)."""
+    return page.locator(f"xpath=//label[normalize-space()={_xpath_text(label)}]"
+                        "/ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input[not(@type='hidden')]").first
+
+
+def gui_checkbox(page, label: str):
+    return page.get_by_label(label, exact=True)
+
+
+def gui_button(page, label: str):
+    return page.get_by_role("button", name=label, exact=True)
+
+
+def _xpath_text(text: str) -> str:
+    return f"'{text}'" if "'" not in text else "concat('" + text.replace("'", "', \"'\", '") + "')"
+
+
+def folder_text(page, title: str) -> str:
+    """The first paragraph of GUI folder ``title`` as the page shows it (the Status folder: the status line)."""
+    return page.evaluate(f"""(title) => {{
+      const head = ({_TITLE})(title); if (!head) return '';
+      const all = [...document.querySelectorAll('body *')];
+      const p = all.slice(all.indexOf(head) + 1).find(e => e.tagName === 'P');
+      return p ? p.textContent : '';
+    }}""", title)
+
+
+def status_line(page) -> str:
+    return folder_text(page, "Status")
+
+
+def event_list(page) -> list[str]:
+    """The events list as the page shows it, newest first, without the time stamps."""
+    return page.evaluate("""() => [...document.querySelectorAll('li')].map(e => e.textContent)
+      .filter(t => /^\\d\\d:\\d\\d:\\d\\d /.test(t)).map(t => t.slice(9))""")
+
+
+def paragraphs(page) -> list[str]:
+    return page.evaluate("() => [...document.querySelectorAll('p')].map(e => e.textContent)")
+
+
+def scene_node_prop(page, node: str, prop: str):
+    """A property of scene node ``node`` as the page holds it (e.g. a mesh's ``color``), or None."""
+    return page.evaluate("([n, p]) => { const s = window.__viserSceneTree.getState()[n];"
+                         " return s ? (s.message.props[p] ?? null) : null; }", [node, prop])
+
+
+def has_scene_node(page, node: str) -> bool:
+    return bool(page.evaluate("(n) => !!window.__viserSceneTree.getState()[n]", node))

@@ -142,10 +142,18 @@ def test_add_and_remove_box(ui, wb):
     assert "no movable box named 'nonexistent'" in ui.events[0]
 
 
+def said(ui, text: str) -> None:
+    """An authoring action's outcome is on the status line and first in the events list, word for word."""
+    assert ui.status_text == text, ui.status_text
+    assert ui.events[0].split(" ", 1)[1] == text, ui.events[0]
+
+
 def test_tool_gizmo_ik_ghost_and_reasons(ui, wb):
     ui.request_authoring(True)
     settle(ui)
     assert ui.tool_gizmo.visible
+    said(ui, "tool gizmo on at the arm's tool, where pose \"home\" is; drag it to where the new pose should go")
+    assert ui.ik_md.content == 'reachable, but pose "home" is already here: drag the gizmo to a new spot'
     q_ready = wb.nodes[wb.node_names["ready"]]
     T = wb.robot.fk(q_ready)
     from chekhov_app.ui.app import _wxyz
@@ -153,13 +161,22 @@ def test_tool_gizmo_ik_ghost_and_reasons(ui, wb):
     ui.request_ik(T[:3, 3], _wxyz(T[:3, :3]))
     settle(ui)
     assert ui._ik_ok and ui.ghost_ik._color == GHOST_OK
+    assert ui.ik_md.content == 'reachable, but pose "ready" is already here: drag the gizmo to a new spot'
     np.testing.assert_allclose(wb.robot.fk(ui.ghost_ik.q)[:3, 3], T[:3, 3], atol=2e-3)
-    ui.request_ik((3.0, 3.0, 3.0), (1.0, 0.0, 0.0, 0.0))
+    ui.request_ik((1.4, 0.0, 1.2), (1.0, 0.0, 0.0, 0.0))  # inside the workspace, beyond the arm's reach
     settle(ui)
-    assert not ui._ik_ok and ui.ghost_ik._color == GHOST_BAD and "unreachable" in ui.ik_md.content
-    ui.request_ik((0.55, 0.18, 0.80), _wxyz(T[:3, :3]))  # inside the fixture block
+    assert not ui._ik_ok and ui.ghost_ik._color == GHOST_BAD
+    assert ui.ik_md.content.startswith("**out of reach: the arm cannot reach the tool gizmo there** (")
+    ui.request_ik((3.0, 3.0, 3.0), (1.0, 0.0, 0.0, 0.0))  # off the workspace: refused before IK
     settle(ui)
-    assert not ui._ik_ok and ("collision" in ui.ik_md.content or "unreachable" in ui.ik_md.content)
+    assert not ui._ik_ok and ui.ik_md.content.startswith("**out of reach: the tool gizmo is outside the workspace**")
+    ui.request_ik(*IN_THE_TABLE)
+    settle(ui)
+    assert not ui._ik_ok and ui.ik_md.content.startswith("**in collision: the arm would hit something there**")
+
+
+#: A tool pose IK reaches only with the arm in the table top (every solution collides).
+IN_THE_TABLE = ((0.45, 0.0, 0.70), (0.0, 1.0, 0.0, 0.0))
 
 
 def test_author_rename_save_and_delete_a_pose(ui, wb):
@@ -173,27 +190,104 @@ def test_author_rename_save_and_delete_a_pose(ui, wb):
     ui.request_add_pose("probe")
     settle(ui)
     assert "probe" in wb.node_names and "probe" in ui.roadmap.labels and "probe" in ui.goto_dd.options
+    assert ui.status_text.startswith('added pose "probe" (') and "edges to the roadmap" in ui.status_text
+    said(ui, ui.status_text)
     ui.request_rename_pose("probe", "probe2")
     settle(ui)
     assert "probe2" in wb.node_names and "probe" not in ui.roadmap.labels and "probe2" in ui.roadmap.labels
+    said(ui, 'renamed pose "probe" to "probe2"')
     out = wb.scene.path.parent / "saved.toml"  # saves are confined to the loaded scene's folder
     ui.request_save(out)
     settle(ui)
     saved = load_scene(out, resolve=False)
     np.testing.assert_allclose(saved.pose_q("probe2"), ui._ik_q, atol=1e-12)
     assert str(out) in ui.save_md.content
+    said(ui, "saved the scene to saved.toml")
     ui.request_delete_pose("probe2")
     settle(ui)
     assert "probe2" not in wb.node_names and "probe2" not in ui.roadmap.labels
-    ui.request_delete_pose("ready")  # used by tasks: refused with the scene's reason, state unchanged
+    said(ui, 'deleted pose "probe2"')
+    ui.request_delete_pose("ready")  # used by tasks: refused with their names, state unchanged
     settle(ui)
-    assert "ready" in wb.node_names and ui.events[0].split(" ", 1)[1].startswith("error:")
+    assert "ready" in wb.node_names
+    said(ui, 'error: cannot delete pose "ready": it is used by task "pick_and_place", task "pick_and_place_rush", '
+             'task "tour"')
 
 
-def test_adding_a_pose_needs_a_valid_ik_solution(ui, wb):
+def test_adding_a_pose_needs_the_tool_gizmo(ui, wb):
     ui.request_add_pose("nowhere")
     settle(ui)
-    assert "nowhere" not in wb.node_names and "valid (green) IK solution" in ui.events[0]
+    assert "nowhere" not in wb.node_names
+    said(ui, 'error: cannot add pose "nowhere": turn on the tool gizmo and drag it to where the pose should be')
+
+
+def test_adding_a_pose_where_the_gizmo_starts_names_the_pose_already_there(ui, wb):
+    """Issue 19, bug 2: the gizmo starts at the arm's tool, on pose "home". Adding a pose there used to show
+    ``error: q_b: equals q_a; an edge needs two distinct configurations`` and that error stayed on the status line
+    after a later save succeeded."""
+    ui.request_authoring(True)
+    nodes = len(wb.nodes)
+    ui.request_add_pose("pose1")
+    settle(ui)
+    assert "q_b" not in ui.status_text and "q_b" not in ui.events[0]
+    said(ui, 'error: cannot add pose "pose1": pose "home" is already here; drag the tool gizmo to a new spot first')
+    assert len(wb.nodes) == nodes and "pose1" not in wb.node_names
+    ui.request_save(wb.scene.path.parent / "after_refusal.toml")
+    settle(ui)
+    said(ui, "saved the scene to after_refusal.toml")  # its own outcome, not the earlier refusal
+
+
+def test_every_refusal_says_why_in_user_words(ui, wb):
+    from chekhov_app.ui.app import _wxyz
+
+    ui.request_authoring(True)
+    T = wb.robot.fk(wb.nodes[wb.node_names["ready"]])
+    T[:3, 3] += (0.0, 0.15, 0.0)
+    free = (T[:3, 3], _wxyz(T[:3, :3]))
+    ui.request_ik(*free)
+    settle(ui)
+    ui.request_add_pose("ready")
+    settle(ui)
+    said(ui, 'error: cannot add pose "ready": that name is taken; pick another')
+    ui.request_add_pose("two words")
+    settle(ui)
+    said(ui, "error: cannot add pose: \"two words\" is not a valid name (use 1-64 letters, digits, '_', '.', '-')")
+    ui.request_ik((1.4, 0.0, 1.2), (1.0, 0.0, 0.0, 0.0))
+    ui.request_add_pose("far")
+    settle(ui)
+    said(ui, 'error: cannot add pose "far": out of reach: the arm cannot reach the tool gizmo there; '
+             "drag the gizmo back until the ghost is green")
+    ui.request_ik(*IN_THE_TABLE)
+    ui.request_add_pose("inside")
+    settle(ui)
+    said(ui, 'error: cannot add pose "inside": in collision: the arm would hit something there; '
+             "drag the gizmo back until the ghost is green")
+    ui.request_rename_pose("ready", "home")
+    settle(ui)
+    said(ui, 'error: cannot rename pose "ready" to "home": that name is taken; pick another')
+    ui.request_rename_pose("ready", "a/b")
+    settle(ui)
+    said(ui, "error: cannot rename pose \"ready\": \"a/b\" is not a valid name (use 1-64 letters, digits, '_', '.', '-')")
+    ui.request_rename_pose("nope", "x")
+    settle(ui)
+    said(ui, 'error: cannot rename: there is no pose "nope"')
+    ui.request_delete_pose("nope")
+    settle(ui)
+    said(ui, 'error: cannot delete: there is no pose "nope"')
+    assert {"far", "inside", "x", "a/b"}.isdisjoint(wb.node_names) and "ready" in wb.node_names
+
+
+def test_an_internal_error_reaches_the_log_not_the_page(ui, capfd):
+    def broken() -> str:
+        raise ValueError("q_b: equals q_a; an edge needs two distinct configurations")
+
+    ui._outcome("add pose", broken)
+    said(ui, "error: could not add pose: internal error, see the server log")
+    ui.worker.submit(broken)  # the same from any other job
+    settle(ui)
+    said(ui, "error: could not finish that request: internal error, see the server log")
+    err = capfd.readouterr().err
+    assert err.count("q_b: equals q_a") >= 2 and "Traceback" in err
 
 
 def test_delay_makes_the_next_arrival_late_by_the_delay(ui, wb):

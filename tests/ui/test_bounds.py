@@ -11,6 +11,7 @@ import ipaddress
 import math
 import shutil
 import time
+from pathlib import Path
 
 import numpy as np
 import psutil
@@ -139,7 +140,7 @@ def test_saves_anywhere_else_are_refused(own_folder, tmp_path, make):
     before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
     ui.request_save(make(folder, out))
     settle(ui)
-    refused(ui, "save: ")
+    refused(ui, "cannot save: ")
     assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
     assert not any(out.iterdir()) and not (tmp_path / "evil.toml").exists()
 
@@ -151,7 +152,7 @@ def test_a_symlink_in_the_folder_cannot_lead_out(own_folder, tmp_path):
     (folder / "link.toml").symlink_to(target)
     ui.request_save("link.toml")
     settle(ui)
-    refused(ui, "save: ")
+    refused(ui, "cannot save: ")
     assert target.read_text() == "# not a scene\n"
 
 
@@ -159,6 +160,72 @@ def test_save_target_needs_a_scene_folder(tmp_path):
     with pytest.raises(ChekhovError, match="not loaded from a file"):
         save_target("x.toml", None, None)
     assert save_target(None, tmp_path, tmp_path / "s.toml") == (tmp_path / "s.toml").resolve()
+
+
+@pytest.fixture
+def repo_like(tmp_path, monkeypatch):
+    """A folder laid out like the repository (``scenes/s.toml``), the working directory at its root."""
+    root = tmp_path / "repo"
+    (root / "scenes").mkdir(parents=True)
+    (root / "scenes" / "s.toml").write_text("# not read\n")
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(root)
+    return root
+
+
+def test_the_scenes_own_file_given_relative_is_where_a_save_goes(repo_like):
+    """Issue 19, bug 1: ``chekhov serve scenes/wam_table.toml`` hands the scene's *relative* path over; it was joined
+    to the already resolved folder (``.../scenes/scenes/wam_table.toml``) and every save was refused."""
+    folder = Path("scenes").resolve()
+    want = (repo_like / "scenes" / "s.toml").resolve()
+    assert save_target(None, Path("scenes"), Path("scenes/s.toml")) == want
+    assert save_target(None, folder, Path("scenes/s.toml")) == want
+    assert save_target(None, folder, Path("scenes/../scenes/./s.toml")) == want
+    assert save_target(None, folder, want) == want
+
+
+def test_save_target_resolves_dot_dot_before_the_check(repo_like):
+    folder = (repo_like / "scenes").resolve()
+    (folder / "sub").mkdir()
+    (repo_like / "out").mkdir()
+    (folder / "away").symlink_to(repo_like / "out")
+    assert save_target("../scenes/t.toml", folder, None) == folder / "t.toml"  # back into the folder: fine
+    assert save_target("sub/../t.toml", folder, None) == folder / "t.toml"
+    for bad in ("../t.toml", "sub/../../t.toml", "away/../t.toml", "away/t.toml", "../out/t.toml",
+                str(repo_like / "out" / "t.toml"), "./sub/t.toml"):
+        with pytest.raises(ChekhovError, match=r"^save: .* is outside the scenes folder"):
+            save_target(bad, folder, None)
+    with pytest.raises(ChekhovError, match=r"^save: .* is outside the scenes folder"):
+        save_target(None, folder, Path("../elsewhere/s.toml"))  # the default may not lead out either
+    (folder / "loop.toml").symlink_to(folder / "loop.toml")
+    with pytest.raises(ChekhovError, match=r"^save: "):
+        save_target("loop.toml", folder, None)
+
+
+def test_a_scene_served_by_a_relative_path_saves_from_any_working_directory(repo_like, ui_scene_path, monkeypatch):
+    """The README's own start: cwd at the root, a relative scene path; the cwd may change later."""
+    shutil.copy(ui_scene_path, repo_like / "scenes" / "s.toml")
+    wb = Workbench(load_scene("scenes/s.toml"), executor="serial", defer_restore=True,
+                   cache_dir=ui_scene_path.parent / ".cache")
+    assert not wb.scene.path.is_absolute()
+    ui = WorkbenchApp(wb, port=0, frame_loop=False).start()
+    try:
+        ui.request_move("crate", (0.35, 0.4, 0.9))
+        ui.request_save()
+        settle(ui)
+        assert ui.status_text == "saved the scene to s.toml", ui.status_text
+        assert load_scene(repo_like / "scenes" / "s.toml", resolve=False).movable[0].position == (0.35, 0.4, 0.9)
+        monkeypatch.chdir(repo_like.parent / "elsewhere")
+        ui.request_move("crate", (0.3, 0.4, 0.9))
+        ui.request_save()
+        ui.request_save("copy.toml")  # relative to the scene's folder, not to the new working directory
+        settle(ui)
+        assert ui.status_text == "saved the scene to copy.toml", ui.status_text
+        for name in ("s.toml", "copy.toml"):
+            assert load_scene(repo_like / "scenes" / name, resolve=False).movable[0].position == (0.3, 0.4, 0.9)
+        assert sorted(p.name for p in (repo_like.parent / "elsewhere").iterdir()) == []
+    finally:
+        ui.stop()
 
 
 # ------------------------------------------------------------------------------------------ (c) values
@@ -243,10 +310,10 @@ def _valid_ik(ui, wb):
 
 
 @pytest.mark.parametrize("name, why", [
-    ("p" * 65, "add pose: name 'ppppp"),
-    ("x" * 1_000_000, "add pose: name 'xxxxx"),
-    ("   ", "add pose: the name is empty"),
-    ("two\nlines", 'name: "two\\nlines" is not a valid name'),  # the scene's own check, escaped to one line
+    ("p" * 65, "cannot add pose: name 'ppppp"),
+    ("x" * 1_000_000, "cannot add pose: name 'xxxxx"),
+    ("   ", "cannot add pose: the name is empty"),
+    ("two\nlines", 'cannot add pose: "two\\nlines" is not a valid name'),  # the scene's own rule, escaped to one line
 ], ids=["65-chars", "megabyte", "blank", "newline"])
 def test_bad_pose_names_are_refused(ui, wb, name, why):
     _valid_ik(ui, wb)
@@ -262,7 +329,7 @@ def test_a_too_long_rename_is_refused(ui, wb):
     before = _state(wb)
     ui.request_rename_pose("ready", "r" * 65)
     settle(ui)
-    refused(ui, "rename: name 'rrrr")
+    refused(ui, "cannot rename pose \"ready\": name 'rrrr")
     assert _state(wb) == before
 
 
@@ -276,7 +343,7 @@ def test_pose_count_is_bounded(wb):
         before = _state(wb)
         ui.request_add_pose("probe2")
         settle(ui)
-        refused(ui, f"add pose: already {len(wb.node_names)} named poses (at most {len(wb.node_names)})")
+        refused(ui, f'cannot add pose "probe2": already {len(wb.node_names)} named poses (at most {len(wb.node_names)})')
         assert _state(wb) == before
     finally:
         ui.stop()
@@ -314,7 +381,7 @@ def test_a_megabyte_pose_name_typed_into_the_page_is_cleared_and_refused(app, wb
     assert app.pose_name.value == ""
     assert status == f"error: new pose name: at most 64 characters (got {big}); cleared"
     assert sizes and max(sizes) <= 64, sizes
-    refused(app, "add pose: the name is empty")
+    refused(app, "cannot add pose: the name is empty")
     assert _state(wb) == before
 
 
