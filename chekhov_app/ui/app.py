@@ -145,6 +145,7 @@ class WorkbenchApp:
         self._ik_why: str | None = None  # key of _IK_WHY while the gizmo's spot cannot be a pose
         self._ik_detail = ""
         self._gizmo_on = False
+        self._last_internal: tuple | None = None  # the last internal error whose traceback went to stderr
         self._box_counter = 0
         self._stop = threading.Event()
         self._since_track = 0.0
@@ -471,7 +472,10 @@ class WorkbenchApp:
             self._report(f"error: {one_line(str(err))}")
             return
         print(f"chekhov serve: internal error in a UI job: {type(err).__name__}: {err}", file=sys.stderr)
-        traceback.print_exception(err, file=sys.stderr)
+        seen = (type(err), str(err))
+        if seen != self._last_internal:  # the frame loop may hit the same bug 60 times a second: one traceback
+            self._last_internal = seen
+            traceback.print_exception(err, file=sys.stderr)
         self._report("error: could not finish that request: internal error, see the server log")
 
     # ------------------------------------------------------------------------------ planning
@@ -819,7 +823,7 @@ class WorkbenchApp:
         self.tool_gizmo.wxyz = _wxyz(tool[:3, :3])
         self._ik_q = q
         self._ik_ok = self.wb.is_valid(q)
-        self._ik_why = None if self._ik_ok else "collision"
+        self._ik_why, self._ik_detail = (None if self._ik_ok else "collision"), ""
         self.ghost_ik.set_q(q)
         self.ghost_ik.set_color(GHOST_OK if self._ik_ok else GHOST_BAD)
         self.tool_gizmo.visible = True
@@ -974,6 +978,8 @@ class WorkbenchApp:
             target = save_target(path, self.scene_dir, self.scene_file)
         except ChekhovError as err:
             raise _Refused(f"cannot save: {str(err).removeprefix('save: ')}") from None
+        # save_scene warns when it could not keep the file's comments; the user should hear of it here. (The worker
+        # is the only thread that saves; a warning another thread raises meanwhile is passed on below as well.)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
             try:
@@ -985,8 +991,8 @@ class WorkbenchApp:
                 field = f"{err.field}: " if err.field else ""
                 raise _Refused(f"cannot save {target.name}: {field}{problem}") from None
         lost = [w for w in caught if "comments and layout not kept" in str(w.message)]
-        for w in lost:
-            print(f"chekhov serve: {w.message}", file=sys.stderr)
+        for w in caught:
+            print(f"chekhov serve: {w.category.__name__}: {w.message}", file=sys.stderr)
         self.save_md.content = f"saved {saved.path}"
         note = " (its comments could not be kept, see the server log)" if lost else ""
         return f"saved the scene to {target.name}{note}"
