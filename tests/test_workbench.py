@@ -249,6 +249,7 @@ def test_background_restore_under_events_and_plans_from_two_threads(compiled):
     """The default restore runs on a worker thread: obstacle events (one thread) and plans (another) interleave;
     every plan equals scipy on the weights it saw, no call sees a half-applied table, and the final table is exact."""
     import threading
+    import time
 
     scene, _, rm = compiled
     wb = Workbench(scene, roadmap=rm)
@@ -287,7 +288,10 @@ def test_background_restore_under_events_and_plans_from_two_threads(compiled):
     for t in threads:
         t.join(120)
     assert not errors, errors[:3]
-    assert wb.last_restore_s is not None  # the worker did restore
+    deadline = time.monotonic() + 60  # once the events stop, the worker catches up by itself
+    while wb.graph.pending and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not wb.graph.pending and wb.last_restore_s is not None  # the worker did restore
     wb.restore_all_pairs()
     D = wb.graph.apsp.distances()
     w = wb.edge_weights()
