@@ -686,7 +686,8 @@ class WorkbenchApp:
     def _plan_suffix(self, changed: bool) -> str:
         if self.plan is None:
             return " · no plan" if self.task is not None else ""
-        return f" · plan {len(self.plan.nodes)} nodes, {self.plan.duration_s:.2f} s{' (new)' if changed else ''}"
+        return (f" · plan {len(self.plan.nodes)} nodes, {self.plan.duration_s:.2f} s from {self.plan.source}"
+                f"{' (new)' if changed else ''}")
 
     # ------------------------------------------------------------------------------ task
 
