@@ -626,10 +626,12 @@ class Workbench:
     def _segment_ok(self, S: np.ndarray, relax_start: bool = False) -> bool:
         """All check configurations valid with the margin; with ``relax_start`` a leading run inside the margin
         band is accepted while its clearance is positive and does not shrink (the motion backs out of the band)."""
+        if not relax_start:
+            return self._checker.all_valid(S)  # one kernel call, stopping at the first invalid configuration
         ok = self._checker.is_valid_batch(S)
         if ok.all():
             return True
-        if not relax_start or ok[0]:
+        if ok[0]:
             return False
         lead = int(np.argmax(ok)) if ok.any() else len(ok)
         if not ok[lead:].all():
@@ -790,7 +792,7 @@ class Workbench:
                 break
             if u in skip or d[u] <= 1e-9:
                 continue
-            if not self._static.is_valid_batch(segment_samples(q, self._nodes[u], self.resolution_rad)).all():
+            if not self._static.all_valid(segment_samples(q, self._nodes[u], self.resolution_rad)):
                 continue
             t_out, t_in = tube(q, self._nodes[u]), tube(self._nodes[u], q)
             if t_out.valid and t_in.valid:

@@ -105,6 +105,10 @@ class SegmentValidator(ob.MotionValidator):
         order = self._orders.get(steps)
         if order is None:
             order = self._orders[steps] = _check_order(steps)
+        all_valid = getattr(self._checker, "all_valid", None)
+        if all_valid is not None:  # one batched call, in the same far-end-first order, stopping at the first hit
+            self.checks += len(samples)
+            return bool(all_valid(samples[order]))
         is_valid = self._checker.is_valid
         for i in order:
             self.checks += 1
