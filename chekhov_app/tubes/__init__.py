@@ -9,6 +9,7 @@ invariant R_g(in) ⊂ R_i(out) holds by construction. See docs/tubes.md.
 
 from chekhov_app.tubes.build import (InverseDynamics, build_tube, build_tube_chunk, build_tubes, duration_bounds,
                                     follower_for, motion_energy)
+from chekhov_app.tubes.builder import TubeBuilder
 from chekhov_app.tubes.certificate import CertificateResult, WorstStart, certify, worst_start
 from chekhov_app.tubes.follower import MODES, Plan, Reference, SegmentFollower
 from chekhov_app.tubes.generator import ReferenceGenerator, profile_segments
@@ -24,7 +25,7 @@ __all__ = [
     "COLUMNS", "MODES", "OBJECTIVES", "STATE_DIM",
     "Certificate", "CertificateResult", "CertificateSpec", "ControllerSpec", "DurationPolicy", "FlowTube",
     "InverseDynamics", "Plan", "Reference", "ReferenceGenerator", "ReferenceSpec", "Region", "RegionSpec",
-    "SegmentFollower", "TubeSpec", "TubeTable", "Weights", "WorstStart",
+    "SegmentFollower", "TubeBuilder", "TubeSpec", "TubeTable", "Weights", "WorstStart",
     "build_tube", "build_tube_chunk", "build_tubes", "certify", "duration_bounds", "failure_bound", "follower_for",
     "motion_energy", "profile_segments", "reference", "sample_reference", "tube_generator",
     "Segments", "compose_segments", "corridor_ratio", "evaluate_segments", "line_range", "segment_extremes",

@@ -1,10 +1,12 @@
 """Build the flow tube of each directed roadmap edge.
 
-Per edge (≈2 ms, see docs/tubes.md): regions from the node rule, the exact worst-case minimum
-time over R_i from 4 residual solves and one line solve (certificate.py), D and the nominal
-duration from the policy, the certificate (22 line and 16 residual solves), the corridor and the
-weights. ``build_tubes`` splits edges
-into chunks for an executor; the chunk worker is a top-level function of plain arrays and dicts so
+Per edge: regions from the node rule, the exact worst-case minimum time over R_i from 4 residual
+solves and one line solve (certificate.py), D and the nominal duration from the policy, the
+certificate (22 line and 16 residual solves), the corridor and the weights. ``build_tube`` and
+``build_tubes`` run this through a ``TubeBuilder`` (builder.py: the same computation, bitwise, for a
+fraction of the cost; docs/tubes.md, "Cost"); ``_build_reference`` is the straightforward version,
+kept as its fallback and as the oracle of its equality test. ``build_tubes`` splits edges into
+chunks for an executor; the chunk worker is a top-level function of plain arrays and dicts so
 process pools and dask can ship it.
 """
 
@@ -105,8 +107,13 @@ def motion_energy(gen: SegmentFollower, q_a, q_b, start: Region, residual_time_s
     return float(np.sum(np.sum(tau * tau, axis=1) * np.concatenate([half, half])))
 
 
-def _build(gen: SegmentFollower, q_a: np.ndarray, q_b: np.ndarray, limits: Limits, spec: TubeSpec,
-           rng: np.random.Generator, inverse_dynamics: InverseDynamics | None) -> FlowTube:
+def _build_reference(gen: SegmentFollower, q_a: np.ndarray, q_b: np.ndarray, limits: Limits, spec: TubeSpec,
+                     rng: np.random.Generator, inverse_dynamics: InverseDynamics | None) -> FlowTube:
+    """One edge's tube the straightforward way (``worst_start`` + ``certify``, ≈3 ms).
+
+    ``TubeBuilder`` (builder.py) computes the same tube bitwise in a tenth of the time; this stays as
+    its fallback for the cases it does not model and as the oracle of its equality test.
+    """
     start = spec.regions.start_region(q_a, limits)
     goal = spec.regions.goal_region(q_b, limits)
     kp, kd = spec.controller.gains(NDOF)
@@ -152,12 +159,7 @@ def build_tube(q_a, q_b, limits: Limits, spec: TubeSpec | None = None, *,
     (shape, non-finite, outside the joint limits, q_a == q_b) raises ValueError naming the argument.
     ``energy`` is NaN unless ``inverse_dynamics`` is given.
     """
-    spec = _settings(limits, spec)
-    q_a = _configuration(q_a, "q_a", limits)
-    q_b = _configuration(q_b, "q_b", limits)
-    if np.array_equal(q_a, q_b):
-        raise ValueError("q_b: equals q_a; an edge needs two distinct configurations")
-    return _build(follower_for(limits, spec), q_a, q_b, limits, spec, np.random.default_rng(rng), inverse_dynamics)
+    return _builder.builder_for(limits, spec).build(q_a, q_b, rng=rng, inverse_dynamics=inverse_dynamics)
 
 
 def build_tube_chunk(payload: dict) -> dict[str, np.ndarray]:
@@ -165,13 +167,11 @@ def build_tube_chunk(payload: dict) -> dict[str, np.ndarray]:
 
     Each edge draws from ``default_rng([seed, edge_id])``, so results do not depend on chunking.
     """
-    limits = Limits(**payload["limits"])
-    spec = TubeSpec.from_dict(payload["spec"])
-    gen = follower_for(limits, spec)
+    builder = _builder.builder_for(Limits(**payload["limits"]), TubeSpec.from_dict(payload["spec"]))
     q_a, q_b = np.asarray(payload["q_a"], dtype=float), np.asarray(payload["q_b"], dtype=float)
     tubes = [
-        _build(gen, q_a[i], q_b[i], limits, spec, np.random.default_rng([int(payload["seed"]), int(e)]),
-               payload.get("inverse_dynamics"))
+        builder.build_seeded(q_a[i].copy(), q_b[i].copy(), [int(payload["seed"]), int(e)],
+                             payload.get("inverse_dynamics"))
         for i, e in enumerate(payload["edge_ids"])
     ]
     return TubeTable.from_tubes(tubes).to_arrays()
@@ -227,3 +227,6 @@ def build_tubes(Q, edges, limits: Limits, spec: TubeSpec | None = None, *, seed:
         results = [f.result() for f in futures]
     return TubeTable.concat([TubeTable(r) for r in results])
 
+
+
+from chekhov_app.tubes import builder as _builder  # noqa: E402  (builder.py imports this module's helpers)

@@ -1,0 +1,427 @@
+"""Fast flow-tube construction: what depends only on (limits, spec) is built once per builder.
+
+The per-edge reference path (``build._build_reference``: ``worst_start`` + ``certify`` through a
+``SegmentFollower``) spends most of its time in call overhead, not arithmetic: a new follower per
+tube, one Ruckig call and one profile read per residual, Python lists and numpy calls on arrays of
+4–64 rows. ``TubeBuilder`` computes the same tube from the same Ruckig solves with the same
+arithmetic, so its output is bitwise the reference's (tests/tubes/test_fast_equals_reference.py):
+
+- Ruckig objects, limit rows, gains and validation are made once per (limits, spec).
+- The 4 corner residuals are one unsynchronised 28-DOF Ruckig solve and the interior random starts'
+  residuals one more: ``Synchronization.No`` solves every DOF on its own, so each joint gets exactly
+  the profile a 7-DOF solve gives it. A random *vertex* start reuses the corner residuals (its joint j
+  is corner k's joint j), as the certificate's vertex sweep already argues.
+- Lines start from rest through two pre-set 1-DOF inputs (shared limits, then full limits).
+- Everything after the solves is one compiled call (``kernels.certify_edge``).
+
+What is not read from Ruckig: the brake segments, zero for every start solved here (at rest, or a
+residual start with zero acceleration and speed below R; each residual solve checks that its phases
+sum to Ruckig's own per-DOF durations), and the residual jerks, which the kernel derives (a
+time-optimal profile has one of 4 sign patterns of ±J; Ruckig's are read if one is ever in doubt).
+A fresh generator's vertex bits come from its raw output, as ``rng.integers(0, 2)`` takes them; a
+caller's generator is drawn from through numpy itself, so it ends in the same state.
+Anything out of the ordinary (a Ruckig error or retry, a brake, a random start that rounds outside
+the box, energy failing) rebuilds the edge through the reference path from the same random state,
+so the result never depends on the path.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+from chekhov_app.errors import PlanningError
+from chekhov_app.robot.limits import NDOF, Limits
+from chekhov_app.tubes import kernels
+from chekhov_app.tubes.build import (InverseDynamics, _build_reference, _configuration, _settings,
+                                     duration_bounds, follower_for, motion_energy)
+from chekhov_app.tubes.kernels import LINE_RECORD, PHASES, RANDOM_CHECKS, SWEEP_CHECKS
+from chekhov_app.tubes.regions import STATE_DIM, Region
+from chekhov_app.tubes.spec import TubeSpec
+from chekhov_app.tubes.tube import REASON_CHARS, Certificate, FlowTube, Weights, failure_bound
+
+MEMO_SIZE = 8
+"""Builders kept per thread by ``builder_for`` (a process rarely uses more than one set of limits and spec)."""
+_ZERO14 = [0.0] * (2 * PHASES)
+_NO_WORDS = np.zeros(0, dtype=np.uint32)
+_NO_JERKS = np.zeros((0, PHASES))
+_LITTLE_ENDIAN = sys.byteorder == "little"
+_WORKING = Result.Working
+_DEFAULT_SPEC = TubeSpec()
+
+
+class _Fallback(Exception):
+    """The fast path met a case it does not model; the reference path builds this edge."""
+
+
+class _BadInput(Exception):
+    """A configuration outside the limits, non-finite, or q_a == q_b: ``build`` raises the reference's ValueError."""
+
+
+def _read_only(values) -> np.ndarray:
+    arr = np.array(values, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+def _residual_input(k: int, limits_residual: np.ndarray) -> tuple[Ruckig, InputParameter, Trajectory]:
+    """Ruckig for k residuals side by side: k·7 unsynchronised DOFs to rest at 0 under R."""
+    inp = InputParameter(k * NDOF)
+    inp.synchronization = Synchronization.No
+    inp.target_position = [0.0] * (k * NDOF)
+    inp.current_acceleration = [0.0] * (k * NDOF)
+    inp.max_velocity = np.tile(limits_residual[0], k).tolist()
+    inp.max_acceleration = np.tile(limits_residual[1], k).tolist()
+    inp.max_jerk = np.tile(limits_residual[2], k).tolist()
+    return Ruckig(k * NDOF), inp, Trajectory(k * NDOF)
+
+
+def _solve_residuals(otg: Ruckig, inp: InputParameter, traj: Trajectory, e: list[float], v: list[float],
+                     buf: list[float]) -> list[float]:
+    """Residuals from (e, v, 0) to rest: appends each DOF's 7 phase lengths to ``buf`` and returns
+    Ruckig's per-DOF durations (the certificate kernel checks that the phases sum to them, and
+    derives the jerks; ``_jerks`` reads them where it cannot)."""
+    inp.current_position = e
+    inp.current_velocity = v
+    try:
+        result = otg.calculate(inp, traj)
+    except Exception:  # RuckigError: the reference path retries from 1 nrad away
+        raise _Fallback from None
+    if result != _WORKING:
+        raise _Fallback
+    for prof in traj.profiles[0]:
+        buf += prof.t
+    return traj.independent_min_durations
+
+
+def _jerks(*trajs: Trajectory) -> np.ndarray:
+    """The jerks of the residual profiles in ``trajs``, (DOFs, 7)."""
+    out: list[float] = []
+    for traj in trajs:
+        for prof in traj.profiles[0]:
+            out += prof.j
+    return np.array(out).reshape(-1, PHASES)
+
+
+class TubeBuilder:
+    """Builds the flow tubes of one (limits, spec), bitwise as ``build._build_reference`` does, faster.
+
+    Construction validates ``limits`` and ``spec`` as ``build_tube`` does and raises the same
+    ValueErrors. It owns Ruckig scratch objects, so it is not thread-safe: keep one per thread
+    (``builder_for`` does).
+    """
+
+    def __init__(self, limits: Limits, spec: TubeSpec | None = None):
+        spec = _settings(limits, spec)
+        self.limits, self.spec = limits, spec
+        self.follower = follower_for(limits, spec)
+        f, cs = self.follower, spec.certificate
+        self._shared = np.array(f.limits_shared)
+        self._full = np.array(f.limits_full)
+        self._lower = np.array(limits.position_lower)
+        self._upper = np.array(limits.position_upper)
+        reg = spec.regions
+        self._start_hw = np.stack([reg.start_q_rad, reg.start_v_rad_s]).astype(float)
+        self._goal_hw = np.stack([reg.goal_q_rad, reg.goal_v_rad_s]).astype(float)
+        self._check_limits = np.stack([limits.velocity, limits.acceleration, limits.jerk, limits.position_lower,
+                                       limits.position_upper]).astype(float)
+        self._params = np.array([cs.end_tol, cs.duration_tol_s, cs.corridor_safety], dtype=float)
+        self._n_times = int(cs.random_time_samples)
+        self._res_jerk = np.array(f.limits_residual[2])
+        self._n_vert = cs.n_random // 2
+        self._n_inner = cs.n_random - self._n_vert
+        kp, kd = spec.controller.gains(NDOF)
+        self._fixed = dict(
+            max_velocity=_read_only(limits.velocity), max_acceleration=_read_only(limits.acceleration),
+            max_jerk=_read_only(limits.jerk), kp=_read_only(kp), kd=_read_only(kd),
+            reseed_threshold_rad=float(spec.controller.reseed_threshold_rad),
+            residual_velocity=_read_only(f.limits_residual[0]),
+            residual_acceleration=_read_only(f.limits_residual[1]),
+            residual_jerk=_read_only(f.limits_residual[2]))
+        self._line_otg = Ruckig(1)
+        self._rest_inp = InputParameter(1)  # the line from rest at s = 0 under the shared limits
+        self._cont_inp = InputParameter(1)  # its continuation from the switch under the full limits
+        for inp in (self._rest_inp, self._cont_inp):
+            inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
+            inp.target_position = [1.0]
+        self._p1, self._p2 = Trajectory(1), Trajectory(1)
+        self._corners = _residual_input(4, f.limits_residual)
+        self._inner = _residual_input(self._n_inner, f.limits_residual)  # n_random >= 1: never empty
+
+    # ------------------------------------------------------------------ public
+
+    def build(self, q_a, q_b, *, rng: np.random.Generator | int | None = None,
+              inverse_dynamics: InverseDynamics | None = None) -> FlowTube:
+        """The flow tube of edge q_a → q_b, as ``build_tube`` documents (same checks, same errors)."""
+        q_a = np.array(q_a, dtype=float).reshape(-1)
+        q_b = np.array(q_b, dtype=float).reshape(-1)
+        if q_a.shape != (NDOF,) or q_b.shape != (NDOF,):
+            self._raise_bad_input(q_a, q_b)
+        if isinstance(rng, (np.random.Generator, np.random.BitGenerator)):
+            return self.build_checked(q_a, q_b, np.random.default_rng(rng), inverse_dynamics)
+        return self.build_seeded(q_a, q_b, rng, inverse_dynamics)
+
+    def build_checked(self, q_a: np.ndarray, q_b: np.ndarray, rng: np.random.Generator,
+                      inverse_dynamics: InverseDynamics | None = None) -> FlowTube:
+        """``build`` for fresh, writeable (7,) float arrays (the tube keeps them, read-only) and a Generator,
+        which is left as ``build_tube`` would leave it."""
+        state = rng.bit_generator.state
+        try:  # the caller keeps rng: draw through numpy itself, so its state ends exactly as build_tube's
+            return self._fast(q_a, q_b, rng, False, inverse_dynamics)
+        except _BadInput:
+            self._raise_bad_input(q_a, q_b)
+        except _Fallback:
+            rng.bit_generator.state = state
+            return _build_reference(self.follower, q_a, q_b, self.limits, self.spec, rng, inverse_dynamics)
+
+    def build_seeded(self, q_a: np.ndarray, q_b: np.ndarray, seed,
+                     inverse_dynamics: InverseDynamics | None = None) -> FlowTube:
+        """``build_checked`` with ``np.random.default_rng(seed)`` (an int, a sequence of ints or None): the
+        generator is fresh (PCG64, nothing buffered), so no state needs saving for a fallback."""
+        try:
+            return self._fast(q_a, q_b, np.random.default_rng(seed), _LITTLE_ENDIAN, inverse_dynamics)
+        except _BadInput:
+            self._raise_bad_input(q_a, q_b)
+        except _Fallback:
+            return _build_reference(self.follower, q_a, q_b, self.limits, self.spec, np.random.default_rng(seed),
+                                    inverse_dynamics)
+
+    def _raise_bad_input(self, q_a, q_b):
+        _configuration(q_a, "q_a", self.limits)
+        _configuration(q_b, "q_b", self.limits)
+        raise ValueError("q_b: equals q_a; an edge needs two distinct configurations")
+
+    # ------------------------------------------------------------------ lines
+
+    def _line_time(self, switch: float) -> float:
+        """Duration of the fastest line from rest (``SegmentFollower.line`` with duration 0)."""
+        p1 = self._p1
+        inp = self._rest_inp
+        inp.minimum_duration = None
+        self._solve(inp, p1)
+        d1 = p1.duration
+        if d1 <= switch:
+            return d1
+        cont = self._cont_inp
+        cont.current_position, cont.current_velocity, cont.current_acceleration = p1.at_time(switch)
+        cont.minimum_duration = None
+        self._solve(cont, self._p2)
+        return switch + self._p2.duration
+
+    def _line(self, switch: float, duration: float, buf: list[float]) -> float:
+        """``SegmentFollower.line`` from rest: appends its record (``kernels.LINE_RECORD``) to ``buf`` and
+        returns its duration."""
+        p1 = self._p1
+        inp = self._rest_inp
+        inp.minimum_duration = duration if duration > 0.0 else None
+        try:
+            result = self._line_otg.calculate(inp, p1)
+        except Exception:  # RuckigError: the reference path retries from 1 nrad away
+            raise _Fallback from None
+        if result != _WORKING:
+            raise _Fallback
+        prof = p1.profiles[0][0]
+        d1 = p1.duration
+        if d1 <= switch:
+            buf += (1.0, switch, d1)
+            buf += prof.t
+            buf += prof.j
+            buf += _ZERO14
+            return d1
+        cont = self._cont_inp
+        cont.current_position, cont.current_velocity, cont.current_acceleration = p1.at_time(switch)
+        rest = duration - switch
+        cont.minimum_duration = rest if rest > 0.0 else None
+        p2 = self._p2
+        try:
+            result = self._line_otg.calculate(cont, p2)
+        except Exception:
+            raise _Fallback from None
+        if result != _WORKING:
+            raise _Fallback
+        total = switch + p2.duration
+        buf += (0.0, switch, total)
+        buf += prof.t
+        buf += prof.j
+        prof = p2.profiles[0][0]
+        buf += prof.t
+        buf += prof.j
+        return total
+
+    def _solve(self, inp: InputParameter, traj: Trajectory) -> None:
+        try:
+            result = self._line_otg.calculate(inp, traj)
+        except Exception:  # RuckigError: the reference path retries from 1 nrad away
+            raise _Fallback from None
+        if result != _WORKING:
+            raise _Fallback
+
+    # ------------------------------------------------------------------ one edge
+
+    def _fast(self, q_a: np.ndarray, q_b: np.ndarray, rng: np.random.Generator, words: bool,
+              inverse_dynamics: InverseDynamics | None) -> FlowTube:
+        """The tube, or _Fallback / _BadInput. ``words``: ``rng`` is a PCG64 with no buffered 32-bit word,
+        so the vertex bits can be read from its raw output (``kernels.draw_samples``)."""
+        spec, cs = self.spec, self.spec.certificate
+        boxes = np.empty((4, STATE_DIM))
+        corners = np.empty((2, 4 * NDOF))
+        d = np.empty(NDOF)
+        line_limits = np.empty((2, 3))
+        status = kernels.edge_setup(q_a, q_b, self._lower, self._upper, self._start_hw, self._goal_hw, self._shared,
+                                    self._full, boxes, corners, d, line_limits)
+        if status:
+            raise _BadInput
+        (sv, sa, sj), (fv, fa, fj) = line_limits.tolist()
+        inp = self._rest_inp
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [sv], [sa], [sj]
+        inp = self._cont_inp
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [fv], [fa], [fj]
+
+        # worst start: the 4 corner residuals (its max is the switch time tau) and the fastest line
+        res: list[float] = []
+        res_dur = _solve_residuals(*self._corners, corners[0].tolist(), corners[1].tolist(), res)
+        tau = max(res_dur)
+        line_time = self._line_time(tau)
+        t_lo, t_hi, nominal = duration_bounds(max(line_time, tau), line_time, spec)
+        energy = float("nan")
+        if inverse_dynamics is not None:
+            try:
+                energy = motion_energy(self.follower, q_a, q_b, _region(boxes[0], boxes[1]), tau, nominal,
+                                       inverse_dynamics)
+            except PlanningError:
+                raise _Fallback from None
+
+        # vertex sweep lines at the durations np.linspace spreads over D
+        nd = cs.n_durations
+        step = (t_hi - t_lo) / (nd - 1)
+        durations = [t_lo + 0.0 * i for i in range(nd)] if step == 0 else [i * step + t_lo for i in range(nd)]
+        durations[-1] = t_hi
+        lines: list[float] = []
+        for t in durations:
+            self._line(tau, t, lines)
+
+        # random part: certify's draws (Region.sample_vertices, Region.sample, uniform T), then start-mode plans
+        n, nv, ni = cs.n_random, self._n_vert, self._n_inner
+        if words:  # the 32-bit words rng.integers(0, 2) would take: the halves of PCG64's outputs, low first
+            u32 = rng.bit_generator.random_raw(nv * NDOF).view(np.uint32)
+            bits = np.empty((nv, STATE_DIM), dtype=np.int64)
+        else:
+            bits, u32 = rng.integers(0, 2, size=(nv, STATE_DIM)), _NO_WORDS
+        u_inner = rng.random((ni, STATE_DIM))
+        u_time = rng.random(n)
+        rand_x, inner_start = np.empty((n, STATE_DIM)), np.empty((2, ni * NDOF))
+        taus, rand_t = np.empty(n), np.empty(n)
+        if not kernels.draw_samples(u32, u_inner, u_time, boxes[0], boxes[1], q_a, np.array(res_dur), t_lo, t_hi,
+                                    bits, rand_x, inner_start, taus, rand_t):
+            raise _Fallback  # an interior start rounded outside the box: a re-seed, the reference path's case
+        idur = _solve_residuals(*self._inner, inner_start[0].tolist(), inner_start[1].tolist(), res)
+        taus_l = taus[:nv].tolist() + [max(idur[s:s + NDOF]) for s in range(0, ni * NDOF, NDOF)]
+        for tau_s, t_req in zip(taus_l, rand_t.tolist()):
+            self._line(max(tau, tau_s), t_req, lines)
+        taus = np.fromiter(taus_l, float, n)
+
+        sweep_flags = np.empty((nd * 4, len(SWEEP_CHECKS)), dtype=np.bool_)
+        rand_flags = np.empty((n, len(RANDOM_CHECKS)), dtype=np.bool_)
+        corridor, max_dev, stats = np.empty(NDOF), np.empty(NDOF), np.empty(8)
+        args = [q_a, q_b, d, boxes[2:], self._check_limits, np.fromiter(res, float, len(res)).reshape(-1, PHASES),
+                _NO_JERKS, np.fromiter(res_dur + idur, float, len(res_dur) + len(idur)), self._res_jerk, corners,
+                inner_start, np.fromiter(lines, float, len(lines)).reshape(-1, LINE_RECORD),
+                np.fromiter(durations, float, nd), rand_x, bits, rand_t, taus, tau, self._params, self._n_times,
+                sweep_flags, rand_flags, corridor, max_dev, stats]
+        kernels.certify_edge(*args)
+        if stats[7]:  # a residual whose jerks the kernel could not tell: read Ruckig's
+            args[6] = _jerks(self._corners[2], self._inner[2])
+            kernels.certify_edge(*args)
+        end_s, dur_s, end_r, dur_r, bad_sweep, bad_rand, brake, _ = stats.tolist()
+        if brake:
+            raise _Fallback
+        failures: dict[str, int] = {}
+        notes: list[str] = []
+        fail_vertex = fail_kin = 0
+        if bad_sweep:
+            _tally(sweep_flags, SWEEP_CHECKS, "vertex", np.repeat(durations, 4), failures, notes)
+            fail_vertex = int(np.sum(~sweep_flags.all(axis=1).reshape(nd, 4).all(axis=1)))
+        if bad_rand:
+            _tally(rand_flags, RANDOM_CHECKS, "random", rand_t, failures, notes)
+            fail_kin = int(np.sum(~rand_flags.all(axis=1)))
+        if cs.corridor_cap_rad is not None and np.any(corridor > cs.corridor_cap_rad):
+            failures["corridor_cap"] = failures.get("corridor_cap", 0) + 1
+            notes.append(f"corridor {corridor.max():.4f} rad exceeds cap {cs.corridor_cap_rad}")
+        reason = ""
+        if failures:
+            counts = ", ".join(f"{k} {v}" for k, v in sorted(failures.items()))
+            reason = f"certificate failed ({counts}); first: {notes[0] if notes else ''}"[:REASON_CHARS]
+        for arr in (boxes, corridor, max_dev, q_a, q_b):
+            arr.setflags(write=False)
+        cert = Certificate(n_kin=n, fail_kin=fail_kin, n_vertex_dur=nd, fail_vertex=fail_vertex,
+                           failure_bound=failure_bound(n, fail_kin), max_end_error=max(end_s, end_r),
+                           max_duration_error_s=max(dur_s, dur_r), max_deviation_rad=max_dev)
+        return FlowTube(q_a=q_a, q_b=q_b, start_region=_region(boxes[0], boxes[1]),
+                        goal_region=_region(boxes[2], boxes[3]), duration_bounds=(t_lo, t_hi),
+                        nominal_duration_s=nominal, t_min_centre_s=line_time, residual_time_s=tau,
+                        corridor_radius=corridor, certificate=cert,
+                        weights=Weights(nominal, math.sqrt(d.dot(d)), energy), valid=not failures, reason=reason,
+                        **self._fixed)
+
+
+def _region(lo: np.ndarray, hi: np.ndarray) -> Region:
+    """A Region from read-only boxes valid by construction (lo <= hi, finite), without re-validating."""
+    region = object.__new__(Region)
+    object.__setattr__(region, "lo", lo)
+    object.__setattr__(region, "hi", hi)
+    return region
+
+
+def _tally(flags: np.ndarray, names: tuple[str, ...], label: str, requested: np.ndarray,
+           failures: dict[str, int], notes: list[str]) -> None:
+    """``certificate._tally``: per check, in order, the failure count and a note naming the first T."""
+    for c, name in enumerate(names):
+        bad = np.flatnonzero(~flags[:, c])
+        if bad.size:
+            key = f"{label}_{name}"
+            failures[key] = failures.get(key, 0) + int(bad.size)
+            notes.append(f"{label} {name} at T={requested[bad[0]]:.6f}")
+
+
+_local = threading.local()
+
+
+def builder_for(limits: Limits, spec: TubeSpec | None = None) -> TubeBuilder:
+    """The ``TubeBuilder`` of (limits, spec), from a bounded memo.
+
+    The memo is per thread (a builder owns Ruckig scratch) and holds at most ``MEMO_SIZE`` builders,
+    keyed by the immutable ``Limits`` and ``TubeSpec`` values; a second map by object identity skips
+    hashing them when a caller passes the same objects again. It is invisible except in time: a
+    builder computes what a fresh one would.
+    """
+    spec = _DEFAULT_SPEC if spec is None else spec
+    memo = getattr(_local, "memo", None)
+    if memo is None:
+        memo = _local.memo = ({}, {})
+    by_id, by_value = memo
+    hit = by_id.get((id(limits), id(spec)))
+    if hit is not None:
+        return hit[2]
+    try:
+        key = (limits, spec)
+        builder = by_value.get(key)
+    except TypeError:  # not a Limits / TubeSpec: the builder says which
+        key = builder = None
+    if builder is None:
+        builder = TubeBuilder(limits, spec)
+        _bounded_put(by_value, key, builder)
+    _bounded_put(by_id, (id(limits), id(spec)), (limits, spec, builder))  # keeps both alive: the ids stay theirs
+    return builder
+
+
+def _bounded_put(memo: dict, key, value) -> None:
+    if len(memo) >= MEMO_SIZE:
+        del memo[next(iter(memo))]
+    memo[key] = value
+
+
+kernels.warm()  # load the compiled kernels now, not in the first online tube (docs/tubes.md, "Cost")
