@@ -91,7 +91,7 @@ def test_moves_update_only_the_delta_and_match_brute_force(compiled, defer):
             assert sum(w[wb.roadmap.edges.tolist().index([a, b])] for a, b in zip(path, path[1:])) == pytest.approx(ref, abs=1e-5)
         assert r.summary().startswith(f"replan {r.seq}: {r.edges_changed} edges, ")
     wb.restore_all_pairs()
-    D = wb.graph.apsp.distances()
+    D = wb.graph.distances()
     w = wb.edge_weights()
     f = np.isfinite(w)
     n = len(wb.nodes)
@@ -293,7 +293,7 @@ def test_background_restore_under_events_and_plans_from_two_threads(compiled):
         time.sleep(0.01)
     assert not wb.graph.pending and wb.last_restore_s is not None  # the worker did restore
     wb.restore_all_pairs()
-    D = wb.graph.apsp.distances()
+    D = wb.graph.distances()
     w = wb.edge_weights()
     f = np.isfinite(w)
     n = len(wb.nodes)

@@ -21,7 +21,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..apsp import DynamicAPSP
+from .dense import DenseTable
 from .search import CSRGraph, SinglePair
+
+#: A restore batch of at least this fraction of the edges goes to the dense recompute table instead of the dynamic
+#: APSP (measured on the default roadmaps: past ~2 % of the edges the DI batch update is slower than recomputing
+#: the affected rows; docs/planner.md). Once dense, the table stays dense until a vertex is added or removed.
+DENSE_FRACTION = 0.02
 
 
 @dataclass(frozen=True)
@@ -38,7 +44,7 @@ class Delta:
 
 @dataclass(eq=False)
 class RestoreJob:
-    """A snapshot of the pending edges (ids, their weights at the snapshot, its change generation)."""
+    """A snapshot of the pending edges (ids, every edge's weight at the snapshot, its change generation)."""
 
     ids: np.ndarray
     weights: np.ndarray
@@ -49,7 +55,8 @@ class RestoreJob:
 class ReactiveGraph:
     """Directed graph over ``n`` vertices with base weights (inf = never usable, e.g. an invalid tube)."""
 
-    def __init__(self, n: int, edges: np.ndarray, base_weights: np.ndarray, *, seed: int = 0):
+    def __init__(self, n: int, edges: np.ndarray, base_weights: np.ndarray, *, seed: int = 0,
+                 dense_fraction: float = DENSE_FRACTION):
         self.edges = np.asarray(edges, np.int64).reshape(-1, 2)
         self.base = np.asarray(base_weights, float).copy()
         self.count = np.zeros(len(self.edges), np.int32)
@@ -63,6 +70,9 @@ class ReactiveGraph:
         self._gen = 0
         self._apsp_lock = threading.RLock()  # held while the APSP is updated (possibly on a restore thread)
         self._job_open = False  # a begin_restore whose run_restore has not ended
+        self._dense: DenseTable | None = None  # answers lookups instead of the APSP after a large batch
+        self.dense_fraction = float(dense_fraction)  # inf: always the APSP; 0: the dense table from the first batch
+        self._di_stale = np.zeros(len(self.edges), bool)  # edges whose weight the APSP has not caught up with
         # built now, so checkpoints (deep copies) share the immutable CSR and the per-target heuristics
         self._search = SinglePair(CSRGraph.from_edges(n, self.edges), self.base)
         self._csr_dirty = False
@@ -120,11 +130,36 @@ class ReactiveGraph:
                 return 0.0
             t0 = time.perf_counter()
             ids = np.flatnonzero(self._pending)
-            w = self._w[ids]
-            self.apsp.update(ids, w)
+            self._apply(ids, self._w.copy())
             self._pending[ids] = False
             self._n_pending = 0
             return time.perf_counter() - t0
+
+    def _apply(self, ids: np.ndarray, weights: np.ndarray) -> None:
+        """Bring the lookup table to ``weights`` (only ``ids`` changed): the dynamic APSP for small batches, the
+        dense table (affected rows recomputed) for large ones. Holds the APSP lock."""
+        if self._dense is None and len(ids) < self.dense_fraction * max(len(self.edges), 1):
+            self.apsp.update(ids, weights[ids])
+            return
+        if self._dense is None:
+            self._dense = DenseTable(self._searcher().graph, self.edges[:, 0].copy(), self.edges[:, 1].copy(), weights)
+        else:
+            self._dense.update(ids, weights)
+        self._di_stale[ids] = True
+
+    def _catch_up(self) -> None:
+        """Before a vertex change: the APSP takes every edge it missed while the dense table answered."""
+        with self._apsp_lock:
+            self.restore()
+            if self._dense is not None:
+                ids = np.flatnonzero(self._di_stale)
+                self.apsp.update(ids, self._w[ids])
+                self._di_stale[:] = False
+                self._dense = None
+
+    def _table(self):
+        """What answers lookups while nothing is pending: the dense table when it is current, else the APSP."""
+        return self._dense if self._dense is not None else self.apsp
 
     # The caller serialises begin/finish with its own lock (the one that guards ``change``); run needs none.
 
@@ -135,13 +170,13 @@ class ReactiveGraph:
             return None
         self._job_open = True
         ids = np.flatnonzero(self._pending)
-        return RestoreJob(ids, self._w[ids].copy(), self._gen)
+        return RestoreJob(ids, self._w.copy(), self._gen)
 
     def run_restore(self, job: RestoreJob) -> None:
         """Apply the snapshot to the APSP and release it; same thread as ``begin_restore``."""
         try:
             t0 = time.perf_counter()
-            self.apsp.update(job.ids, job.weights)
+            self._apply(job.ids, job.weights)
             job.seconds = time.perf_counter() - t0
         finally:
             self._job_open = False
@@ -166,10 +201,11 @@ class ReactiveGraph:
     def shortest(self, source: int, target: int) -> tuple[float, list[int]]:
         """(cost, edge ids) on the current weights: APSP lookup when restored, else single-pair Dijkstra."""
         if not self._n_pending:
-            d = self.apsp.distance(source, target)
+            table = self._table()
+            d = table.distance(source, target)
             if not np.isfinite(d):
                 return np.inf, []
-            return d, self.apsp.path_edges(source, target)
+            return d, table.path_edges(source, target)
         return self.single_pair(source, target)
 
     def single_pair(self, source: int, target: int, weights: np.ndarray | None = None) -> tuple[float, list[int]]:
@@ -191,22 +227,34 @@ class ReactiveGraph:
         """Cheapest (cost, source, goal, edge ids) from any (vertex, extra cost) in ``sources`` to any in ``goals``,
         on the current weights: APSP lookups when restored, else one multi-source Dijkstra (never waits)."""
         if not self._n_pending:
+            table = self._table()
             best = (np.inf, -1, -1)
             for a, wa in sources:
                 for b, wb in goals:
-                    c = wa + wb + (0.0 if a == b else self.apsp.distance(a, b))
+                    c = wa + wb + (0.0 if a == b else table.distance(a, b))
                     if c < best[0]:
                         best = (c, a, b)
             if not np.isfinite(best[0]):
                 return np.inf, -1, -1, []
             a, b = best[1], best[2]
-            return best[0], a, b, ([] if a == b else self.apsp.path_edges(a, b))
+            return best[0], a, b, ([] if a == b else table.path_edges(a, b))
         return self._searcher().search_many(self._w, self._tails, sources, goals)
+
+    def distances(self) -> np.ndarray:
+        """The whole (n, n) distance table on the current weights (restores first): what lookups read."""
+        if self._n_pending:
+            self.restore()
+        return self._dense.D.copy() if self._dense is not None else self.apsp.distances()
+
+    @property
+    def dense(self) -> bool:
+        """True while the dense recompute table answers lookups (after a large batch)."""
+        return self._dense is not None
 
     def distance(self, source: int, target: int) -> float:
         if self._n_pending:
             self.restore()
-        return self.apsp.distance(source, target)
+        return self._table().distance(source, target)
 
     def reachable_ignoring_obstacles(self, source: int, target: int) -> bool:
         w = np.where(self.alive[self.edges[:, 0]] & self.alive[self.edges[:, 1]], self.base, np.inf)
@@ -217,7 +265,7 @@ class ReactiveGraph:
     def add_vertex(self, out_edges: list[tuple[int, float, int]], in_edges: list[tuple[int, float, int]]) -> tuple[int, np.ndarray]:
         """Append a vertex; edges as (other vertex, base weight, obstacles blocking it now). Returns (id, edge ids)."""
         with self._apsp_lock:
-            self.restore()
+            self._catch_up()
             cur_out = [(u, np.inf if c else w) for u, w, c in out_edges]
             cur_in = [(u, np.inf if c else w) for u, w, c in in_edges]
             v = self.apsp.add_vertex(cur_out, cur_in)
@@ -232,12 +280,13 @@ class ReactiveGraph:
         self.alive = np.append(self.alive, True)
         self._pending = np.concatenate([self._pending, np.zeros(len(new), bool)])
         self._stamp = np.concatenate([self._stamp, np.zeros(len(new), np.int64)])
+        self._di_stale = np.concatenate([self._di_stale, np.zeros(len(new), bool)])
         self._csr_dirty = True
         return v, np.arange(m0, m0 + len(new))
 
     def remove_vertex(self, v: int) -> None:
         with self._apsp_lock:
-            self.restore()
+            self._catch_up()
             self.apsp.remove_vertex(v)
         self.alive[v] = False
         touch = (self.edges[:, 0] == v) | (self.edges[:, 1] == v)

@@ -26,11 +26,14 @@ def _graph(seed=0, n=30):
     return rng, n, edges, w
 
 
+@pytest.mark.parametrize("table", ["apsp", "dense", "switch"])
 @pytest.mark.parametrize("defer", [False, True])
-def test_random_obstacle_sequences_stay_exact(defer):
+def test_random_obstacle_sequences_stay_exact(defer, table):
+    """Every lookup table: the dynamic APSP only, the dense recompute only, and the default switch between them."""
     rng, n, edges, w = _graph(1)
-    g = ReactiveGraph(n, edges, w)
+    g = ReactiveGraph(n, edges, w, dense_fraction={"apsp": np.inf, "dense": 0.0, "switch": 0.05}[table])
     sets = {k: np.zeros(0, np.int64) for k in range(3)}
+    used = set()
     for step in range(60):
         k = int(rng.integers(3))
         now = np.unique(rng.choice(len(edges), int(rng.integers(0, 25)), replace=False))
@@ -52,23 +55,32 @@ def test_random_obstacle_sequences_stay_exact(defer):
         if not defer or step % 7 == 0:
             g.restore()
             assert not g.pending
-            D = g.apsp.distances()
+            D = g.distances()
             np.testing.assert_allclose(D, ref, atol=1e-5)
+            cost, path = g.shortest(s, t)  # the table's lookup
+            assert cost == pytest.approx(ref[s, t], abs=1e-5) or cost == ref[s, t]
+            if np.isfinite(cost):
+                assert sum(expect_w[e] for e in path) == pytest.approx(cost, abs=1e-5)
+                assert (not path and s == t) or (edges[path[0], 0] == s and edges[path[-1], 1] == t)
+            used.add(g.dense)
+    assert used == {"apsp": {False}, "dense": {True}, "switch": {False, True}}[table]
 
 
-def test_vertex_add_and_remove():
+@pytest.mark.parametrize("dense_fraction", [np.inf, 0.0])
+def test_vertex_add_and_remove(dense_fraction):
+    """A vertex change first brings the APSP up to date (from the dense table too) and works on it."""
     rng, n, edges, w = _graph(2, 20)
-    g = ReactiveGraph(n, edges, w)
+    g = ReactiveGraph(n, edges, w, dense_fraction=dense_fraction)
     g.change(np.array([0, 1]), np.zeros(0, np.int64))
     v, ids = g.add_vertex([(3, 0.5, 0), (4, 0.2, 1)], [(3, 0.5, 0), (4, 0.2, 1)])
     assert v == n and len(ids) == 4
     cur = np.array(g.weights())
     assert np.isinf(cur[ids[1]]) and cur[ids[0]] == 0.5
-    np.testing.assert_allclose(g.apsp.distances(), _oracle(n + 1, g.edges, cur), atol=1e-5)
+    np.testing.assert_allclose(g.distances(), _oracle(n + 1, g.edges, cur), atol=1e-5)
     g.remove_vertex(3)
     cur = np.array(g.weights())
     assert np.all(np.isinf(cur[(g.edges[:, 0] == 3) | (g.edges[:, 1] == 3)]))
-    D = g.apsp.distances()
+    D = g.distances()
     ref = _oracle(n + 1, g.edges, cur)
     alive = np.flatnonzero(g.alive)
     np.testing.assert_allclose(D[np.ix_(alive, alive)], ref[np.ix_(alive, alive)], atol=1e-5)
@@ -98,13 +110,13 @@ def test_a_restore_on_a_snapshot_keeps_later_changes_pending_and_stays_exact():
         if not later:
             assert not g.pending
         if not g.pending:  # queries read the table only when nothing is pending
-            np.testing.assert_allclose(g.apsp.distances(), _oracle(n, edges, cur), atol=1e-5)
+            np.testing.assert_allclose(g.distances(), _oracle(n, edges, cur), atol=1e-5)
         s, t = (int(x) for x in rng.integers(0, n, 2))
         c, path = g.best_between([(s, 0.0)], [(t, 0.0)])[::3]
         ref = _oracle(n, edges, cur)[s, t]
         assert c == pytest.approx(ref, abs=1e-5) if np.isfinite(ref) else not np.isfinite(c)
     g.restore()
-    np.testing.assert_allclose(g.apsp.distances(), _oracle(n, edges, np.asarray(g.weights())), atol=1e-5)
+    np.testing.assert_allclose(g.distances(), _oracle(n, edges, np.asarray(g.weights())), atol=1e-5)
 
 
 def test_best_between_many_ends_equals_the_best_pair():

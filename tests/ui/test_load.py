@@ -166,7 +166,7 @@ def run_load(app: WorkbenchApp, *, clients: int, duration_s: float, rate_hz: flo
 def apsp_matches_dijkstra(wb: Workbench) -> float:
     """Max |APSP - Dijkstra| over finite pairs after a restore (asserts the inf pattern is the same)."""
     wb.restore_all_pairs()
-    got = wb.graph.apsp.distances()
+    got = wb.graph.distances()
     w = wb.edge_weights()
     e = wb.edges
     ok = np.isfinite(w)

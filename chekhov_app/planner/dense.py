@@ -1,0 +1,129 @@
+"""The recompute side of the all-pairs restore: a dense distance / predecessor-edge table, kept row by row.
+
+The dynamic APSP (Demetrescu-Italiano) is fast for the small batches of a box sliding through free space, but an
+obstacle that appears near the arm changes thousands of the roadmap's edges at once, and on those batches a plain
+recompute was 1.3-10x faster (docs/benchmarks/table1.md). Past a batch size the reactive graph therefore keeps
+this table instead: only the rows whose shortest-path tree used a blocked edge, or that a freed edge can shorten,
+are recomputed (one Dijkstra per row, rows in parallel, the GIL released), so it is never slower than recomputing
+every row, and usually much faster.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numba import prange
+
+from .search import _push, _sift_down
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _rows(indptr, heads, edge_ids, weights, rows, D, P):
+    """Dijkstra from every vertex in ``rows``: D[s] distances, P[s] the edge id into each vertex (-1: none)."""
+    n = indptr.size - 1
+    m = heads.size
+    for r in prange(rows.size):
+        s = rows[r]
+        heap_d = np.empty(m + 1)
+        heap_v = np.empty(m + 1, np.int64)
+        dist = D[s]
+        pred = P[s]
+        for v in range(n):
+            dist[v] = np.inf
+            pred[v] = -1
+        dist[s] = 0.0
+        heap_d[0] = 0.0
+        heap_v[0] = s
+        size = 1
+        while size > 0:
+            d = heap_d[0]
+            u = heap_v[0]
+            size -= 1
+            if size > 0:
+                _sift_down(heap_d, heap_v, size)
+            if d > dist[u]:
+                continue
+            for k in range(indptr[u], indptr[u + 1]):
+                w = weights[edge_ids[k]]
+                if not w < np.inf:
+                    continue
+                v = heads[k]
+                nd = d + w
+                if nd < dist[v]:
+                    dist[v] = nd
+                    pred[v] = edge_ids[k]
+                    _push(heap_d, heap_v, size, nd, v)
+                    size += 1
+
+
+@nb.njit(cache=True, nogil=True)
+def _affected(D, P, tails, heads, ids, old_w, new_w, out):
+    """out[s] = True where row s may change: its tree uses an edge whose weight rose, or an edge whose weight fell
+    now shortens a distance of s."""
+    n = D.shape[0]
+    for k in range(ids.size):
+        e = ids[k]
+        a, b = tails[e], heads[e]
+        if new_w[e] > old_w[e]:
+            for s in range(n):
+                if P[s, b] == e:
+                    out[s] = True
+        elif new_w[e] < old_w[e]:
+            w = new_w[e]
+            for s in range(n):
+                if D[s, a] + w < D[s, b]:
+                    out[s] = True
+
+
+class DenseTable:
+    """All-pairs distances ``D`` (n, n) and predecessor edges ``P`` on the weights ``w`` it was last brought to."""
+
+    def __init__(self, graph, tails: np.ndarray, heads: np.ndarray, weights: np.ndarray):
+        self.graph, self.tails, self.heads = graph, tails, heads
+        n = graph.n
+        self.D = np.empty((n, n))
+        self.P = np.empty((n, n), np.int32)
+        self.w = np.array(weights, float)
+        self.rows_last = n
+        _rows(graph.indptr, graph.heads, graph.edge_ids, self.w, np.arange(n, dtype=np.int64), self.D, self.P)
+
+    def update(self, ids: np.ndarray, weights: np.ndarray) -> int:
+        """Bring the table to ``weights`` (full vector; only ``ids`` changed since the last call); returns the
+        number of rows recomputed."""
+        ids = np.asarray(ids, np.int64)
+        new = np.asarray(weights, float)
+        hit = np.zeros(self.D.shape[0], np.bool_)
+        _affected(self.D, self.P, self.tails, self.heads, ids, self.w, new, hit)
+        self.w[ids] = new[ids]
+        rows = np.flatnonzero(hit).astype(np.int64)
+        if rows.size:
+            g = self.graph
+            _rows(g.indptr, g.heads, g.edge_ids, self.w, rows, self.D, self.P)
+        self.rows_last = int(rows.size)
+        return self.rows_last
+
+    def distance(self, s: int, t: int) -> float:
+        return float(self.D[s, t])
+
+    def path_edges(self, s: int, t: int) -> list[int]:
+        out = []
+        v = int(t)
+        while v != s:
+            e = int(self.P[s, v])
+            if e < 0:
+                return []
+            out.append(e)
+            v = int(self.tails[e])
+        return out[::-1]
+
+
+def _warm() -> None:
+    from .search import CSRGraph
+
+    g = CSRGraph.from_edges(2, np.array([[0, 1], [1, 0]]))
+    t = DenseTable(g, np.array([0, 1]), np.array([1, 0]), np.array([1.0, 1.0]))
+    t.update(np.array([0]), np.array([np.inf, 1.0]))
+    t.update(np.array([0]), np.array([1.0, 1.0]))
+
+
+_warm()
