@@ -23,6 +23,8 @@ from chekhov_app.tubes.profiles import LINE_WIDTH, N_SEGMENTS, _evaluate, _extre
 
 PHASES = N_SEGMENTS - 2
 """Ruckig's 7 phases; its 2 brake segments are zero for every start the fast path solves (builder.py)."""
+_BOUND_SLACK_RAD = 1e-9
+"""Margin of the cheap position bound over rounding (≈1e-15 rad) before a row skips its exact range."""
 LINE_RECORD = 3 + 4 * PHASES
 """A line in the line buffer: first profile ended by the switch (1/0), switch, duration, then the first
 profile's 7 lengths and 7 jerks and the second's (zeros if there is none)."""
@@ -180,61 +182,147 @@ def _line_rows(lines):
 
 
 @numba.njit(cache=True)
-def _compose_rows(line_dt, line_j, res_dt, res_j, res_start, q_a, d, total, t0, dt, jerk, p, v, a):
-    """``profiles._compose`` for lines from rest at s = 0, integrating only the filled columns.
+def _compose_rows(line_dt, line_j, res_dt, res_j, res_start, q_a, d, total, limits_lo, limits_hi, t0, dt, jerk, p,
+                  v, a, ext):
+    """``profiles._compose`` for lines from rest at s = 0, then ``profiles._extremes`` of its rows, in one pass.
 
     The merge is ``_compose``'s. Its rows end in zero-length columns (a row has as many segments as
     switches before ``total``); integrating those leaves the state as it is, so here it is copied
-    instead: the same values (an exact zero may differ in sign, which no check can see).
+    instead: the same values (an exact zero may differ in sign, which no check can see). The
+    extremes (``ext`` (rows, 5)) are ``_extremes``' arithmetic on each filled segment, while its start
+    state is at hand; only the position range, which is compared with the joint limits
+    (``limits_lo``/``limits_hi``) and nothing else, is exact only where it could matter: a row whose
+    chord-and-bulge bound clears the limits by ``_BOUND_SLACK_RAD`` reports the limits themselves
+    (its exact range is inside, rounding included), any other row gets ``_exact_range``.
     """
     ndof = d.shape[0]
     wl = line_dt.shape[1]
     wr = res_dt.shape[1]
     width = dt.shape[1]
+    line_end = np.empty(wl)  # the line's and the residual's switch times as _compose accumulates them,
+    line_jk = np.empty(wl)   # empty segments left out (the merge passes over them anyway)
+    res_end = np.empty(wr)
+    res_jk = np.empty(wr)
     for k in range(line_dt.shape[0]):
+        n_line = 0
+        end = 0.0
+        for c in range(wl):
+            end = end + line_dt[k, c]
+            if line_dt[k, c] > 0.0:
+                line_end[n_line] = end
+                line_jk[n_line] = line_j[k, c]
+                n_line += 1
         for i in range(ndof):
             r = k * ndof + i
+            n_res = 0
+            end = 0.0
+            for c in range(wr):
+                end = end + res_dt[r, c]
+                if res_dt[r, c] > 0.0:
+                    res_end[n_res] = end
+                    res_jk[n_res] = res_j[r, c]
+                    n_res += 1
             for c in range(width):
                 dt[r, c] = 0.0
                 jerk[r, c] = 0.0
             ia = 0
             ib = 0
-            end_a = line_dt[k, 0]
-            end_b = res_dt[r, 0]
             t = 0.0
             col = 0
-            while t < total[k] and col < width:
-                t_next = min(end_a, end_b, total[k])
+            tk = total[k]
+            while t < tk and col < width:
+                end_a = line_end[ia] if ia < n_line else np.inf
+                end_b = res_end[ib] if ib < n_res else np.inf
+                t_next = min(end_a, end_b, tk)
                 if t_next > t:
-                    jl = d[i] * line_j[k, ia] if ia < wl else 0.0
-                    jr = res_j[r, ib] if ib < wr else 0.0
+                    jl = d[i] * line_jk[ia] if ia < n_line else 0.0
+                    jr = res_jk[ib] if ib < n_res else 0.0
                     dt[r, col] = t_next - t
                     jerk[r, col] = jl + jr
                     col += 1
                     t = t_next
-                while ia < wl and end_a <= t:
+                while ia < n_line and line_end[ia] <= t:
                     ia += 1
-                    end_a = end_a + line_dt[k, ia] if ia < wl else np.inf
-                while ib < wr and end_b <= t:
+                while ib < n_res and res_end[ib] <= t:
                     ib += 1
-                    end_b = end_b + res_dt[r, ib] if ib < wr else np.inf
-            p[r, 0] = q_a[i] + 0.0 * d[i] + res_start[r, 0]
-            v[r, 0] = 0.0 * d[i] + res_start[r, 1]
-            a[r, 0] = 0.0 * d[i] + res_start[r, 2]
+            p0 = q_a[i] + 0.0 * d[i] + res_start[r, 0]
+            v0 = 0.0 * d[i] + res_start[r, 1]
+            a0 = 0.0 * d[i] + res_start[r, 2]
+            vpk = abs(v0)
+            apk = abs(a0)
+            jpk = 0.0
+            qlo = p0
+            qhi = p0
             tt = 0.0
-            for s in range(width):
+            for s in range(width):  # _integrate's arithmetic, with the state kept in registers
+                p[r, s] = p0
+                v[r, s] = v0
+                a[r, s] = a0
                 t0[r, s] = tt
-                tt += dt[r, s]
-                if s + 1 < width:
-                    if s < col:
-                        h = dt[r, s]
-                        p[r, s + 1] = p[r, s] + h * (v[r, s] + h * (a[r, s] / 2 + h * jerk[r, s] / 6))
-                        v[r, s + 1] = v[r, s] + h * (a[r, s] + h * jerk[r, s] / 2)
-                        a[r, s + 1] = a[r, s] + h * jerk[r, s]
-                    else:
-                        p[r, s + 1] = p[r, s]
-                        v[r, s + 1] = v[r, s]
-                        a[r, s + 1] = a[r, s]
+                h = dt[r, s]
+                tt += h
+                if s >= col:
+                    continue
+                js = jerk[r, s]  # from here to the end of the loop: _extremes, segment s
+                jpk = max(jpk, abs(js))
+                a1 = a0 + h * js
+                v1 = v0 + h * (a0 + h * js / 2)
+                p1 = p0 + h * (v0 + h * (a0 / 2 + h * js / 6))
+                apk = max(apk, abs(a0), abs(a1))
+                vpk = max(vpk, abs(v0), abs(v1))
+                if js != 0.0:
+                    ts = -a0 / js
+                    if 0.0 < ts < h:
+                        vpk = max(vpk, abs(v0 + ts * (a0 + ts * js / 2)))
+                # a cubic stays within h²/8 · max|p''| of the chord between its ends
+                bulge = h * h / 8 * max(abs(a0), abs(a1))
+                qlo = min(qlo, min(p0, p1) - bulge)
+                qhi = max(qhi, max(p0, p1) + bulge)
+                p0, v0, a0 = p1, v1, a1
+            ext[r, 0] = vpk
+            ext[r, 1] = apk
+            ext[r, 2] = jpk
+            if qlo - _BOUND_SLACK_RAD >= limits_lo[i] and qhi + _BOUND_SLACK_RAD <= limits_hi[i]:
+                ext[r, 3] = limits_lo[i]  # inside the limits whatever the exact range: it is not needed
+                ext[r, 4] = limits_hi[i]
+            else:
+                _exact_range(dt, p, v, a, jerk, r, col, ext)
+
+
+@numba.njit(cache=True)
+def _exact_range(dt, p, v, a, j, r, n_seg, ext):
+    """``profiles._extremes``' position range of row ``r`` (its first ``n_seg`` segments), into ext[r, 3:5]."""
+    qlo = p[r, 0]
+    qhi = p[r, 0]
+    for s in range(n_seg):
+        h = dt[r, s]
+        if h <= 0.0:
+            continue
+        p0, v0, a0, js = p[r, s], v[r, s], a[r, s], j[r, s]
+        p1 = p0 + h * (v0 + h * (a0 / 2 + h * js / 6))
+        qlo = min(qlo, p0, p1)
+        qhi = max(qhi, p0, p1)
+        n = 0
+        r1 = 0.0
+        r2 = 0.0
+        if js != 0.0:
+            disc = a0 * a0 - 2.0 * js * v0
+            if disc >= 0.0:
+                sq = np.sqrt(disc)
+                r1 = (-a0 + sq) / js
+                r2 = (-a0 - sq) / js
+                n = 2
+        elif a0 != 0.0:
+            r1 = -v0 / a0
+            n = 1
+        for m in range(n):
+            ts = r1 if m == 0 else r2
+            if 0.0 < ts < h:
+                pt = p0 + ts * (v0 + ts * (a0 / 2 + ts * js / 6))
+                qlo = min(qlo, pt)
+                qhi = max(qhi, pt)
+    ext[r, 3] = qlo
+    ext[r, 4] = qhi
 
 
 @numba.njit(cache=True)
@@ -252,13 +340,12 @@ def _check_references(ld, lj, res_dt, res_j, res_start, q_a, q_b, d, total, requ
     p = np.empty((rows, width))
     v = np.empty((rows, width))
     a = np.empty((rows, width))
-    _compose_rows(ld, lj, res_dt, res_j, res_start, q_a, d, total, t0, dt, jk, p, v, a)
+    ext = np.empty((rows, 5))
+    _compose_rows(ld, lj, res_dt, res_j, res_start, q_a, d, total, limits[3], limits[4], t0, dt, jk, p, v, a, ext)
     q_end = np.empty((k, 1, NDOF))
     v_end = np.empty((k, 1, NDOF))
     a_end = np.empty((k, 1, NDOF))
     _evaluate(t0, p, v, a, jk, total, total.reshape(k, 1).copy(), NDOF, q_end, v_end, a_end)
-    ext = np.empty((rows, 5))
-    _extremes(dt, p, v, a, jk, ext)
     rtol = 1 + _LIMIT_RTOL
     for r in range(k):
         err = abs(q_end[r, 0, 0] - q_b[0])
@@ -424,8 +511,8 @@ def certify_edge(q_a, q_b, d, goal, limits, res_t, res_j, res_dur, res_jerk, cor
     corner k, joint i, starts in ``corners`` (2, 28)) then the interior random starts (starts in
     ``inner_start``); ``res_j`` their jerks, or empty to derive them (``_derive_jerks``, with the
     per-joint jerk limits ``res_jerk``); ``res_dur``: Ruckig's per-DOF durations. ``lines`` (nd + n,
-    ``LINE_RECORD``): the sweep lines at ``durations``, then the random lines. ``rand_x`` (n, 14), vertices first (``bits`` as drawn: their residuals are corner
-    rows); ``rand_t`` the requested durations and ``taus`` their residual times; ``tau`` the tube's.
+    ``LINE_RECORD``): the sweep lines at ``durations``, then the random lines. ``rand_x`` (n, 14),
+    vertices first (``bits`` as drawn: their residuals are corner rows); ``rand_t`` the requested durations and ``taus`` their residual times; ``tau`` the tube's.
     ``params``: end_tol, duration_tol, corridor_safety. Fills flags per sweep reference (nd·4,
     ``SWEEP_CHECKS``) and per random one (n, ``RANDOM_CHECKS``), the corridor and max deviation (7,),
     and ``stats``: sweep max end error, sweep max duration error, random max end error, random max

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from chekhov_app.robot.limits import NDOF, Limits
-from chekhov_app.tubes.build import build_tube, build_tubes
+from chekhov_app.tubes.build import _build_reference, _configuration, _settings, build_tube, build_tubes, follower_for
 from chekhov_app.tubes.certificate import worst_start
 from chekhov_app.tubes.profiles import corridor_ratio, evaluate_segments
 from chekhov_app.tubes.reference import reference, tube_generator
@@ -135,6 +135,38 @@ def reseed_absorb(tube: FlowTube, rng: np.random.Generator, n: int = 40) -> dict
     return out
 
 
+def build_cost(n_edges: int = 1000, seed: int = 0) -> dict[str, float]:
+    """Per-tube time of ``build_tube`` and of the reference path as ``build_tube`` ran it before the fast
+    builder (validation, a new ``SegmentFollower``, ``build._build_reference``), interleaved on the same
+    random edges and seeds in one process, so machine load hits both alike. ms; CPU (what the tube costs)
+    and wall (what a caller waits, other jobs included), median and p95, and the ratios of the medians."""
+    limits, spec = Limits(), TubeSpec()
+    q_a, q_b = random_edges(limits, n_edges, np.random.default_rng(seed))
+
+    def before(i: int) -> FlowTube:
+        s = _settings(limits, spec)
+        a, b = _configuration(q_a[i], "q_a", limits), _configuration(q_b[i], "q_b", limits)
+        return _build_reference(follower_for(limits, s), a, b, limits, s, np.random.default_rng([seed, i]), None)
+
+    build_tube(q_a[0], q_b[0], limits, spec)
+    before(0)
+    times = {k: [] for k in ("fast_cpu", "fast_wall", "reference_cpu", "reference_wall")}
+    for i in range(n_edges):
+        for name, fn in (("fast", lambda: build_tube(q_a[i], q_b[i], limits, spec, rng=[seed, i])),
+                         ("reference", lambda: before(i))):
+            wall, cpu = time.perf_counter(), time.process_time()
+            fn()
+            times[f"{name}_cpu"].append(time.process_time() - cpu)
+            times[f"{name}_wall"].append(time.perf_counter() - wall)
+    out: dict[str, float] = {"edges": n_edges}
+    for name, values in times.items():
+        out[f"{name}_ms_median"] = 1e3 * float(np.median(values))
+        out[f"{name}_ms_p95"] = 1e3 * float(np.percentile(values, 95))
+    for kind in ("cpu", "wall"):
+        out[f"speedup_{kind}_median"] = out[f"reference_{kind}_ms_median"] / out[f"fast_{kind}_ms_median"]
+    return out
+
+
 def measure(n_edges: int = 400, seed: int = 0, n_falsify: int = 20, pool_workers: int = 0) -> dict[str, object]:
     """Build cost (in-process, one core; and with a process pool if ``pool_workers``), certificate
     figures, falsifier and corridor checks."""
@@ -196,7 +228,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--falsify", type=int, default=20, help="edges to run the falsifier and corridor check on")
     parser.add_argument("--pool", type=int, default=0, help="also time a process pool with this many workers")
+    parser.add_argument("--cost", action="store_true",
+                        help="only time build_tube against the reference path (build_cost) on --edges edges")
     args = parser.parse_args(argv)
+    if args.cost:
+        print(json.dumps(build_cost(args.edges, args.seed), indent=2))
+        return
     print(json.dumps(measure(args.edges, args.seed, args.falsify, args.pool), indent=2))
 
 
