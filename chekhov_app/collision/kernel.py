@@ -50,13 +50,14 @@ _OB = 20  # obstacle row: kind, movable, centre (3), R (9), e (3), bounding-sphe
 # ------------------------------------------------------------------------------------------ forward kinematics
 
 
-@nb.njit(cache=True)
-def _fk(q, chain, geo, W, J, full):
-    """Joint frames, then each geom's world shape row into W (J: scratch (joints + 1, 12), row 0 the identity).
+@nb.njit(cache=True, inline="always")
+def _fk(q, chain, geo, W, J, V, full):
+    """Joint frames, then each moving geom's world centre (into W and V) and axes (into W).
 
     Joint frames are pre-rotated so every joint turns about its local z (``_chain_rows``): a frame is its parent
-    x a fixed placement x Rz(q_i). Capsules and cylinders only get their centre and axis (column 2) unless
-    ``full``; their other rotation columns are left zero.
+    x a fixed placement x Rz(q_i). Capsules and cylinders only need their centre and axis (column 2): their other
+    rotation columns stay as ``_scratch`` left them (zero) unless ``full``. Geoms on the fixed base (joint 0) are
+    placed once by ``_scratch``.
     """
     for i in range(chain.shape[0]):
         p = int(chain[i, 0])
@@ -71,28 +72,63 @@ def _fk(q, chain, geo, W, J, full):
             J[i + 1, 3 * a + 2] = j0 * chain[i, 3] + j1 * chain[i, 6] + j2 * chain[i, 9]
     for g in range(geo.shape[0]):
         j = int(geo[g, 0])
-        W[g, 0] = geo[g, 1]
-        boxy = full or int(geo[g, 1]) == BOX
-        for a in range(3):
-            j0, j1, j2 = J[j, 3 * a], J[j, 3 * a + 1], J[j, 3 * a + 2]
-            W[g, 1 + a] = j0 * geo[g, 12] + j1 * geo[g, 13] + j2 * geo[g, 14] + J[j, 9 + a]
-            W[g, 6 + 3 * a] = j0 * geo[g, 5] + j1 * geo[g, 8] + j2 * geo[g, 11]
-            if boxy:
-                W[g, 4 + 3 * a] = j0 * geo[g, 3] + j1 * geo[g, 6] + j2 * geo[g, 9]
-                W[g, 5 + 3 * a] = j0 * geo[g, 4] + j1 * geo[g, 7] + j2 * geo[g, 10]
-            else:
-                W[g, 4 + 3 * a] = 0.0
-                W[g, 5 + 3 * a] = 0.0
-        W[g, 13], W[g, 14], W[g, 15] = geo[g, 15], geo[g, 16], geo[g, 17]
+        if j == 0 and not full:
+            continue
+        _place(J, j, geo, g, W, V, full or int(geo[g, 1]) == BOX)
+
+
+@nb.njit(cache=True, inline="always")
+def _place(J, j, geo, g, W, V, boxy):
+    """World centre and axes of geom g on joint frame j (all three columns when ``boxy``, else column 2)."""
+    for a in range(3):
+        j0, j1, j2 = J[j, 3 * a], J[j, 3 * a + 1], J[j, 3 * a + 2]
+        x = j0 * geo[g, 12] + j1 * geo[g, 13] + j2 * geo[g, 14] + J[j, 9 + a]
+        W[g, 1 + a] = x
+        V[a, g] = x
+        W[g, 6 + 3 * a] = j0 * geo[g, 5] + j1 * geo[g, 8] + j2 * geo[g, 11]
+        if boxy:
+            W[g, 4 + 3 * a] = j0 * geo[g, 3] + j1 * geo[g, 6] + j2 * geo[g, 9]
+            W[g, 5 + 3 * a] = j0 * geo[g, 4] + j1 * geo[g, 7] + j2 * geo[g, 10]
 
 
 @nb.njit(cache=True)
-def _scratch(chain, geo):
-    """(W, J): per-geom world rows and joint frames, J[0] the identity (the universe)."""
-    W = np.empty((geo.shape[0], 16))
+def _scratch(chain, geo, topo):
+    """(W, J, V): per-geom world shape rows, joint frames (J[0] the identity: the universe), and the broad
+    phase's rows V = [geom centre x, y, z, bounding radius, then per chunk its sphere x, y, z, r]. Kinds,
+    extents, the fixed base's geoms and fixed chunks are filled here, once per call."""
+    G = geo.shape[0]
+    W = np.zeros((G, 16))
     J = np.zeros((chain.shape[0] + 1, 12))
     J[0, 0] = J[0, 4] = J[0, 8] = 1.0
-    return W, J
+    V = np.zeros((4 + int(topo[0, 0]), max(G, 4)))
+    for g in range(G):
+        V[3, g] = geo[g, 18]
+        W[g, 0] = geo[g, 1]
+        W[g, 13], W[g, 14], W[g, 15] = geo[g, 15], geo[g, 16], geo[g, 17]
+        if int(geo[g, 0]) == 0:
+            _place(J, 0, geo, g, W, V, True)
+    for c in range(int(topo[0, 0])):
+        if topo[1 + c, 2]:
+            _chunk_sphere(V, c, topo[1 + c, 0], topo[1 + c, 1])
+    return W, J, V
+
+
+@nb.njit(cache=True, inline="always")
+def _chunk_sphere(V, c, start, end):
+    """Bounding sphere of geoms start..end-1 (their spheres) into V[4 + c, 0:4]: centroid and radius."""
+    x = y = z = 0.0
+    for g in range(start, end):
+        x += V[0, g]
+        y += V[1, g]
+        z += V[2, g]
+    n = end - start
+    x, y, z = x / n, y / n, z / n
+    r = 0.0
+    for g in range(start, end):
+        dx, dy, dz = V[0, g] - x, V[1, g] - y, V[2, g] - z
+        r = max(r, np.sqrt(dx * dx + dy * dy + dz * dz) + V[3, g])
+    K = V[4 + c]
+    K[0], K[1], K[2], K[3] = x, y, z, r * (1.0 + 1e-12) + 1e-12
 
 
 # ------------------------------------------------------------------------------------------ exact pieces
@@ -308,7 +344,7 @@ def _cyl_vs_box(S, iscale, irad, B, margin, band):
                        0.0, 0.0, 0.0, CYLINDER, S[14], h, S[14], 0.0, iscale, irad, B, margin, band)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _env_state(W, g, geo, obs, o, margin, band):
     kind = int(obs[o, 0])
     gk = int(geo[g, 1])
@@ -336,7 +372,7 @@ def _env_state(W, g, geo, obs, o, margin, band):
     return UNDECIDED
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _self_state(W, i, j, geo, margin, band):
     ki, kj = int(geo[i, 1]), int(geo[j, 1])
     if ki == BOX or kj == BOX:
@@ -356,99 +392,128 @@ def _self_state(W, i, j, geo, margin, band):
     return _round_state(S, T, margin, band)
 
 
-@nb.njit(cache=True)
-def _near(W, g, rg, x, y, z, ro, reach):
-    """Bounding spheres within reach of each other (the broad phase)."""
-    dx, dy, dz = W[g, 1] - x, W[g, 2] - y, W[g, 3] - z
-    lim = rg + ro + reach
-    return dx * dx + dy * dy + dz * dz <= lim * lim
+@nb.njit(cache=True, inline="always")
+def _state(q, chain, geo, obs, topo, prm, W, J, V):
+    """VALID / INVALID / UNDECIDED of one configuration (W, J, V: scratch from _scratch).
 
-
-@nb.njit(cache=True)
-def _state(q, chain, geo, obs, pairs, prm, W, J):
-    """VALID / INVALID / UNDECIDED of one configuration (W, J: scratch from _scratch)."""
-    _fk(q, chain, geo, W, J, False)
+    Two-level broad phase: chunks (runs of geoms on neighbouring links, ``_chunks``) get a bounding sphere per
+    configuration; an obstacle, or a self-pair group's two chunks, far from them skips all their geoms. Then
+    per geom its bounding sphere (and a box obstacle's own extent), then the narrow phase.
+    """
+    _fk(q, chain, geo, W, J, V, False)
     me, ms, band = prm[0], prm[1], prm[2]
     und = False
-    G = geo.shape[0]
+    C, NG = int(topo[0, 0]), int(topo[0, 1])
+    X, Y, Z, RB = V[0], V[1], V[2], V[3]
+    for c in range(C):
+        if not topo[1 + c, 2]:
+            _chunk_sphere(V, c, topo[1 + c, 0], topo[1 + c, 1])
     for o in range(obs.shape[0]):
         movable = obs[o, 1] != 0.0
         kind = int(obs[o, 0])
         ox, oy, oz, ro = obs[o, 2], obs[o, 3], obs[o, 4], obs[o, 17]
         boxy = kind == BOX or kind == HULL
-        for g in range(G):
-            if geo[g, 2] != 0.0 and not movable:
+        half = kind == HALFSPACE
+        nx, ny, nz = obs[o, 7], obs[o, 10], obs[o, 13]
+        for c in range(C):
+            if topo[1 + c, 2] and not movable:
                 continue  # the fixed base is tested against movable obstacles only
-            rg = geo[g, 18]
-            # broad phase: the geom's bounding sphere against the obstacle's (and a box's or the plane's own shape)
-            if kind == HALFSPACE:
-                if (obs[o, 7] * (W[g, 1] - ox) + obs[o, 10] * (W[g, 2] - oy) + obs[o, 13] * (W[g, 3] - oz) - rg
-                        > me + band):
+            K = V[4 + c]
+            if not _sphere_near(K[0], K[1], K[2], K[3], ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz, me + band):
+                continue
+            for g in range(topo[1 + c, 0], topo[1 + c, 1]):
+                if not _sphere_near(X[g], Y[g], Z[g], RB[g], ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz,
+                                    me + band):
                     continue
-            else:
-                dx, dy, dz = W[g, 1] - ox, W[g, 2] - oy, W[g, 3] - oz
-                lim = rg + me + band
-                if dx * dx + dy * dy + dz * dz > (lim + ro) * (lim + ro):
-                    continue
-                if boxy:
-                    l0 = obs[o, 5] * dx + obs[o, 8] * dy + obs[o, 11] * dz
-                    l1 = obs[o, 6] * dx + obs[o, 9] * dy + obs[o, 12] * dz
-                    l2 = obs[o, 7] * dx + obs[o, 10] * dy + obs[o, 13] * dz
-                    if _axis_d2(l0, obs[o, 14]) + _axis_d2(l1, obs[o, 15]) + _axis_d2(l2, obs[o, 16]) > lim * lim:
-                        continue
-            st = _env_state(W, g, geo, obs, o, me, band)
+                st = _env_state(W, g, geo, obs, o, me, band)
+                if st == HIT:
+                    return INVALID
+                und |= st == UNDECIDED
+    reach = ms + band
+    for k in range(1 + C, 1 + C + NG):
+        a, b = 4 + topo[k, 0], 4 + topo[k, 1]
+        dx, dy, dz = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+        lim = V[a, 3] + V[b, 3] + reach
+        if a != b and dx * dx + dy * dy + dz * dz > lim * lim:
+            continue
+        for m in range(topo[k, 2], topo[k, 3]):
+            i, j = topo[m, 0], topo[m, 1]
+            dx, dy, dz = X[j] - X[i], Y[j] - Y[i], Z[j] - Z[i]
+            lim = RB[i] + RB[j] + reach
+            if dx * dx + dy * dy + dz * dz > lim * lim:
+                continue
+            st = _self_state(W, i, j, geo, ms, band)
             if st == HIT:
                 return INVALID
             und |= st == UNDECIDED
-    for k in range(pairs.shape[0]):
-        i, j = pairs[k, 0], pairs[k, 1]
-        if not _near(W, i, geo[i, 18], W[j, 1], W[j, 2], W[j, 3], geo[j, 18], ms + band):
-            continue
-        st = _self_state(W, i, j, geo, ms, band)
-        if st == HIT:
-            return INVALID
-        und |= st == UNDECIDED
     return UNDECIDED if und else VALID
+
+
+@nb.njit(cache=True, inline="always")
+def _sphere_near(x, y, z, r, ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz, reach):
+    """A sphere within reach of obstacle o: the plane for a half-space, else the obstacle's bounding sphere and,
+    for a box, the box itself."""
+    if half:
+        return nx * (x - ox) + ny * (y - oy) + nz * (z - oz) - r <= reach
+    dx, dy, dz = x - ox, y - oy, z - oz
+    lim = r + reach
+    if dx * dx + dy * dy + dz * dz > (lim + ro) * (lim + ro):
+        return False
+    if not boxy:
+        return True
+    l0 = obs[o, 5] * dx + obs[o, 8] * dy + obs[o, 11] * dz
+    l1 = obs[o, 6] * dx + obs[o, 9] * dy + obs[o, 12] * dz
+    l2 = nx * dx + ny * dy + nz * dz
+    return _axis_d2(l0, obs[o, 14]) + _axis_d2(l1, obs[o, 15]) + _axis_d2(l2, obs[o, 16]) <= lim * lim
+
+
+@nb.njit(cache=True, nogil=True)
+def _run(Q, chain, geo, obs, topo, prm, out, und, scan):
+    """States of the rows of Q into ``out``. With ``scan``: stop at the first INVALID row and return its index
+    (-1 if none), the UNDECIDED rows before it in ``und``, terminated by -1. The one loop every entry point calls,
+    so the inlined pair tests are compiled once."""
+    W, J, V = _scratch(chain, geo, topo)
+    m = 0
+    for n in range(Q.shape[0]):
+        st = _state(Q[n], chain, geo, obs, topo, prm, W, J, V)
+        out[n] = st
+        if scan:
+            if st == INVALID:
+                und[m] = -1
+                return n
+            if st == UNDECIDED:
+                und[m] = n
+                m += 1
+    und[m] = -1
+    return -1
 
 
 _ARGS = "float64[:, ::1], float64[:, ::1], float64[:, ::1], int64[:, ::1], float64[::1]"
 
 
 @nb.njit(f"int64(float64[::1], {_ARGS})", cache=True, nogil=True)
-def _classify_one(q, chain, geo, obs, pairs, prm):
+def _classify_one(q, chain, geo, obs, topo, prm):
     """State of one configuration; -1 when q has the wrong length or is not finite."""
     if q.shape[0] != chain.shape[0]:
         return -1
     for i in range(q.shape[0]):
         if not np.isfinite(q[i]):
             return -1
-    W, J = _scratch(chain, geo)
-    return _state(q, chain, geo, obs, pairs, prm, W, J)
+    out = np.empty(1, np.int8)
+    _run(q.reshape((1, q.shape[0])), chain, geo, obs, topo, prm, out, np.empty(1, np.int64), False)
+    return out[0]
 
 
 @nb.njit(f"void(float64[:, ::1], {_ARGS}, int8[::1])", cache=True, nogil=True)
-def _classify(Q, chain, geo, obs, pairs, prm, out):
-    W, J = _scratch(chain, geo)
-    for n in range(Q.shape[0]):
-        out[n] = _state(Q[n], chain, geo, obs, pairs, prm, W, J)
+def _classify(Q, chain, geo, obs, topo, prm, out):
+    _run(Q, chain, geo, obs, topo, prm, out, np.empty(1, np.int64), False)
 
 
 @nb.njit(f"int64(float64[:, ::1], {_ARGS}, int64[::1])", cache=True, nogil=True)
-def _scan(Q, chain, geo, obs, pairs, prm, und):
+def _scan(Q, chain, geo, obs, topo, prm, und):
     """Index of the first INVALID configuration (-1 if none); the UNDECIDED ones before it go into ``und``,
     terminated by -1."""
-    W, J = _scratch(chain, geo)
-    m = 0
-    for n in range(Q.shape[0]):
-        st = _state(Q[n], chain, geo, obs, pairs, prm, W, J)
-        if st == INVALID:
-            und[m] = -1
-            return n
-        if st == UNDECIDED:
-            und[m] = n
-            m += 1
-    und[m] = -1
-    return -1
+    return _run(Q, chain, geo, obs, topo, prm, np.empty(Q.shape[0], np.int8), und, True)
 
 
 # ------------------------------------------------------------------------------------------ building
@@ -578,6 +643,54 @@ def obstacle_row(geometry, rotation, translation, movable: bool) -> np.ndarray:
     return row
 
 
+_CHUNK_RADIUS_M = 0.35
+"""Neighbouring links' geoms share a broad-phase chunk while its sphere stays this small (speed only)."""
+
+
+def _chunks(chain: np.ndarray, geo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(chunk of each geom, chunk rows [start, end, fixed, 0]): geoms in model order cut into runs on the same or
+    neighbouring links whose mean bounding-sphere radius over random configurations stays under
+    ``_CHUNK_RADIUS_M``; the fixed base is a chunk of its own. Any partition is correct; this one is fast."""
+    G = len(geo)
+    topo0 = np.zeros((1, 4), np.int64)
+    rng = np.random.default_rng(0)
+    centres = np.empty((64, G, 3))
+    for n in range(len(centres)):
+        centres[n] = _fk_py(rng.uniform(-np.pi, np.pi, len(chain)), chain, geo, topo0)[:, 1:4]
+    radius = geo[:, 18]
+    rows, start = [], 0
+    for g in range(1, G + 1):
+        if g < G and bool(geo[g, 2]) == bool(geo[start, 2]):
+            c = centres[:, start:g + 1].mean(axis=1, keepdims=True)
+            r = np.linalg.norm(centres[:, start:g + 1] - c, axis=2) + radius[start:g + 1]
+            if r.max(axis=1).mean() <= _CHUNK_RADIUS_M or geo[start, 2]:
+                continue
+        rows.append((start, g, int(geo[start, 2] != 0), 0))
+        start = g
+    chunk_of = np.concatenate([np.full(e - s, k) for k, (s, e, _, _) in enumerate(rows)]).astype(np.int64)
+    return chunk_of, np.array(rows, np.int64).reshape(-1, 4)
+
+
+def _topology(chunks: np.ndarray, chunk_of: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """The kernel's int64 table: header [chunks C, groups NG, pairs P, 0], C chunk rows, NG self-pair groups
+    [chunk a, chunk b, first pair row, end pair row] (pairs sorted by chunk pair), then the P pairs [i, j, 0, 0]."""
+    a, b = chunk_of[pairs[:, 0]], chunk_of[pairs[:, 1]]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    order = np.lexsort((hi, lo))
+    pairs, lo, hi = pairs[order], lo[order], hi[order]
+    starts = np.flatnonzero(np.r_[True, (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])]) if len(pairs) else np.zeros(0, int)
+    ends = np.r_[starts[1:], len(pairs)].astype(np.int64)
+    C, NG = len(chunks), len(starts)
+    base = 1 + C + NG
+    topo = np.zeros((base + len(pairs), 4), np.int64)
+    topo[0, :3] = C, NG, len(pairs)
+    topo[1:1 + C] = chunks
+    topo[1 + C:base, 0], topo[1 + C:base, 1] = lo[starts], hi[starts]
+    topo[1 + C:base, 2], topo[1 + C:base, 3] = base + starts, base + ends
+    topo[base:, :2] = pairs
+    return topo
+
+
 class CollisionKernel:
     """The robot's chain, geoms and self pairs plus an obstacle table, classified in numba.
 
@@ -596,6 +709,7 @@ class CollisionKernel:
         self._geo = np.ascontiguousarray(_geom_rows(robot, A))
         self._prm = np.array([max(min_margin_m, margin_m), max(min_margin_m, self_margin_m), band_m])
         self._obs = np.zeros((0, _OB))
+        self._chunk_of, self._chunk_rows = _chunks(self._chain, self._geo)
         self.set_self_pairs(self_pairs)
 
     @property
@@ -611,7 +725,8 @@ class CollisionKernel:
         P = np.asarray(list(pairs), np.int64).reshape(-1, 2)
         if len(P) and (P.min() < 0 or P.max() >= len(self._geo)):
             raise ValueError("self_pairs: geom index out of range")
-        self._pairs = np.ascontiguousarray(P)
+        self._pairs = P
+        self._topo = _topology(self._chunk_rows, self._chunk_of, P)
 
     def set_obstacles(self, rows: Sequence[np.ndarray]) -> None:
         """Replace the obstacle table (rows from ``obstacle_row``, in the caller's slot order)."""
@@ -634,12 +749,12 @@ class CollisionKernel:
     def state(self, q: np.ndarray) -> int:
         """VALID, INVALID or UNDECIDED for one configuration (a float64 vector of nq finite angles)."""
         try:
-            s = _classify_one(q, self._chain, self._geo, self._obs, self._pairs, self._prm)
+            s = _classify_one(q, self._chain, self._geo, self._obs, self._topo, self._prm)
         except TypeError:  # read-only, non-contiguous or not float64: a fresh array matches the signature
             q = np.array(q, dtype=np.float64)
             if q.ndim != 1:
                 raise ValueError(f"q: expected a vector of {self.nq} joint angles, got shape {q.shape}") from None
-            s = _classify_one(q, self._chain, self._geo, self._obs, self._pairs, self._prm)
+            s = _classify_one(q, self._chain, self._geo, self._obs, self._topo, self._prm)
         if s < 0:
             raise ValueError("q: expected finite joint angles")
         return s
@@ -648,19 +763,19 @@ class CollisionKernel:
         """(N,) int8 states of the rows of Q."""
         Q = self._Q(Q)
         out = np.empty(len(Q), np.int8)
-        _classify(Q, self._chain, self._geo, self._obs, self._pairs, self._prm, out)
+        _classify(Q, self._chain, self._geo, self._obs, self._topo, self._prm, out)
         return out
 
     def scan(self, Q) -> tuple[int, np.ndarray]:
         """(first INVALID row or -1, UNDECIDED rows before it): the early-exit pass of a segment check."""
         Q = self._Q(Q)
         und = np.empty(len(Q) + 1, np.int64)
-        first = int(_scan(Q, self._chain, self._geo, self._obs, self._pairs, self._prm, und))
+        first = int(_scan(Q, self._chain, self._geo, self._obs, self._topo, self._prm, und))
         return first, und[: int(np.argmax(und < 0))]
 
     def geom_poses(self, q) -> np.ndarray:
         """(G, 4, 4) world poses of the robot geoms by the kernel's own forward kinematics (for tests)."""
-        W = _fk_py(np.ascontiguousarray(q, np.float64), self._chain, self._geo)
+        W = _fk_py(np.ascontiguousarray(q, np.float64), self._chain, self._geo, self._topo)
         H = np.tile(np.eye(4), (len(W), 1, 1))
         H[:, :3, :3] = W[:, 4:13].reshape(-1, 3, 3)
         H[:, :3, 3] = W[:, 1:4]
@@ -668,9 +783,9 @@ class CollisionKernel:
 
 
 @nb.njit(cache=True)
-def _fk_py(q, chain, geo):
-    W, J = _scratch(chain, geo)
-    _fk(q, chain, geo, W, J, True)
+def _fk_py(q, chain, geo, topo):
+    W, J, V = _scratch(chain, geo, topo)
+    _fk(q, chain, geo, W, J, V, True)
     return W
 
 
@@ -721,7 +836,7 @@ def benchmark(scene_path: str | None = None, n: int = 20000, seed: int = 0, clut
     if not np.array_equal(checker._coal_valid_batch(Q[:m]), checker.is_valid_batch(Q[:m])):
         raise AssertionError("the kernel path and coal disagree")
     # segment checks: from valid configurations, 0.05 rad steps towards a random one (up to 0.5 rad away)
-    starts = Q[checker.is_valid_batch(Q[:400])][:100]
+    starts = Q[:400][checker.is_valid_batch(Q[:400])][:100]
     segs = []
     for a in starts:
         b = a + np.clip(rng.normal(0, 0.3, a.shape), -0.5, 0.5)
