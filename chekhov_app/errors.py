@@ -6,6 +6,7 @@ so the CLI can print ``str(err)`` and exit without a traceback.
 
 from __future__ import annotations
 
+import numbers
 import re
 import reprlib
 
@@ -70,9 +71,19 @@ def brief(value: object, limit: int = 80) -> str:
 
 
 def real_floats(value: object) -> np.ndarray:
-    """``np.array(value, dtype=float)`` (a copy) that refuses complex input with TypeError, which callers turn into
-    their one-line error; numpy itself would drop the imaginary part with only a ComplexWarning."""
+    """``np.array(value, dtype=float)`` (a copy) of real numbers only, else TypeError (callers turn it into their
+    one-line error naming the argument). numpy itself would drop an imaginary part with only a ComplexWarning,
+    read a bool as 0 or 1, and parse text ("1.5" becomes 1.5), silently; a list that mixes a bool into floats
+    even comes back with a float dtype, so a list's leaves are checked one by one (arrays by their dtype)."""
     raw = np.asarray(value)
-    if raw.dtype.kind == "c":
-        raise TypeError("complex values")
+    kind = raw.dtype.kind
+    if kind in "iuf" and isinstance(value, np.ndarray):
+        return raw.astype(float)
+    if kind not in "iufO":
+        raise TypeError(f"{raw.dtype} values are not real numbers")
+    for x in (raw if kind == "O" else np.asarray(value, dtype=object)).flat:
+        if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iuf":
+            continue  # a 0-d numeric array in a list is a number
+        if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
+            raise TypeError(f"{type(x).__name__} values are not real numbers")
     return raw.astype(float)

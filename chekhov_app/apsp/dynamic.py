@@ -26,6 +26,8 @@ shortest path contains a zombie, so a purge needs no fixup. See docs/apsp.md for
 
 from __future__ import annotations
 
+import math
+import numbers
 import operator
 import time
 from dataclasses import dataclass
@@ -95,7 +97,7 @@ def tie_breaks(seed: int, edge_ids: np.ndarray) -> np.ndarray:
 
 def _as_index(name: str, value: object, n: int) -> int:
     try:
-        i = operator.index(value)  # type: ignore[arg-type]
+        i = _integer(value)
     except TypeError:
         raise ValueError(f"{name}: expected an integer vertex id, got {brief(value)}") from None
     if not 0 <= i < n:
@@ -140,25 +142,25 @@ class DynamicAPSP:
     ) -> None:
         t0 = time.perf_counter()
         try:
-            n = operator.index(n)
+            n = _integer(n)
         except TypeError:
             raise ValueError(f"n: expected an integer vertex count, got {brief(n)}") from None
         if not 0 <= n <= MAX_VERTICES:
             raise ValueError(f"n: vertex count {brief(n)} outside [0, {MAX_VERTICES}]")
         try:
-            scale = operator.index(scale)
+            scale = _integer(scale)
         except TypeError:
             raise ValueError(f"scale: expected an integer, got {brief(scale)}") from None
         if scale < 1:
             raise ValueError(f"scale: must be >= 1, got {brief(scale)}")
         if scale > MAX_SCALE:
             raise ValueError(f"scale: must be <= MAX_SCALE = {MAX_SCALE} units per weight unit, got {brief(scale)}")
-        if not (isinstance(rebuild_fraction, (int, float)) and 0.0 < rebuild_fraction):
+        if not (_is_real(rebuild_fraction) and 0.0 < rebuild_fraction):  # inf: never rebuild by batch size
             raise ValueError(f"rebuild_fraction: must be a number > 0, got {brief(rebuild_fraction)}")
-        if not (isinstance(rebuild_threshold, (int, float)) and 0.0 < rebuild_threshold):
+        if not (_is_real(rebuild_threshold) and 0.0 < rebuild_threshold):  # inf: never rebuild by prediction
             raise ValueError(f"rebuild_threshold: must be a number > 0, got {brief(rebuild_threshold)}")
-        if not (isinstance(zombie_limit, (int, float)) and 0.0 <= zombie_limit):
-            raise ValueError(f"zombie_limit: must be a number >= 0, got {brief(zombie_limit)}")
+        if not (_is_real(zombie_limit) and 0.0 <= zombie_limit < math.inf):  # it sizes an int count of zombies
+            raise ValueError(f"zombie_limit: must be a finite number >= 0, got {brief(zombie_limit)}")
         if isinstance(seed, (bool, np.bool_)):
             raise ValueError(f"seed: expected an integer, got {seed}")
         try:
@@ -345,7 +347,8 @@ class DynamicAPSP:
         bad = np.flatnonzero((ids < 0) | (ids >= self._m))
         if bad.size:
             raise ValueError(f"edge_ids: edge id {ids[bad[0]]} out of range [0, {self._m})")
-        if _is_real(new_weights) and np.ndim(new_weights) == 0:  # _is_real first: ndim of a ragged nest raises
+        # one number for the whole batch (checked first: the ndim of a ragged nest raises)
+        if (_is_real(new_weights) or _is_real_array(new_weights)) and np.ndim(new_weights) == 0:
             new_weights = np.full(len(ids), float(new_weights))  # type: ignore[arg-type]
         w, fixed = self._weights_checked("new_weights", new_weights, len(ids))
         if len(np.unique(ids)) != len(ids):
@@ -617,6 +620,8 @@ class DynamicAPSP:
 
 
 def _pairs(name: str, value: object) -> list:
+    if isinstance(value, (str, bytes)):  # iterable, but of characters, not pairs ("" would be no edges)
+        raise ValueError(f"{name}: expected an iterable of (vertex, weight) pairs, got {brief(value)}")
     try:
         return list(value)  # type: ignore[call-overload]
     except TypeError:  # not iterable, or a 0-d array
@@ -632,9 +637,19 @@ def _pair_weights(pairs: list) -> np.ndarray:
 
 
 def _is_real(x: object) -> bool:
-    if isinstance(x, np.ndarray):
-        return x.dtype.kind in "iuf"
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+    """A real number (Python, numpy, Fraction), not a bool."""
+    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
+
+
+def _is_real_array(x: object) -> bool:
+    return isinstance(x, np.ndarray) and x.dtype.kind in "iuf"
+
+
+def _integer(x: object) -> int:
+    """``operator.index`` without bools (True is not vertex 1); TypeError otherwise."""
+    if isinstance(x, (bool, np.bool_)):
+        raise TypeError("a bool is not an integer")
+    return operator.index(x)  # type: ignore[arg-type]
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

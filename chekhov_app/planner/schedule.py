@@ -39,17 +39,27 @@ MAX_EVENTS = 1024
 #: Most events ``Windows.from_mapping`` / ``unconstrained`` lay out: far above any plan (a scene's task has at most
 #: 64 goals on a roadmap of at most 5000 nodes), low enough that a mistaken count cannot allocate gigabytes.
 MAX_CHAIN_EVENTS = 1 << 20
+#: Largest finite time or duration an argument may hold (1e9 s, 31.7 years): far past any task, and float64 still
+#: resolves 0.12 us there; past it event times a microsecond apart merge and a schedule silently loses its
+#: durations (start_s = 1e226 gave every event the same time). No bound is written as inf.
+MAX_TIME_S = 1e9
 
 
 def _readonly(values: object, name: str, n: int | None = None) -> np.ndarray:
+    """A read-only 1-D float copy of times or durations: no NaN, finite ones within MAX_TIME_S."""
     try:
-        arr = real_floats(values).reshape(-1)
-    except (TypeError, ValueError, OverflowError):  # ragged nests, dicts, complex, text
+        arr = real_floats(values)
+    except (TypeError, ValueError, OverflowError):  # ragged nests, dicts, complex, text, bools
         raise ValueError(f"{name}: expected real numbers, got {brief(values)}") from None
+    if arr.ndim != 1:  # a column or a scalar is not silently flattened into a vector
+        raise ValueError(f"{name}: expected a 1-D sequence of numbers, got shape {arr.shape}")
     if n is not None and arr.shape != (n,):
         raise ValueError(f"{name}: expected {n} values, got {arr.size}")
     if np.any(np.isnan(arr)):
         raise ValueError(f"{name}: values must not be NaN ({brief(arr.tolist())})")
+    if np.any(np.isfinite(arr) & (np.abs(arr) > MAX_TIME_S)):
+        raise ValueError(f"{name}: finite values must be within {MAX_TIME_S:g} s; use inf for no bound "
+                         f"({brief(arr.tolist())})")
     arr.setflags(write=False)
     return arr
 
@@ -66,6 +76,14 @@ def _real(value: object, name: str) -> float:
         return float(value)
     except (TypeError, ValueError, OverflowError):  # e.g. an int beyond the float range
         raise ValueError(f"{name}: {brief(value)} is not representable as a float") from None
+
+
+def _time(value: object, name: str) -> float:
+    """A real number (see ``_real``) that, when finite, is within MAX_TIME_S."""
+    t = _real(value, name)
+    if math.isfinite(t) and abs(t) > MAX_TIME_S:
+        raise ValueError(f"{name}: must be within {MAX_TIME_S:g} s (got {brief(value)})")
+    return t
 
 
 def _pair(value: object, name: str) -> tuple[float, float]:
@@ -189,8 +207,9 @@ class Windows:
 
 
 def _names(value: object) -> tuple[str, ...]:
-    if isinstance(value, (str, bytes)):
-        raise ValueError(f"windows.names: expected a sequence of names, got {brief(value)}")
+    if isinstance(value, (str, bytes, Mapping)):  # iterable, but of characters or keys ({} would be no names)
+        raise ValueError(f"windows.names: expected a sequence of names (Windows.from_mapping takes a mapping), "
+                         f"got {brief(value)}")
     try:
         names = tuple(value)  # type: ignore[arg-type]
     except TypeError:  # not iterable, or a 0-d array
@@ -271,7 +290,7 @@ def _build(
 ) -> _Chain:
     _check_durations(durations)
     n_ev = durations.n_segments + 1
-    start_s = _real(start_s, "start_s")
+    start_s = _time(start_s, "start_s")
     if not math.isfinite(start_s):
         raise ValueError(f"start_s: must be finite (got {start_s})")
     if windows is None:
@@ -284,6 +303,8 @@ def _build(
         d_min, d_max = _pair(total_s, "total_s")
         if not (math.isfinite(d_min) and 0.0 <= d_min <= d_max):
             raise ValueError(f"total_s: need finite 0 <= d_min <= d_max (got [{d_min}, {d_max}])")
+        _time(d_max, "total_s[1]")
+        _time(d_min, "total_s[0]")
         total_s = (d_min, d_max)
     none = _Src("none", -1, math.nan)
     ch = _Chain([-math.inf] * n_ev, [math.inf] * n_ev, [none] * n_ev, [none] * n_ev,
@@ -414,7 +435,10 @@ def _preferences(durations: SegmentBounds, preferred_s: object, alpha: float) ->
     if not (math.isfinite(alpha) and alpha >= 1.0):
         raise ValueError(f"alpha: must be finite and >= 1 (a preference below T_min is unreachable), got {alpha}")
     if preferred_s is None:
-        return (alpha * durations.lower_s).tolist()
+        pref = alpha * durations.lower_s
+        if pref.size and pref.max() > MAX_TIME_S:
+            raise ValueError(f"alpha: alpha * T_min reaches {pref.max():g} s, past {MAX_TIME_S:g} s (got {brief(alpha)})")
+        return pref.tolist()
     pref = _readonly(preferred_s, "preferred_s", durations.n_segments)
     if not np.all(np.isfinite(pref)) or np.any(pref < 0):
         raise ValueError(f"preferred_s: durations must be finite and >= 0 ({brief(pref.tolist())})")
@@ -489,10 +513,10 @@ def reschedule(
         raise ValueError(f"executed_s: need 1..{n} executed events (t_0 first) for {n} segments, got {k}")
     if not np.all(np.isfinite(done)) or np.any(np.diff(done) < 0):
         raise ValueError(f"executed_s: times must be finite and non-decreasing ({brief(done.tolist())})")
-    now_s = _real(now_s, "now_s")
-    remaining_min_s = _real(remaining_min_s, "remaining_min_s")
+    now_s = _time(now_s, "now_s")
+    remaining_min_s = _time(remaining_min_s, "remaining_min_s")
     if remaining_max_s is not None:
-        remaining_max_s = _real(remaining_max_s, "remaining_max_s")
+        remaining_max_s = _time(remaining_max_s, "remaining_max_s")
     alpha = _real(alpha, "alpha")
     if not (math.isfinite(now_s) and now_s >= done[-1]):
         raise ValueError(f"now_s: must be finite and >= the last executed event {done[-1]} s (got {now_s})")
@@ -503,7 +527,7 @@ def reschedule(
     pref = _preferences(durations, preferred_s, alpha)
     if current_target_s is None:
         current_target_s = now_s + alpha * remaining_min_s
-    elif not math.isfinite(current_target_s := _real(current_target_s, "current_target_s")):
+    elif not math.isfinite(current_target_s := _time(current_target_s, "current_target_s")):
         raise ValueError(f"current_target_s: must be finite (got {current_target_s})")
 
     ch = _build(durations, float(done[0]), windows, total_s, skip_windows_before=k)
@@ -557,7 +581,7 @@ def minimal_network(n_events: int, constraints: Iterable[tuple[int, int, float, 
         i, j = _index(item[0], f"constraints[{c}][0]"), _index(item[1], f"constraints[{c}][1]")
         if not (0 <= i < n and 0 <= j < n):
             raise ValueError(f"constraints[{c}]: event index ({brief(i)}, {brief(j)}) outside 0..{n - 1}")
-        lo, hi = _real(item[2], f"constraints[{c}][2]"), _real(item[3], f"constraints[{c}][3]")
+        lo, hi = _time(item[2], f"constraints[{c}][2]"), _time(item[3], f"constraints[{c}][3]")
         if math.isnan(lo) or math.isnan(hi) or lo == math.inf or hi == -math.inf:
             raise ValueError(f"constraints[{c}]: bounds [{lo}, {hi}] must be numbers with lo < inf and hi > -inf")
         d[i, j] = min(d[i, j], hi)

@@ -17,6 +17,13 @@ IKFailure = Literal["unreachable", "limits", "collision"]
 
 POSITION_TOLERANCE_M = 1e-4
 ROTATION_TOLERANCE_RAD = 1e-3
+#: Upper bounds of the tolerances ``Robot.ik`` takes: a position tolerance past a metre accepts a tool anywhere in
+#: the arm's reach, so its "solution" answers nothing; a rotation error is at most pi (pi: any orientation).
+MAX_POSITION_TOLERANCE_M = 1.0
+MAX_ROTATION_TOLERANCE_RAD = np.pi
+#: Most random restarts one ``Robot.ik`` call makes: each is a full attempt (milliseconds), so a larger count is
+#: minutes of search on a pose that has no solution within the limits, where the answer comes after the last one.
+MAX_RESTARTS = 10_000
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping
@@ -18,9 +19,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import SceneError, brief, real_floats
-from ._checks import NDOF, joint_matrix, joint_vector, pose_matrix
+from ._checks import MAX_ABS, NDOF, joint_matrix, joint_vector, pose_matrix
 from .dynamics import TorqueAccelerationBound, torque_acceleration_bound
-from .ik import POSITION_TOLERANCE_M, ROTATION_TOLERANCE_RAD, IKResult, IKSolver
+from .ik import (MAX_POSITION_TOLERANCE_M, MAX_RESTARTS, MAX_ROTATION_TOLERANCE_RAD, POSITION_TOLERANCE_M,
+                 ROTATION_TOLERANCE_RAD, IKResult, IKSolver)
 from .limits import Limits
 from .mjcf import DEFAULT_MJCF_PATH, JOINT_NAMES, robot_xml
 
@@ -259,13 +261,14 @@ class Robot:
         fid = self.frame_id(frame)
         target = pin.SE3(pose_matrix(pose, "pose"))
         seeds = [NEUTRAL_Q if seed is None else joint_vector(seed, "seed")]
-        if not isinstance(restarts, (int, np.integer)) or restarts < 0:
-            raise ValueError(f"restarts: expected a non-negative integer, got {brief(restarts)}")
-        if not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
+        if not _is_integer(restarts) or not 0 <= restarts <= MAX_RESTARTS:
+            raise ValueError(f"restarts: expected an integer in [0, {MAX_RESTARTS}], got {brief(restarts)}")
+        if not _is_integer(max_iterations) or max_iterations < 1:
             raise ValueError(f"max_iterations: expected a positive integer, got {brief(max_iterations)}")
-        for name, tol in (("position_tolerance_m", position_tolerance_m), ("rotation_tolerance_rad", rotation_tolerance_rad)):
-            if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-                raise ValueError(f"{name}: expected a positive number, got {brief(tol)}")
+        for name, tol, most in (("position_tolerance_m", position_tolerance_m, MAX_POSITION_TOLERANCE_M),
+                                ("rotation_tolerance_rad", rotation_tolerance_rad, MAX_ROTATION_TOLERANCE_RAD)):
+            if not (_is_real(tol) and 0 < tol <= most):  # NaN fails the comparison
+                raise ValueError(f"{name}: expected a number in (0, {most:g}], got {brief(tol)}")
         if check is not None and not callable(check):
             raise ValueError(f"check: expected a callable q -> bool, got {type(check).__name__}")
         if rng is None:
@@ -309,14 +312,15 @@ def load_robot(scene: Any = None, *, mjcf_path: str | Path | None = None) -> Rob
     limits = getattr(cfg, "limits", None)
     if position is not None:
         try:
-            position = real_floats(position).reshape(-1)
+            position = real_floats(position)
         except (TypeError, ValueError):
             raise SceneError(f"expected 3 numbers, got {brief(position)}", field="robot.mount_position") from None
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise SceneError(f"expected 3 finite numbers, got {brief(position.tolist())}", field="robot.mount_position")
+        if position.shape != (3,) or not (np.all(np.isfinite(position)) and np.abs(position).max() <= MAX_ABS):
+            raise SceneError(f"expected 3 finite numbers within {MAX_ABS:g} m, got {brief(position.tolist())}",
+                             field="robot.mount_position")
     if yaw is not None:
-        if isinstance(yaw, bool) or not isinstance(yaw, (int, float, np.floating, np.integer)) or not math.isfinite(yaw):
-            raise SceneError(f"expected a finite angle in rad, got {brief(yaw)}", field="robot.mount_yaw")
+        if not (_is_real(yaw) and math.isfinite(yaw) and abs(yaw) <= MAX_ABS):
+            raise SceneError(f"expected a finite angle within {MAX_ABS:g} rad, got {brief(yaw)}", field="robot.mount_yaw")
         yaw = float(yaw)
     if limits is None:
         limits = Limits()
@@ -329,3 +333,12 @@ def load_robot(scene: Any = None, *, mjcf_path: str | Path | None = None) -> Rob
     except ValueError as err:
         raise ValueError(f"mjcf_path: MuJoCo rejects {path}: {err}") from None
     return Robot(xml, limits)
+
+
+def _is_real(x: object) -> bool:
+    """A real number (Python, numpy, Fraction), not a bool."""
+    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
+
+
+def _is_integer(x: object) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, (bool, np.bool_))

@@ -28,6 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar, Union
 
+import numpy as np
+
 from . import _check as c
 from .obstacle import Box
 
@@ -166,7 +168,9 @@ class ModelError:
     def __post_init__(self) -> None:
         _set(self, "at_s", _at(self.at_s))
         scale = self.mass_scale
-        if not isinstance(scale, (list, tuple)) and not hasattr(scale, "tolist"):
+        if isinstance(scale, np.ndarray) and scale.ndim == 0 or isinstance(scale, np.generic):
+            scale = scale.item()  # a numpy scalar or 0-d array is one number, like a float
+        if not isinstance(scale, (list, tuple, np.ndarray)):
             scale = [c.number(scale, "mass_scale", lo=0.1, hi=10.0)] * NUM_LINKS
         _set(self, "mass_scale", c.vector(scale, "mass_scale", NUM_LINKS, lo=0.1, hi=10.0))
 
