@@ -143,14 +143,16 @@ class RegionSpec:
         for g, i in (("goal_q_rad", "start_q_rad"), ("goal_v_rad_s", "start_v_rad_s")):
             if np.any(getattr(self, i) < getattr(self, g)):
                 raise ValueError(f"region_spec.{i}: must be >= {g} in every joint so R_g lies in R_i")
+        # the value as bytes, once: equality and hashing are what the tube builder memo asks of a spec
+        object.__setattr__(self, "_key", tuple(a.tobytes() for a in self._arrays()))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, RegionSpec):
             return NotImplemented
-        return all(np.array_equal(a, b) for a, b in zip(self._arrays(), other._arrays()))
+        return self._key == other._key
 
     def __hash__(self) -> int:
-        return hash(tuple(a.tobytes() for a in self._arrays()))
+        return hash(self._key)
 
     def _arrays(self) -> tuple[np.ndarray, ...]:
         return (self.goal_q_rad, self.goal_v_rad_s, self.start_q_rad, self.start_v_rad_s)
