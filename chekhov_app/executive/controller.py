@@ -40,36 +40,53 @@ FRICTION_KNEE_RAD_S = 0.03
 
 class Command(NamedTuple):
     """Motor torques [N m] (already clipped to the limits), which joints were clipped, and the part
-    of the torque that is dry-friction feed-forward (pass it to ``StateEstimator.update``)."""
+    of the torque that is dry-friction feed-forward (pass it to ``StateEstimator.update``).
+    ``n_saturated``: how many joints were clipped, counted while clipping (-1: not counted). ``accel``: the
+    commanded acceleration; while no joint is clipped it is what the model makes of ``tau`` at the estimate
+    (``StateEstimator.update_arrays(model_accel=...)``)."""
 
     tau: np.ndarray
     saturated: np.ndarray
     friction_tau: np.ndarray
+    n_saturated: int = -1
+    accel: np.ndarray | None = None
 
     @property
     def any_saturated(self) -> bool:
-        return bool(self.saturated.any())
+        # the count comes free from the clipping kernel; numpy's any() cost ~2 us of a ~40 us control cycle
+        return self.n_saturated > 0 if self.n_saturated >= 0 else bool(self.saturated.any())
+
+
+# The kernels take their per-joint constants as one stacked array: numba types every array argument on each
+# call (~0.15 us apiece), and these run every 1 ms cycle.
+GAIN_KP, GAIN_KD = 0, 1  # rows of the (2, 7) gains
+CONST_DAMPING, CONST_FRICTION, CONST_LIMIT = 0, 1, 2  # rows of the (3, 7) joint constants
 
 
 @numba.njit(cache=True)
-def _acceleration(kp, kd, ref_q, q, ref_qd, v, ref_qdd, dist, out):
+def _acceleration(gains, ref_q, q, ref_qd, v, ref_qdd, dist, out):
     for j in range(out.shape[0]):
-        out[j] = ref_qdd[j] + kp[j] * (ref_q[j] - q[j]) + kd[j] * (ref_qd[j] - v[j]) - dist[j]
+        out[j] = ref_qdd[j] + gains[0, j] * (ref_q[j] - q[j]) + gains[1, j] * (ref_qd[j] - v[j]) - dist[j]
 
 
 @numba.njit(cache=True)
-def _finish(tau, damping, v, friction, inv_knee, ref_qd, limit, friction_out, saturated):
-    """Add damping and friction feed-forward, clip in place; False if any torque is not finite."""
+def _finish(tau, const, v, inv_knee, ref_qd, friction_out, saturated):
+    """Add damping and friction feed-forward, clip in place; the number of clipped joints, -1 if any torque
+    is not finite."""
     finite = True
+    n = 0
     for j in range(tau.shape[0]):
-        f = friction[j] * math.tanh(ref_qd[j] * inv_knee) if inv_knee > 0.0 else 0.0
+        f = const[1, j] * math.tanh(ref_qd[j] * inv_knee) if inv_knee > 0.0 else 0.0
         friction_out[j] = f
-        t = tau[j] + damping[j] * v[j] + f
+        t = tau[j] + const[0, j] * v[j] + f
         if not math.isfinite(t):
             finite = False
-        saturated[j] = abs(t) > limit[j]
-        tau[j] = min(max(t, -limit[j]), limit[j])
-    return finite
+        lim = const[2, j]
+        s = abs(t) > lim
+        saturated[j] = s
+        n += s
+        tau[j] = min(max(t, -lim), lim)
+    return n if finite else -1
 
 
 class TubeController:
@@ -87,11 +104,11 @@ class TubeController:
             raise ValueError(f"friction_knee_rad_s: expected a positive number or None, got {friction_knee_rad_s!r}")
         self._inv_knee = 0.0 if friction_knee_rad_s is None else 1.0 / float(friction_knee_rad_s)
         self._limit = np.array(robot.limits.torque, dtype=float)
+        self._const = np.stack([self._damping, self._friction, self._limit])
         self.reject_disturbance = bool(reject_disturbance)
-        self._kp = np.empty(NDOF)
-        self._kd = np.empty(NDOF)
+        self._gains = np.empty((2, NDOF))
+        self._kp, self._kd = self._gains[GAIN_KP], self._gains[GAIN_KD]  # views: set_gains writes through
         self.set_gains(kp, kd)
-        self._a = np.empty(NDOF)
         self._zero = np.zeros(NDOF)
         rest = Estimate(0.0, np.array(robot.home_q, dtype=float), self._zero, self._zero)
         self.command(rest, rest.q, self._zero, self._zero)  # numba: load (or compile) the kernels now
@@ -131,14 +148,21 @@ class TubeController:
         ref_qdd = joint_array(ref_qdd, "ref_qdd")
         dist = getattr(estimate, "disturbance", None) if self.reject_disturbance else None
         dist = self._zero if dist is None else joint_array(dist, "estimate.disturbance")
-        a = self._a
-        _acceleration(self._kp, self._kd, ref_q, q, ref_qd, v, ref_qdd, dist, a)
+        return self.command_arrays(q, v, dist, ref_q, ref_qd, ref_qdd)
+
+    def command_arrays(self, q, v, dist, ref_q, ref_qd, ref_qdd) -> Command:
+        """``command`` without its argument checks, for the executive's 1 kHz loop (~2 us of its cycle): every
+        argument must be a float64 7-vector (the kernels index without bounds checks); ``dist`` is used as given,
+        whatever ``reject_disturbance`` says."""
+        a = np.empty(NDOF)  # the Command keeps it
+        _acceleration(self._gains, ref_q, q, ref_qd, v, ref_qdd, dist, a)
         tau = pin.rnea(self._model, self._data, q, v, a)  # a fresh array
         friction = np.empty(NDOF)
         saturated = np.empty(NDOF, dtype=np.bool_)
-        if not _finish(tau, self._damping, v, self._friction, self._inv_knee, ref_qd, self._limit, friction, saturated):
+        n = _finish(tau, self._const, v, self._inv_knee, ref_qd, friction, saturated)
+        if n < 0:
             raise ValueError(_which_bad(q, v, dist, ref_q, ref_qd, ref_qdd))
-        return Command(tau, saturated, friction)
+        return Command(tau, saturated, friction, n, a)
 
 
 def _which_bad(q, v, dist, ref_q, ref_qd, ref_qdd) -> str:

@@ -121,6 +121,7 @@ class StateEstimator:
         self._data = robot.model.createData()
         self._damping = np.array(robot.model.damping, dtype=float)
         self._filters: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._last_key, self._last_filter = None, None
         self._x = np.zeros((3, NDOF))  # rows: q, q̇, d
         self._tau = np.zeros(NDOF)
         self.reset(t0, robot.home_q if q0 is None else q0, qd0)
@@ -153,6 +154,8 @@ class StateEstimator:
     def _filter(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One-step update x+ = F x + G u + K z of the steady-state filter, per step length."""
         key = round(dt * 1e9)  # ns: a fixed-rate loop hits one entry
+        if key == self._last_key:
+            return self._last_filter
         f = self._filters.get(key)
         if f is None:
             if len(self._filters) > 64:
@@ -162,6 +165,7 @@ class StateEstimator:
             B = np.array([0.5 * dt * dt, dt, 0.0])
             IKH = np.eye(3) - np.outer(k, [1.0, 0.0, 0.0])
             f = self._filters[key] = (IKH @ A, IKH @ B, k)
+        self._last_key, self._last_filter = key, f
         return f
 
     def update(self, t: float, q_meas, tau, friction_tau) -> Estimate:
@@ -173,6 +177,20 @@ class StateEstimator:
         ``disturbance``. Leaving it out while the controller adds it makes the controller cancel
         friction twice (measured: 0.6 rad off at t_f), hence no default.
         """
+        tau = joint_array(tau, "tau")
+        z = joint_array(q_meas, "q_meas")
+        ff = joint_array(friction_tau, "friction_tau") if friction_tau is not None else None
+        return self.update_arrays(t, z, tau, ff)
+
+    def update_arrays(self, t: float, z: np.ndarray, tau: np.ndarray, friction_tau: np.ndarray | None,
+                      model_accel: np.ndarray | None = None) -> Estimate:
+        """``update`` without its array checks, for the executive's 1 kHz loop: ``z``, ``tau`` and
+        ``friction_tau`` (or None) must be float64 7-vectors (the kernels index without bounds checks).
+
+        ``model_accel``: the acceleration the model gives ``tau`` at the current estimate, when the caller
+        already knows it; ABA (~4-6 us, the filter's main cost) is skipped. A computed-torque command applied
+        unclipped is that case: RNEA(q̂, q̇̂, a) + D q̇̂ + friction, minus what ``update`` takes out, leaves
+        RNEA(q̂, q̇̂, a), whose forward dynamics is a itself (``TubeController.command_arrays`` returns it)."""
         try:
             dt = float(t) - self._t
         except (TypeError, ValueError):
@@ -180,13 +198,14 @@ class StateEstimator:
         if not dt > 0.0 or not math.isfinite(dt):
             raise ValueError(f"t: must be a finite time after the previous update at {self._t!r} s, got {t!r}")
         F, G, K = self._filter(dt)
-        tau = joint_array(tau, "tau")
-        z = joint_array(q_meas, "q_meas")
         use_friction = friction_tau is not None
-        ff = joint_array(friction_tau, "friction_tau") if use_friction else tau
+        ff = friction_tau if use_friction else tau
         x, buf = self._x, self._tau
-        _model_torque(tau, ff, use_friction, self._damping, x[1], buf)
-        u = pin.aba(self._model, self._data, x[0], x[1], buf)
+        if model_accel is None:
+            _model_torque(tau, ff, use_friction, self._damping, x[1], buf)
+            u = pin.aba(self._model, self._data, x[0], x[1], buf)
+        else:
+            u = model_accel
         new = np.empty((3, NDOF))
         if not _filter_step(F, G, K, x, u, z, new):
             raise ValueError("q_meas, tau, friction_tau: values must be finite (the estimate is kept)")

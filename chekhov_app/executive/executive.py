@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import PlanningError, brief
 from ..planner import SegmentBounds, Windows, reschedule
+from ..planner.schedule import WindowStatus, remaining_window
 from ..robot.limits import NDOF
 from ..tubes import ReferenceGenerator, reference, sample_reference
 
@@ -43,8 +44,11 @@ HELD_SATURATED_CYCLES = 300  # 0.3 s of unbroken torque saturation: held or pinn
 RETRY_MAX_S = 2.0  # the period backs off to this while the world stays the same
 BRAKE_TORQUE_SHARE = 0.5  # of each motor's torque limit an emergency stop may spend decelerating its joint
 STOP_YIELD_RAD = 0.05  # stopped arm forced this far off its brake reference: re-brake from where it is
-CONTACT_EVERY = 10  # cycles between MuJoCo contact samples (100 Hz)
-CLEARANCE_EVERY = 50  # cycles between clearance samples (20 Hz; a distance query costs ~30-70 us)
+TRACKING_EVERY = 10  # cycles between samples of the true (unestimated) tracking error for the report
+CONTACT_UNBROKEN_S = 0.025  # contacts this close in time, whatever the pairs, are one episode
+CLEARANCE_EVERY = 50  # cycles between clearance samples (20 Hz; a distance query costs ~30-350 us)
+CLEARANCE_CAP_M = 0.1  # the report's min_clearance_m is capped here ("at least 0.1 m")
+CLEARANCE_FLOOR_M = 1e-4  # the smallest query margin (the plant wants one > 0; below it the running min decides)
 RESEED_CHECK_S = 1.0  # > the residual's decay time (0.754 s, docs/tubes.md)
 RESEED_CHECK_DT_S = 0.02
 MAX_CONTACTS_KEPT = 1000
@@ -60,6 +64,14 @@ def _abs_max_diff(a, b):
         if d > m:
             m = d
     return m
+
+
+@nb.njit(cache=True)
+def _same(a, b):
+    for i in range(a.size):
+        if a[i] != b[i]:
+            return False
+    return True
 
 
 @dataclass
@@ -116,6 +128,7 @@ class RunLog:
     trace_ref: list[np.ndarray] = field(default_factory=list)
     plans: list[dict[str, Any]] = field(default_factory=list)
     outcome: str = ""
+    deadline_missed_s: float | None = None  # when the task's d_max was seen to have passed (seconds from start)
 
     def counts(self) -> dict[str, int]:
         c = {"absorb": 0, "reschedule": 0, "replan": 0, "stop": 0}
@@ -139,6 +152,11 @@ class Executive:
         self.controller = controller or TubeController(self.robot)
         self.estimator = estimator or StateEstimator(self.robot)
         self._reject = self.controller.reject_disturbance
+        self._zero = np.zeros(NDOF)
+        # the 1 kHz loop calls the unchecked entry points when the estimator / controller have them (~3 us a cycle)
+        upd = getattr(self.estimator, "update_arrays", None)
+        self._update = upd if upd is not None else (lambda t, z, tau, ff, accel: self.estimator.update(t, z, tau, ff))
+        self._command_arrays = getattr(self.controller, "command_arrays", None)
         self._tau_max = np.asarray(self.robot.limits.torque, float)
         self.trace_every = int(trace_every)
         self.predict = predict
@@ -154,6 +172,9 @@ class Executive:
         self._seg = 0
         self._ref = None
         self._ref_t0 = 0.0
+        self._ref_end = 0.0  # _ref_t0 + the reference's duration (kept by _sample_ref)
+        self._ref_rows: list = []
+        self._threshold = math.inf  # the active tube's re-seed threshold (set with its segment)
         self._ref_q = self._ref_qd = self._ref_qdd = None
         self._executed: list[float] = []
         self._holdoff_until = -math.inf
@@ -173,6 +194,10 @@ class Executive:
         self._recent: deque[float] = deque(maxlen=THRASH_COUNT)  # times of the latest escalations
         self._thrash_wait = RETRY_S  # doubles while the arm stays held; reset when a segment completes
         self._sat_cycles = 0  # consecutive cycles with a saturated joint
+        self._missed: set[str] = set()  # deadline / goal windows already reported as missed
+        self._warmed = False
+        _abs_max_diff(self._zero, self._zero)  # numba: load the loop's kernels now, not in its first cycle
+        _same(self._zero, self._zero)
 
     # ------------------------------------------------------------------------------------ setup
 
@@ -187,11 +212,39 @@ class Executive:
         self.log.goals = [GoalRecord(n, self._windows.get(i)) for i, n in enumerate(names)]
         self.wb.current_q = self.plant.q.copy()
         self.estimator.reset(self.plant.t - self.plant.dt_s, self.plant.q, self.plant.qd)
+        self._last_cmd = None  # commanded from another estimate than the one just reset
         t0 = time.perf_counter()
         plan = self.wb.plan_route(self._goals, start=start, duration=duration, windows=self._windows,
                                   start_s=self._t_start, shortcut=self.shortcut)
         self.log.events.append({"t_s": self.plant.t, "event": "plan", "latency_s": time.perf_counter() - t0})
+        self._warm(plan)
         self._adopt(plan, self.plant.t)
+
+    def _warm(self, plan) -> None:
+        """Once per executive, before anything moves: run the escalation path (an off-segment re-seed, the
+        rollout, a brake) on the first plan without keeping anything. numba loads each kernel of it from its
+        cache on first use, ~70 ms apiece and ~0.35 s in all, and that stalled the 1 kHz loop at the first push."""
+        if self._warmed or plan.n_segments == 0:
+            return
+        self._warmed = True
+        t0 = time.perf_counter()
+        tube = plan.tubes[0]
+        # off the start region and accelerating: the re-seed mode a push leads to (splits, leftover shares)
+        lim = self.robot.limits
+        q = np.clip(plan.waypoints[0] + 0.03, lim.position_lower + 0.05, lim.position_upper - 0.05)
+        x = np.concatenate([q, np.full(NDOF, 0.1)])
+        a0 = np.full(NDOF, 0.1)
+        traj = reference(tube, x, float(tube.duration_bounds[0]) * 1.5, a0=a0)
+        sample_reference(traj, np.arange(0.0, min(traj.duration, 0.05), CONTROL_DT_S))
+        reference(tube, x, 0.0, a0=a0)
+        if self.predict:
+            from .predict import rollout_end_state
+
+            rollout_end_state(self.robot, self.controller, x, traj, dt_s=max(traj.duration / 4, 1e-3))
+        if self._brake_gen is None:
+            self._brake_gen = ReferenceGenerator(self.robot.limits)
+        self._brake_gen.brake(x[:NDOF], x[NDOF:], acceleration=self._tau_max)
+        self.log.events.append({"t_s": self.plant.t, "event": "warm_up", "latency_s": time.perf_counter() - t0})
 
     def _adopt(self, plan, now: float) -> None:
         self.plan = plan
@@ -231,6 +284,9 @@ class Executive:
     def _sample_ref(self) -> None:
         """Sample the reference lazily, one REF_CHUNK of 1 ms instants at a time (a re-seed stays cheap)."""
         self._ref_n = int(math.ceil(self._ref.duration / CONTROL_DT_S)) + 1
+        self._ref_end = self._ref_t0 + self._ref.duration
+        if self.plan is not None and self._seg < self.plan.n_segments:  # the monitor's bound for this reference
+            self._threshold = self.plan.tubes[self._seg].reseed_threshold_rad
         self._chunk0 = -1
         self._load_chunk(0)
 
@@ -238,107 +294,133 @@ class Executive:
         k1 = min(k0 + REF_CHUNK, self._ref_n)
         t = np.arange(k0, k1) * CONTROL_DT_S
         self._ref_q, self._ref_qd, self._ref_qdd = sample_reference(self._ref, t)
+        # (q, q̇, q̈) row views per instant, made once per chunk: the 1 kHz loop then indexes a list
+        self._ref_rows = list(zip(self._ref_q, self._ref_qd, self._ref_qdd))
         self._chunk0 = k0
 
     def _ref_at(self, now: float):
-        k = int(round((now - self._ref_t0) / CONTROL_DT_S))
+        k = round((now - self._ref_t0) / CONTROL_DT_S)
+        i = k - self._chunk0
+        if 0 <= i < len(self._ref_rows) and k < self._ref_n:  # within the loaded chunk: the 1 kHz case
+            return self._ref_rows[i]
         k = min(max(k, 0), self._ref_n - 1)
         i = k - self._chunk0
-        if not 0 <= i < len(self._ref_q):
+        if not 0 <= i < len(self._ref_rows):
             self._load_chunk(k)
             i = 0
-        return self._ref_q[i], self._ref_qd[i], self._ref_qdd[i]
+        return self._ref_rows[i]
 
     # ------------------------------------------------------------------------------------ loop
 
     def step(self) -> None:
-        """One control cycle."""
+        """One control cycle (~25-45 us: MuJoCo's step is ~13, RNEA ~2; the rest is this loop's Python)."""
         p = self.plant
+        log = self.log
         now = p.t
-        est = self.estimator.update(now, p.encoders(), p.applied_tau,
-                                    None if self._last_cmd is None else self._last_cmd.friction_tau)
-        if self._held_prev and p.held is None:
-            self.estimator.reset_disturbance()  # the brake held the arm: its reaction is not a disturbance
-        self._held_prev = p.held is not None
+        last = self._last_cmd
+        applied = p.applied_tau
+        if last is None:
+            est = self._update(now, p.encoders(), applied, None, None)
+        else:
+            # the last command went to the motors as computed: the estimator may take its acceleration for ABA's
+            accel = last.accel if last.n_saturated == 0 and last.accel is not None and _same(applied, last.tau) else None
+            est = self._update(now, p.encoders(), applied, last.friction_tau, accel)
+        held = p.held is not None
+        if held is not self._held_prev:
+            if not held:
+                self.estimator.reset_disturbance()  # the brake held the arm: its reaction is not a disturbance
+            self._held_prev = held
         if self._stopped or self._done or self.plan is None or now < self._dispatch_hold_until:
-            ref = (self._ref_at(now) if self._ref_q is not None else (est.q, np.zeros(NDOF), np.zeros(NDOF)))
+            ref = (self._ref_at(now) if self._ref_q is not None else (est.q, self._zero, self._zero))
             if self._stopped and now >= self._holdoff_until and _abs_max_diff(est.q, ref[0]) > STOP_YIELD_RAD:
                 # Stopped and forced away from the stop (a push, a collision, a joint stop): yield and
                 # brake again from where the arm is instead of fighting its way back at full torque.
                 self._holdoff_until = now + MONITOR_HOLDOFF_S
                 self._brake(now, est)
-                self.log.events.append({"t_s": now, "event": "stop_yield"})
+                log.events.append({"t_s": now, "event": "stop_yield"})
                 ref = self._ref_at(now)
-            if self._stopped and now >= self._retry_at:
+            if self._stopped and now >= self._retry_at and not self._done:  # done: nothing left to plan for
                 self._try_resume(now, est)
         else:
             if self._retreating and now >= self._retry_at:
                 self._try_resume(now, est)
             ref = self._ref_at(now)
             err = _abs_max_diff(est.q, ref[0])
-            if self.log.cycles % CONTACT_EVERY == 0:
+            if log.cycles % TRACKING_EVERY == 0:
                 true_err = _abs_max_diff(p.q, ref[0])
-                if true_err > self.log.max_tracking_error_rad:
-                    self.log.max_tracking_error_rad = true_err
-            tube = self.plan.tubes[self._seg]
-            if err > tube.reseed_threshold_rad and now >= self._holdoff_until:
-                self._escalate(now, est, ref, f"tracking error {err:.3f} rad > {tube.reseed_threshold_rad:.3f}")
+                if true_err > log.max_tracking_error_rad:
+                    log.max_tracking_error_rad = true_err
+            if err > self._threshold and now >= self._holdoff_until:
+                self._escalate(now, est, ref, f"tracking error {err:.3f} rad > {self._threshold:.3f}")
                 ref = self._ref_at(now)
-            elif now >= self._ref_t0 + self._ref.duration - 1e-9:
+            elif now >= self._ref_end - 1e-9:
                 self._segment_end(now, est)
                 ref = self._ref_at(now)
         # A stopped arm does not cancel disturbances: against a hand or a table holding it, d̂ would wind up
         # until the motors saturate (measured: 1-5 s at full torque per held run); PD + model holds it instead.
-        self.controller.reject_disturbance = self._reject and not self._stopped
-        cmd = self.controller.command(est, *ref)
+        reject = self._reject and not self._stopped
+        if reject is not self.controller.reject_disturbance:
+            self.controller.reject_disturbance = reject
+        if self._command_arrays is not None:
+            cmd = self._command_arrays(est.q, est.qd, est.disturbance if reject else self._zero, *ref)
+        else:
+            cmd = self.controller.command(est, *ref)
         self._last_cmd = cmd
         if cmd.any_saturated:
-            self.log.saturated_cycles += 1
-            self.log.last_saturated_s = now
+            log.saturated_cycles += 1
+            log.last_saturated_s = now
             self._sat_cycles += 1
             if self._sat_cycles >= HELD_SATURATED_CYCLES and not (self._stopped or self._done):
                 self._held(now, est, f"torque saturated for {self._sat_cycles * CONTROL_DT_S:.2f} s")
-        else:
+        elif self._sat_cycles:
             self._sat_cycles = 0
         p.step(cmd.tau)
-        self.log.cycles += 1
-        if self.log.cycles % CONTACT_EVERY == 0:
-            self._sample_safety()
-        if self.trace_every and self.log.cycles % self.trace_every == 0:
-            self.log.trace_t.append(now)
-            self.log.trace_q.append(p.q.copy())
-            self.log.trace_ref.append(np.array(ref[0]))
+        log.cycles += 1
+        if p.in_contact:  # every cycle: MuJoCo's contact list of the step just taken (at its start, now), free
+            self._record_contacts(p.step_contacts(), now)
+        if log.cycles % CLEARANCE_EVERY == 0:
+            # Only a distance below the running minimum can change it: querying with that margin (the plant's
+            # bound-sphere test then skips most pairs) gives the same minimum as the 0.1 m cap at a fraction of
+            # the cost near obstacles (measured ~350 us a query by the bin, 0.35 ms every 50 cycles).
+            margin = max(min(CLEARANCE_CAP_M, log.min_clearance_m), CLEARANCE_FLOOR_M)
+            log.min_clearance_m = min(log.min_clearance_m, float(p.min_clearance_m(margin)))
+        if self.trace_every and log.cycles % self.trace_every == 0:
+            log.trace_t.append(now)
+            log.trace_q.append(p.q)
+            log.trace_ref.append(ref[0].copy())
 
-    def _sample_safety(self) -> None:
-        p = self.plant
+    def _record_contacts(self, found, t: float) -> None:
+        """Contacts found in the state at time ``t``, into the log and its episodes."""
         log = self.log
-        found = p.robot_obstacle_contacts()
         for c in found:
             log.contact_count += 1
             if len(log.contacts) < MAX_CONTACTS_KEPT:  # a long run against a wall must not grow without bound
-                log.contacts.append({"t_s": p.t, "robot": c[0], "obstacle": c[1], "distance_m": float(c[2])})
+                log.contacts.append({"t_s": t, "robot": c[0], "obstacle": c[1], "distance_m": float(c[2])})
         if found:
             # Episodes: when each contact began is what tells a shove that threw the arm onto the table from the
             # executive driving into it. An arm resting on a surface flickers in and out of contact at 0.1 mm, so
             # touching again one of the same pairs within CONTACT_EPISODE_GAP_S continues the episode.
             pairs = {f"{c[0]}/{c[1]}" for c in found}
             ep = log.contact_episodes[-1] if log.contact_episodes else None
-            gap = p.t - ep["end_s"] if ep else math.inf
-            unbroken = gap <= 2.5 * CONTACT_EVERY * CONTROL_DT_S
+            gap = t - ep["end_s"] if ep else math.inf
+            unbroken = gap <= CONTACT_UNBROKEN_S
             again = gap <= CONTACT_EPISODE_GAP_S and bool(pairs & set(ep["pairs"]))
             if not (unbroken or again) and len(log.contact_episodes) < MAX_CONTACTS_KEPT:
-                ep = {"start_s": p.t, "end_s": p.t, "pairs": [], "min_distance_m": math.inf}
+                ep = {"start_s": t, "end_s": t, "pairs": [], "min_distance_m": math.inf}
                 log.contact_episodes.append(ep)
-            ep["end_s"] = p.t
+            ep["end_s"] = t
             ep["pairs"].extend(sorted(pairs - set(ep["pairs"])))
             ep["min_distance_m"] = min(ep["min_distance_m"], *(float(c[2]) for c in found))
-            log.last_contact_s = p.t
-        if self.log.cycles % CLEARANCE_EVERY == 0:
-            self.log.min_clearance_m = min(self.log.min_clearance_m, float(p.min_clearance_m(0.1)))
+            log.last_contact_s = t
 
     @property
     def done(self) -> bool:
         return self._done
+
+    @property
+    def stopped(self) -> bool:
+        """Braked at rest with no plan to the remaining goals (retrying), or yielded after the task."""
+        return self._stopped
 
     # ------------------------------------------------------------------------------------ events
 
@@ -447,17 +529,16 @@ class Executive:
         j = self._seg
         lo = np.array([t.duration_bounds[0] for t in plan.tubes])
         hi = np.array([t.duration_bounds[1] for t in plan.tubes])
+        executed = self._executed[: j + 1]
         windows = None
-        if self._windows:
+        if self._windows:  # absolute times; a window already missed is reported and left out, not rescheduled for
+            live = self._goal_windows(now - self._t_start, now)
             w = {plan.goal_events[i - self._next_goal]: (self._t_start + a, self._t_start + b)
                  for i, (a, b) in self._windows.items()
-                 if 0 <= i - self._next_goal < len(plan.goal_events)}
+                 if i in live and 0 <= i - self._next_goal < len(plan.goal_events)}
             windows = Windows.from_mapping(plan.n_segments + 1, w) if w else None
-        total = None
-        if self._duration is not None:
-            d = self._duration if not isinstance(self._duration, (int, float)) else (0.0, float(self._duration))
-            total = (float(d[0]) - (plan.start_s - self._t_start), float(d[1]) - (plan.start_s - self._t_start))
-        executed = self._executed[: j + 1]
+        # the task total bounds t_n - t_0 of this chain, whose t_0 came after the task start
+        total = self._task_total(float(executed[0]) - self._t_start, now)
         rem_min = float(lo[j]) if remaining_min is None else float(remaining_min)
         try:
             sched = reschedule(SegmentBounds(lo, hi), executed, now, rem_min, windows=windows, total_s=total,
@@ -476,12 +557,48 @@ class Executive:
             self._ref_t0 = now
             self._sample_ref()
         else:
+            self.controller.use_tube(plan.tubes[j])  # a delayed dispatch of segment j: its tube's gains
             self._ref = reference(plan.tubes[j], np.concatenate([plan.waypoints[j], np.zeros(NDOF)]),
                                   self._target(j) - (fixed_now or now))
             self._ref_t0 = fixed_now or now
             self._sample_ref()
         self.log.escalations.append(Escalation(now, "reschedule", reason, time.perf_counter() - t0))
         return True
+
+    def _task_total(self, elapsed_s: float, now: float) -> tuple[float, float] | None:
+        """The task's duration window left ``elapsed_s`` after its start, or None (no deadline, or one already
+        missed: reported once, then the goals are still flown, late, rather than stopping the arm)."""
+        if self._duration is None:
+            return None
+        d = self._duration if not isinstance(self._duration, (int, float)) else (0.0, float(self._duration))
+        left = remaining_window(d, elapsed_s, "duration")
+        if left.status is WindowStatus.MISSED:
+            self._note_missed(now, "deadline", f"task duration [{d[0]:g}, {d[1]:g}] s")
+            return None
+        return left.lo_s, left.hi_s
+
+    def _goal_windows(self, elapsed_s: float, now: float) -> dict[int, tuple[float, float]]:
+        """Windows of the goals not reached yet, as seconds after ``elapsed_s``; missed ones reported and left out."""
+        out = {}
+        for i, w in self._windows.items():
+            if i < len(self.log.goals) and self.log.goals[i].reached:
+                continue
+            left = remaining_window(w, elapsed_s, f"windows[{i}]")
+            if left.status is WindowStatus.MISSED:
+                self._note_missed(now, f"window{i}", f"goal {i} ({self.log.goals[i].name}) window "
+                                                      f"[{w[0]:g}, {w[1]:g}] s")
+                continue
+            out[i] = (w[0] - elapsed_s, w[1] - elapsed_s)
+        return out
+
+    def _note_missed(self, now: float, key: str, what: str) -> None:
+        if key in self._missed:
+            return
+        self._missed.add(key)
+        if key == "deadline":
+            self.log.deadline_missed_s = now - self._t_start
+        self.log.events.append({"t_s": now, "event": "deadline_missed" if key == "deadline" else "window_missed",
+                                "reason": f"{what} has passed at {now - self._t_start:.3f} s; flying on without it"})
 
     def _replan(self, now: float, est, reason: str, start_s: float | None = None) -> bool:
         t0 = time.perf_counter()
@@ -491,15 +608,10 @@ class Executive:
         x = np.concatenate([est.q, est.qd])
         self.wb.current_q = est.q.copy()
         remaining = self._remaining_goals()
-        windows = {i - self._next_goal: w for i, w in self._windows.items() if i >= self._next_goal}
-        windows = {k: (a - (now - self._t_start), b - (now - self._t_start)) for k, (a, b) in windows.items()}
-        duration = None
-        if self._duration is not None:
-            d = self._duration if not isinstance(self._duration, (int, float)) else (0.0, float(self._duration))
-            el = now - self._t_start
-            duration = (max(0.0, d[0] - el), d[1] - el)
-            if duration[1] <= 0:
-                duration = None
+        # windows and the total count from the task start; the new plan's times count from start_s
+        el = start_s - self._t_start
+        windows = {i - self._next_goal: w for i, w in self._goal_windows(el, now).items() if i >= self._next_goal}
+        duration = self._task_total(el, now)
         partial = False
         try:
             plan = self.wb.plan_route(remaining, start=est.q, duration=duration, windows=windows, start_s=start_s,
@@ -541,7 +653,6 @@ class Executive:
         self._reach(now, 0)
         if start_s > now:  # dispatch withheld until start_s: the arm waits at rest where it is
             self._seed_segment(start_s)
-            self._ref_t0 = start_s
         else:
             self._seed_segment(now, x)
         return True
@@ -641,8 +752,18 @@ class Executive:
             self._replan(now, est, f"goal {index} changed to {pose}")
 
     def obstacle_event(self, report, moved_box_name: str) -> None:
-        """After the Workbench applied an obstacle change: replan at once if the remaining plan is blocked."""
-        if self.plan is None or self._done:
+        """After the Workbench applied an obstacle change: replan at once if the remaining plan is blocked.
+
+        After the task the arm holds its last goal (a shove is fought off), unless the change put an obstacle
+        onto the arm itself: holding the goal inside a box would push against it at full torque, so the arm
+        yields and brakes where the box leaves it (a stop; there is nothing left to plan for)."""
+        if self.plan is None:
+            return
+        if self._done:
+            if not self._stopped:
+                est = self.estimator.estimate
+                if self.wb.clearance(est.q) <= 0.0:
+                    self._stop(self.plant.t, est, f"obstacle {moved_box_name} is on the arm after the task")
             return
         w = self.wb.edge_weights()
         remaining = [e for e in self.plan.edge_ids[self._seg:] if e >= 0]

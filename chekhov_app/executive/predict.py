@@ -33,8 +33,14 @@ def rollout_end_state(robot, controller, x0, traj, *, dt_s: float = 0.004) -> np
     times = np.arange(1, n + 1) * (traj.duration / n)
     rq, rqd, rqdd = sample_reference(traj, np.concatenate([[0.0], times[:-1]]))
     h = traj.duration / n
+    fast = getattr(controller, "command_arrays", None)  # unchecked: q, v and the sample rows are float64 7-vectors
+    zero = np.zeros(NDOF)
+    rq, rqd, rqdd = (np.ascontiguousarray(x, dtype=float) for x in (rq, rqd, rqdd))
     for k in range(n):
-        cmd = controller.command(_State(k * h, q, v), rq[k], rqd[k], rqdd[k])
+        if fast is not None:
+            cmd = fast(q, v, zero, rq[k], rqd[k], rqdd[k])
+        else:
+            cmd = controller.command(_State(k * h, q, v), rq[k], rqd[k], rqdd[k])
         a = pin.aba(model, data, q, v, cmd.tau - damping * v - cmd.friction_tau)
         v = v + h * a
         q = q + h * v

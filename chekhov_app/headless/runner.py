@@ -12,7 +12,9 @@ import math
 import os
 import tempfile
 import time
+import traceback
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -21,9 +23,12 @@ import numpy as np
 from ..errors import PlanningError
 from ..executive.executive import Executive
 
+TRACE_EVERY = 10  # control cycles between trace samples (100 Hz) when traces are kept (plots, --trace)
 OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the planner while one moves (50 Hz)
 SETTLE_S = 0.5  # simulated after the last arrival, so a late overshoot would still be seen
 DISTURBED_SETTLE_S = 2.0  # simulated after a disturbance that comes once the task is done
+AT_REST_RAD_S = 0.05  # a run ends once settled at rest (a tube's goal box admits +-0.05 rad/s), or at its limit
+STOPPED_WAIT_S = 5.0  # a stopped arm's retries after the scenario's last change, before the run gives up
 TIMEOUT_PAD_S = 20.0
 MAX_EXTENSION_S = 60.0  # how far replans may push the end of a run past its first plan's
 
@@ -35,7 +40,7 @@ class RunSpec:
     scenario: str | None = None
     task: str | None = None
     seed: int = 0
-    trace_every: int = 10
+    trace_every: int = TRACE_EVERY  # 0: no traces (the CLI keeps none unless --plot or --trace)
     max_sim_s: float | None = None
     shortcut: bool = True  # plans skip roadmap nodes where a straight local tube is faster (Executive.shortcut)
 
@@ -58,40 +63,102 @@ def _pick(scene, spec: RunSpec):
     return None, scene.tasks[0]
 
 
+class Outcome(StrEnum):
+    """How a run ended (the report's ``outcome``)."""
+
+    COMPLETED = "completed"  # every goal reached (windows and the deadline are judged per goal / in ``deadline``)
+    STOPPED = "stopped"  # at rest, braked, with no plan to the remaining goals when the run ended
+    TIMEOUT = "timeout"  # still moving at the run's time limit
+    INFEASIBLE = "infeasible"  # no first plan (``reason``, ``message``): nothing moved
+    ERROR = "error"  # something inside the run failed (``error``); the report holds what was collected until then
+
+
+_PKG = f"{os.sep}chekhov_app{os.sep}"
+
+
+def _where(f: traceback.FrameSummary) -> str:
+    path = f"chekhov_app/{f.filename.split(_PKG, 1)[1]}" if _PKG in f.filename else f.filename
+    return f"{path}:{f.lineno}"
+
+
+def error_line(err: BaseException) -> str:
+    """One line naming what failed: exception type, the innermost frame of this package, and the message."""
+    frames = traceback.extract_tb(err.__traceback__)
+    ours = [f for f in frames if _PKG in f.filename] or frames
+    where = f" in {ours[-1].name} ({_where(ours[-1])})" if ours else ""
+    msg = " ".join(str(err).split()) or "no message"
+    return f"{type(err).__name__}{where}: {msg}"
+
+
+def _trace_lines(err: BaseException, n: int = 8) -> list[str]:
+    return [f"{_where(f)} in {f.name}" for f in traceback.extract_tb(err.__traceback__)[-n:]]
+
+
 def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = False) -> tuple[dict[str, Any], Executive | None]:
-    """Run headless; returns (report dict, executive) — the executive's log holds the traces for plots."""
+    """Run headless; returns (report dict, executive) — the executive's log holds the traces for plots.
+
+    A run always ends with its report: an unknown scenario or task raises ``PlanningError(bad_input)`` before
+    anything runs, but whatever fails after that (planning, physics, the executive) ends the run with
+    ``outcome = "error"`` and a one-line ``error``, keeping everything collected so far.
+    """
+    scenario, task = _pick(scene, spec)
+    head = {"scene": scene.name, "task": task.name, "scenario": scenario.name if scenario else None,
+            "seed": spec.seed}
+    state = _RunState()
+    try:
+        return _run(scene, spec, scenario, task, head, state, workbench, progress)
+    except Exception as err:  # noqa: BLE001 - the report is the one place a failure inside a run is told
+        if state.bar is not None:
+            state.bar.close()
+        report = _error_report(head, task, state, err)
+        return report, state.ex
+
+
+@dataclass
+class _RunState:
+    """What a run has built so far, for the error report of a run that fails part-way."""
+
+    wb: Any = None
+    plant: Any = None
+    ex: Executive | None = None
+    t_wall: float | None = None
+    bar: Any = None
+
+
+def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progress):
     from ..sim import Plant
+    from ..sim.plant import SPARE_SLOTS
     from ..workbench import Workbench
 
-    scenario, task = _pick(scene, spec)
     disturbances = sorted(scenario.disturbances if scenario else (), key=lambda d: d.at_s)
-    wb = workbench or Workbench(scene)
+    wb = state.wb = workbench or Workbench(scene)
     model_error = next((d for d in disturbances if d.kind == "model_error" and d.at_s == 0.0), None)
     noise = next((d for d in disturbances if d.kind == "noise" and d.at_s == 0.0), None)
-    plant = Plant(wb.robot, wb.scene, seed=spec.seed,
-                  model_error=tuple(model_error.mass_scale) if model_error else None,
-                  noise_rad=noise.q_std_rad if noise else 0.0)
+    adds = sum(d.kind == "obstacle_add" for d in disturbances)  # every added box needs a slot of its own
+    plant = state.plant = Plant(wb.robot, wb.scene, seed=spec.seed,
+                                model_error=tuple(model_error.mass_scale) if model_error else None,
+                                noise_rad=noise.q_std_rad if noise else 0.0, spare_slots=max(SPARE_SLOTS, adds))
     q0 = np.asarray(wb.nodes[wb.node_names[task.start]], float)
     plant.reset(q0)
     wb.current_q = q0.copy()
-    ex = Executive(wb, plant, trace_every=spec.trace_every, **({} if spec.shortcut else {"shortcut": 0}))
+    ex = state.ex = Executive(wb, plant, trace_every=spec.trace_every, **({} if spec.shortcut else {"shortcut": 0}))
     goals = [g.pose for g in task.goals]
     windows = {i: g.window for i, g in enumerate(task.goals) if g.window is not None}
-    head = {"scene": scene.name, "task": task.name, "scenario": scenario.name if scenario else None,
-            "seed": spec.seed, "roadmap": {"nodes": int(len(wb.nodes)), "edges": int(len(wb.edges))}}
+    head["roadmap"] = {"nodes": int(len(wb.nodes)), "edges": int(len(wb.edges))}
     t_plan = time.perf_counter()
     try:
         ex.start(goals, start=task.start, duration=task.duration, windows=windows, goal_names=goals)
     except PlanningError as err:
-        report = {**head, "outcome": "infeasible", "reason": err.reason, "message": str(err),
+        report = {**head, "outcome": Outcome.INFEASIBLE, "reason": err.reason, "message": str(err),
                   "goals": [{"name": g.pose, "reached": False, "arrival_s": None, "window": list(g.window) if g.window else None,
                              "met": False} for g in task.goals],
+                  "deadline": _deadline(task, None),
                   "escalations": {"absorb": 0, "reschedule": 0, "replan": 0, "stop": 0, "events": []},
                   "contacts": [], "min_clearance_m": None, "max_tracking_error_rad": 0.0, "torque_saturation_s": 0.0,
                   "replan_latency_s": {"count": 0, "mean": None, "max": None}, "real_time_factor": None,
                   "sim_s": 0.0, "wall_s": time.perf_counter() - t_plan}
         return report, None
-    t_wall = time.perf_counter()  # the real-time factor counts simulation + control, not the first plan
+    t_wall = state.t_wall = time.perf_counter()  # the real-time factor counts simulation + control, not the first plan
     head["initial_plan_s"] = t_wall - t_plan
     plan_end = ex.plan.end_s
     limit = spec.max_sim_s if spec.max_sim_s is not None else plan_end + TIMEOUT_PAD_S + sum(
@@ -105,41 +172,72 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=round(plan_end, 1), desc="sim", unit="s")
+        bar = state.bar = tqdm(total=round(plan_end, 1), desc="sim", unit="s")
     last_bar = 0.0
     settle_until = math.inf
-    while plant.t < limit:
+    next_at = pending[0].at_s if pending else math.inf
+    quiet_from = 0.0  # when the last scripted disturbance has finished acting
+    stopped_from = None  # since when the executive has been stopped
+    step = ex.step
+    while True:  # one control cycle per pass; kept lean, it runs 1000 times per simulated second
         now = plant.t
-        while pending and pending[0].at_s <= now + 1e-9:
-            d = pending.pop(0)
-            _apply(d, ex, wb, plant, moving)
-            if ex.done:  # disturbed after arriving: the arm holds its last goal; see it back at rest
-                settle_until = max(settle_until if math.isfinite(settle_until) else 0.0,
-                                   now + (getattr(d, "duration_s", 0.0) or 0.0) + DISTURBED_SETTLE_S)
+        if now >= limit:
+            break
+        if now + 1e-9 >= next_at:
+            while pending and pending[0].at_s <= now + 1e-9:
+                d = pending.pop(0)
+                _apply(d, ex, wb, plant, moving)
+                quiet_from = max(quiet_from, now + (getattr(d, "duration_s", 0.0) or 0.0))
+                if ex.done:  # disturbed after arriving: the arm holds its last goal; see it back at rest
+                    settle_until = max(settle_until if math.isfinite(settle_until) else 0.0,
+                                       now + (getattr(d, "duration_s", 0.0) or 0.0) + DISTURBED_SETTLE_S)
+            next_at = pending[0].at_s if pending else math.inf
         if moving and ex.log.cycles % OBSTACLE_EVERY == 0:
             _sync_moving(ex, wb, plant, moving)
-        ex.step()
+        step()
         if ex.plan is not seen_plan:
             seen_plan = ex.plan
             limit = min(max(limit, seen_plan.end_s + TIMEOUT_PAD_S), hard_limit)
-        if ex.done and settle_until == math.inf:
-            settle_until = plant.t + SETTLE_S
-        if plant.t >= settle_until and not pending and not moving:
+        t = plant.t
+        if settle_until == math.inf:
+            if ex.done:
+                settle_until = t + SETTLE_S
+            elif ex.stopped:
+                # Stopped with the script played out: nothing will change the world any more, so after
+                # STOPPED_WAIT_S of failed retries at rest the run ends (the report says "stopped").
+                stopped_from = t if stopped_from is None else stopped_from
+                if (t >= max(stopped_from, quiet_from) + STOPPED_WAIT_S and not pending and not moving
+                        and _at_rest(plant)):
+                    break
+            else:
+                stopped_from = None
+        elif t >= settle_until and not pending and not moving and _at_rest(plant):
             break
-        if bar and plant.t - last_bar >= 0.1:
-            bar.update(round(min(plant.t, bar.total) - last_bar, 1))
-            last_bar = min(plant.t, bar.total)
+        if bar is not None and t - last_bar >= 0.1:
+            bar.update(round(min(t, bar.total) - last_bar, 1))
+            last_bar = min(t, bar.total)
     if bar:
         bar.close()
+        state.bar = None
     wall = time.perf_counter() - t_wall
     log = ex.log
     log.wall_s, log.sim_s = wall, plant.t
     if not ex.done:
-        log.outcome = "stopped" if ex._stopped else "timeout"
+        log.outcome = Outcome.STOPPED if ex.stopped else Outcome.TIMEOUT
+    return {**head, "outcome": Outcome(log.outcome), **_log_fields(ex, wb, plant, task, wall)}, ex
+
+
+def _at_rest(plant) -> bool:
+    return float(np.abs(plant.mj_data.qvel[: plant.qd.size]).max()) <= AT_REST_RAD_S
+
+
+def _log_fields(ex: Executive, wb, plant, task, wall: float) -> dict[str, Any]:
+    """The report's body from the executive's log and the plant's final state."""
+    log = ex.log
     replans = [e.latency_s for e in log.escalations if e.level == "replan"]
-    report = {
-        **head, "outcome": log.outcome,
+    return {
         "goals": [g.to_dict() for g in log.goals],
+        "deadline": _deadline(task, ex),
         "escalations": {**log.counts(), "events": [e.to_dict() for e in log.escalations]},
         "contacts": log.contacts[:100], "contact_count": log.contact_count,
         "contact_episodes": log.contact_episodes,
@@ -154,7 +252,38 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
         "real_time_factor": plant.t / wall if wall > 0 else None,
         "sim_s": plant.t, "wall_s": wall, "events": log.events, "plans": log.plans,
     }
-    return report, ex
+
+
+def _deadline(task, ex: Executive | None) -> dict[str, Any] | None:
+    """The task's duration window against when its last goal was reached (None: the task has none)."""
+    if task.duration is None:
+        return None
+    d = task.duration
+    window = [0.0, float(d)] if isinstance(d, (int, float)) else [float(d[0]), float(d[1])]
+    goals = ex.log.goals if ex is not None else []
+    total = goals[-1].arrival_s if goals and all(g.reached for g in goals) else None
+    met = total is not None and window[0] - 1e-3 <= total <= window[1] + 1e-3
+    return {"window_s": window, "total_s": total, "met": met,
+            "missed_at_s": ex.log.deadline_missed_s if ex is not None else None}
+
+
+def _error_report(head: dict[str, Any], task, state: _RunState, err: Exception) -> dict[str, Any]:
+    """The report of a run that failed inside: what failed, in one line, and whatever was collected."""
+    report: dict[str, Any] = {**head, "outcome": Outcome.ERROR, "error": error_line(err),
+                              "error_trace": _trace_lines(err)}
+    ex, plant = state.ex, state.plant
+    if ex is not None and plant is not None and state.wb is not None:
+        wall = time.perf_counter() - state.t_wall if state.t_wall is not None else 0.0
+        try:
+            report.update(_log_fields(ex, state.wb, plant, task, wall))
+        except Exception as inner:  # noqa: BLE001 - the log itself is broken: say so, keep the first error
+            report["report_error"] = error_line(inner)
+    report.setdefault("goals", [{"name": g.pose, "reached": False, "arrival_s": None,
+                                 "window": list(g.window) if g.window else None, "met": False} for g in task.goals])
+    report.setdefault("escalations", {"absorb": 0, "reschedule": 0, "replan": 0, "stop": 0, "events": []})
+    report.setdefault("contact_count", 0)
+    report.setdefault("real_time_factor", None)
+    return report
 
 
 def _apply(d, ex: Executive, wb, plant, moving: dict[str, float]) -> None:

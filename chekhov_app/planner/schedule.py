@@ -21,6 +21,7 @@ import math
 import numbers
 import operator
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Callable, Iterable, Mapping, NamedTuple, Sequence
 
 import numpy as np
@@ -112,6 +113,39 @@ def _event_count(value: object, name: str) -> int:
 
 def _fmt(x: float) -> str:
     return f"{x:.3f}"
+
+
+class WindowStatus(StrEnum):
+    """Where a window stands once time has passed: still reachable, or its upper bound already gone."""
+
+    OPEN = "open"
+    MISSED = "missed"
+
+
+class Remaining(NamedTuple):
+    """What is left of a window [lo, hi] (seconds from a reference) ``elapsed_s`` after that reference."""
+
+    lo_s: float
+    hi_s: float
+    status: WindowStatus
+
+
+def remaining_window(window: object, elapsed_s: float, name: str = "window") -> Remaining:
+    """[lo, hi] seen ``elapsed_s`` later: [max(lo - t, 0), hi - t].
+
+    A lower bound already passed binds no more (a remaining duration is never negative, so clamping at 0 is
+    exact), while hi - t < 0 means the deadline is gone: ``MISSED``, with (0, 0), for the caller to report and
+    drop; never a negative window for ``schedule`` / ``reschedule`` to reject. ``name`` labels bad input.
+    """
+    lo, hi = _pair(window, name)
+    t = _real(elapsed_s, "elapsed_s")
+    if not lo <= hi or lo == math.inf:  # NaN fails the comparison
+        raise ValueError(f"{name}: need lower <= upper, lower < inf (got [{lo}, {hi}])")
+    if not math.isfinite(t):
+        raise ValueError(f"elapsed_s: must be finite (got {t})")
+    if hi - t < 0.0:
+        return Remaining(0.0, 0.0, WindowStatus.MISSED)
+    return Remaining(max(lo - t, 0.0), hi - t, WindowStatus.OPEN)
 
 
 @dataclass(frozen=True, eq=False)

@@ -33,6 +33,8 @@ from ..robot.model import HAND_BODY, LINK_BODIES, MOUNT_WRAPPER
 from .world import FLOOR_NAME, MOVABLE_RGBA, build_world_spec, mocap_body_name
 
 SPARE_SLOTS = 8
+NOISE_BLOCK = 256  # encoder noise draws made at once
+CLEARANCE_EPS_M = 1e-6  # the smallest cap handed to mj_geomDistance (a cap <= 0 is not what it is made for)
 PARK_POSITION = (0.0, 0.0, -50.0)
 SPARE_PREFIX = "spare_slot"
 BRAKE_SOLREF = (0.004, 1.0)  # time constant 4 ms (>= 2 steps, MuJoCo's stability rule), critically damped
@@ -101,18 +103,55 @@ class _Motion:
 
 @numba.njit(cache=True)
 def _clip_torque(tau, limit, out, saturated):
-    """out = tau clipped to +-limit; returns -1 if tau is not finite, else how many joints saturate.
+    """out = tau clipped to +-limit; returns -1 if tau is not finite (out untouched), else how many joints
+    saturate. ``out`` may be the live ``MjData.ctrl``: nothing is written unless every torque is finite.
 
     A joint commanded exactly at its limit counts: a controller that clips first still saturates the motor."""
+    for j in range(tau.shape[0]):
+        if not math.isfinite(tau[j]):
+            return -1
     n = 0
     for j in range(tau.shape[0]):
         t = tau[j]
-        if not math.isfinite(t):
-            return -1
         s = abs(t) >= limit[j]
         saturated[j] = s
         n += s
         out[j] = min(max(t, -limit[j]), limit[j])
+    return n
+
+
+@numba.njit(cache=True)
+def _clearance_bounds(rg, og, kind, pair_ok, xpos, xmat, rbound, size, contype, conaffinity, margin,
+                      out_bound, out_r, out_o):
+    """Lower bounds on the distance of every (arm geom, obstacle geom) pair below ``margin``: into out_*, the
+    number of them returned. The arm geom is its bounding sphere (centre geom_xpos, radius rbound); the obstacle
+    is a plane (kind 1: height above it), a box (kind 2: sphere to the box itself) or its bounding sphere."""
+    n = 0
+    for i in range(rg.shape[0]):
+        r = rg[i]
+        cx, cy, cz = xpos[r, 0], xpos[r, 1], xpos[r, 2]
+        rr = rbound[r]
+        for j in range(og.shape[0]):
+            o = og[j]
+            if not pair_ok[i, j] or (contype[o] | conaffinity[o]) == 0:
+                continue
+            dx, dy, dz = cx - xpos[o, 0], cy - xpos[o, 1], cz - xpos[o, 2]
+            if kind[j] == 1:  # plane: its normal is the frame's z axis (column 2 of the row-major xmat)
+                b = dx * xmat[o, 2] + dy * xmat[o, 5] + dz * xmat[o, 8] - rr
+            elif kind[j] == 2:  # box: coordinates in its frame (R^T d), outside the half sizes
+                acc = 0.0
+                for k in range(3):
+                    loc = abs(dx * xmat[o, k] + dy * xmat[o, 3 + k] + dz * xmat[o, 6 + k]) - size[o, k]
+                    if loc > 0.0:
+                        acc += loc * loc
+                b = math.sqrt(acc) - rr
+            else:
+                b = math.sqrt(dx * dx + dy * dy + dz * dz) - rr - rbound[o]
+            if b < margin:
+                out_bound[n] = b
+                out_r[n] = r
+                out_o[n] = o
+                n += 1
     return n
 
 
@@ -185,6 +224,8 @@ class Plant:
         self._qvel = self._d.qvel[:NDOF]
         self.dt_s = float(m.opt.timestep)
         self._rng = np.random.default_rng(int(seed))
+        self._noise_buf = np.empty((0, NDOF))  # unit normals drawn ahead for encoders()
+        self._noise_k = 0
         self.noise_rad = noise_rad
 
         self._qadr = np.array([m.joint(j).qposadr[0] for j in robot.joint_names])
@@ -218,7 +259,14 @@ class Plant:
         self._og = np.array(obstacle_geoms, dtype=int)
         weld = m.body_weldid[m.geom_bodyid]
         self._pair_ok = weld[self._rg][:, None] != weld[self._og][None, :]
-        self._og_plane = np.flatnonzero(m.geom_type[self._og] == int(mujoco.mjtGeom.mjGEOM_PLANE))
+        gtype = m.geom_type[self._og]
+        self._og_kind = np.where(gtype == int(mujoco.mjtGeom.mjGEOM_PLANE), 1,
+                                 np.where(gtype == int(mujoco.mjtGeom.mjGEOM_BOX), 2, 0)).astype(np.int64)
+        # live views (MjModel/MjData arrays never move; slot edits write into them) and the bound kernel's output
+        self._views = {"xpos": self._d.geom_xpos, "xmat": self._d.geom_xmat, "rbound": m.geom_rbound,
+                       "size": m.geom_size, "contype": m.geom_contype, "conaffinity": m.geom_conaffinity}
+        npairs = self._rg.size * self._og.size
+        self._bounds_out = (np.empty(npairs), np.empty(npairs, dtype=np.int64), np.empty(npairs, dtype=np.int64))
         self._role = np.zeros(m.ngeom, dtype=np.int8)
         self._role[robot_geoms] = 1
         self._role[obstacle_geoms] = 2
@@ -240,7 +288,9 @@ class Plant:
         self._sat = np.zeros(NDOF, dtype=bool)
         self._sat_steps = 0
         self._steps = 0
+        _clip_torque(self._cmd, self._torque, self._cmd, self._sat)  # numba: load the kernels now, not in step 1
         self.reset(robot.home_q)
+        self.clearance(0.1)
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -321,10 +371,18 @@ class Plant:
         return self._qvel.copy()
 
     def encoders(self) -> np.ndarray:
-        """Measured joint angles: q plus Gaussian noise of ``noise_rad`` (fresh draw per call)."""
+        """Measured joint angles: q plus Gaussian noise of ``noise_rad`` (fresh draw per call).
+
+        The unit normals are drawn NOISE_BLOCK calls at a time: the same stream, value for value, as one draw
+        per call (numpy fills an array draw by draw), at a tenth of the cost in the 1 kHz loop."""
         q = self._qpos.copy()
         if self._noise > 0.0:
-            q += self._noise * self._rng.standard_normal(NDOF)
+            k = self._noise_k
+            if k >= len(self._noise_buf):
+                self._noise_buf = self._rng.standard_normal((NOISE_BLOCK, NDOF))
+                k = 0
+            q += self._noise * self._noise_buf[k]
+            self._noise_k = k + 1
         return q
 
     @property
@@ -353,15 +411,17 @@ class Plant:
             tau = np.ascontiguousarray(tau, dtype=float)
             if tau.shape != (NDOF,):
                 raise ValueError(f"tau: expected {NDOF} joint torques, got shape {tau.shape}")
-        cmd = self._cmd
-        clipped = _clip_torque(tau, self._torque, cmd, self._sat)
-        if clipped < 0:
-            raise ValueError(f"tau: values must be finite ({tau.tolist()})")
         m, d = self._m, self._d
         if not (self._pushes or self._motions or self._hold_mode):  # nothing changes within the chunk
-            self._ctrl[:] = cmd
+            clipped = _clip_torque(tau, self._torque, self._ctrl, self._sat)  # straight into the motors
+            if clipped < 0:
+                raise ValueError(f"tau: values must be finite ({tau.tolist()})")
             mujoco.mj_step(m, d, n_steps)
         else:
+            cmd = self._cmd
+            clipped = _clip_torque(tau, self._torque, cmd, self._sat)
+            if clipped < 0:
+                raise ValueError(f"tau: values must be finite ({tau.tolist()})")
             left = int(n_steps)
             while left:
                 k = self._apply_events(left)
@@ -559,9 +619,24 @@ class Plant:
 
         The fixed base plate standing on the table is no contact: MuJoCo never collides geoms welded
         to the same (static) body, and the base and the static scene are both welded to the world.
+        Recomputes the collision pass (``mj_fwdPosition``, ~10 us); a loop that steps the plant every cycle
+        reads ``step_contacts`` instead, which is free.
         """
-        m, d = self._m, self._d
-        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdPosition(self._m, self._d)
+        return self.step_contacts()
+
+    @property
+    def in_contact(self) -> bool:
+        """Whether the last step's collision pass found any contact (one int read: the per-cycle check).
+
+        Every contact in this world involves the arm: obstacles and the floor are welded to the world (MuJoCo
+        never collides two world-welded bodies) and the arm's geoms do not collide with each other."""
+        return self._d.ncon > 0
+
+    def step_contacts(self) -> list[Contact]:
+        """Arm-obstacle contacts of the last step, as MuJoCo's collision pass found them at the state that step
+        started from (``mj_step`` runs it before integrating): no recomputation, so checking every cycle is free."""
+        d = self._d
         out = []
         n = d.ncon
         if n == 0:
@@ -582,25 +657,29 @@ class Plant:
     def clearance(self, margin_m: float) -> Clearance:
         """Smallest distance between an arm geom and an obstacle, via ``mj_geomDistance``.
 
-        Pairs whose bounding spheres are farther apart than ``margin_m`` are skipped, so the result
-        is exact below the margin and ``Clearance(margin_m, None, None)`` means "at least margin_m".
+        Pairs that cannot come closer than ``margin_m`` are skipped, so the result is exact below the margin and
+        ``Clearance(margin_m, None, None)`` means "at least margin_m". The bound is the distance between the
+        bounding spheres, or for a box obstacle the arm geom's bounding sphere to the box itself: with spheres
+        alone the table's (1.1 m radius) let every arm geom through (~200 us a call in numpy; ~10-35 us now). The
+        exact queries then run nearest bound first, each capped at the best distance so far, and stop at the first
+        bound >= max(best, 0); pairs that may overlap are always queried (a bound says nothing of the depth).
         Pairs welded to the same body (the base plate on the table) are not pairs.
         """
         margin_m = _number(margin_m, "margin_m", positive=True)
         m, d = self._m, self._d
         mujoco.mj_kinematics(m, d)
-        rg, og = self._rg, self._og
-        xr, xo = d.geom_xpos[rg], d.geom_xpos[og]
-        rb_r, rb_o = m.geom_rbound[rg], m.geom_rbound[og]
-        centre = xr[:, None, :] - xo[None, :, :]
-        gap = np.sqrt(np.einsum("ijk,ijk->ij", centre, centre)) - rb_r[:, None] - rb_o[None, :]
-        for j in self._og_plane:  # rbound 0 means unbounded: use the height above the plane instead
-            gap[:, j] = centre[:, j, :] @ d.geom_xmat[og[j]][2::3] - rb_r
-        live = (m.geom_contype[og] | m.geom_conaffinity[og]) != 0
-        ii, jj = np.nonzero((gap < margin_m) & self._pair_ok & live[None, :])
+        v = self._views
+        n = _clearance_bounds(self._rg, self._og, self._og_kind, self._pair_ok, v["xpos"], v["xmat"], v["rbound"],
+                              v["size"], v["contype"], v["conaffinity"], margin_m, *self._bounds_out)
         best = Clearance(margin_m, None, None)
-        for r, o in zip(rg[ii].tolist(), og[jj].tolist()):
-            dist = mujoco.mj_geomDistance(m, d, r, o, margin_m, None)
+        bound, rs, os_ = (a[:n] for a in self._bounds_out)
+        for k in np.argsort(bound, kind="stable").tolist():
+            # a bound >= 0 is a true lower bound (the geom's sphere lies outside); below 0 the geoms may overlap by
+            # more than any bound says (a link deep in the table), so those pairs are always queried
+            if bound[k] >= max(best.distance_m, 0.0):
+                break
+            r, o = int(rs[k]), int(os_[k])
+            dist = mujoco.mj_geomDistance(m, d, r, o, max(best.distance_m, CLEARANCE_EPS_M), None)
             if dist < best.distance_m:
                 best = Clearance(float(dist), self._robot_geom_names[r], self._geom_label(o))
         return best

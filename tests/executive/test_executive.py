@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from chekhov_app.headless.runner import RunSpec, run
-from chekhov_app.scene import Goal, ObstacleMove, Push, Scenario, Task, load_scene
+from chekhov_app.scene import Box, Freeze, Goal, ObstacleAdd, ObstacleMove, Push, Scenario, Task, load_scene
 from chekhov_app.workbench import Workbench
 
 GOALS = ("above_bin", "handover")
@@ -169,3 +169,59 @@ def test_bad_shortcut_count_is_a_one_line_error(world):
     for bad in (-1, "30", 1.5, True):
         with pytest.raises(ValueError, match=r"^shortcut: expected a number of tries >= 0, got "):
             Executive(wb, Plant(wb.robot, wb.scene), shortcut=bad)
+
+
+# ------------------------------------------------------------------------- the task's deadline after elapsed time
+
+
+def _task_run(world, disturbances, name):
+    """The shipped pick-and-place task (duration [5, 18] s, goal windows) under ``disturbances``."""
+    scene, wb, clean = world
+    wb.rollback(clean)
+    sc = Scenario(name, "pick_and_place", "", tuple(disturbances))
+    return run(replace(scene, scenarios=(sc,)), RunSpec(scenario=name, trace_every=0), workbench=wb)
+
+
+def test_a_replan_after_the_tasks_minimum_duration_keeps_rescheduling(world):
+    """Issue 17: after a replan at 5.065 s the task's [5, 18] s became [-0.065, 12.935] s for the next reschedule,
+    which raised ValueError. The window left is [0, 12.935] s; the ladder goes on and the deadline holds."""
+    report, ex = _task_run(world, [ObstacleAdd(5.065, Box("cube", (0.146, 0.146, 0.146), (0.499, -0.180, 1.094)))],
+                           "issue17")
+    assert report["outcome"] == "completed" and "error" not in report
+    after = [e for e in ex.log.escalations if e.t_s >= 5.065]
+    assert after[0].level == "replan" and len(after) > 1  # the ladder kept climbing after the replan
+    assert report["deadline"]["met"] and report["deadline"]["missed_at_s"] is None
+    assert not any(e["event"] == "deadline_missed" for e in report["events"])
+
+
+def test_a_missed_deadline_is_reported_and_the_goals_are_still_flown(world):
+    """Held past the task's 18 s deadline: reported once (event, report), never a negative window; the arm
+    goes on to its goals late instead of stopping or raising."""
+    report, ex = _task_run(world, [Freeze(at_s=2.5, duration_s=16.0)], "held_past_deadline")
+    assert report["outcome"] == "completed" and "error" not in report
+    assert all(g["reached"] for g in report["goals"])
+    missed = [e for e in report["events"] if e["event"] == "deadline_missed"]
+    assert len(missed) == 1 and missed[0]["t_s"] > 18.0 and "task duration [5, 18] s" in missed[0]["reason"]
+    dl = report["deadline"]
+    assert dl["met"] is False and dl["total_s"] > 18.0 and dl["missed_at_s"] == pytest.approx(missed[0]["t_s"])
+    assert any(e["event"] == "window_missed" for e in report["events"])  # the bin's [3.5, 12] s went too
+    assert report["final_state"]["inside_limits"] and report["final_state"]["max_speed_rad_s"] < 0.05
+
+
+def test_a_contact_lasting_one_control_cycle_is_recorded(world):
+    """Contacts are read every cycle from MuJoCo's own list (they were sampled every 10th cycle): a box that
+    touches the arm for one step, at a cycle that is no multiple of 10, is in the log with its time."""
+    wb, plant, ex = _flying(world)
+    ex.start(["above_fixture"], goal_names=["above_fixture"])
+    for _ in range(123):
+        ex.step()
+    elbow = plant.mj_data.xpos[plant.mj_model.body("link4").id].copy()
+    plant.add_obstacle(Box("blip", (0.2, 0.2, 0.2), tuple(elbow)))  # the plant only: the planner never hears of it
+    t_touch = plant.t
+    ex.step()
+    plant.remove_obstacle("blip")
+    for _ in range(20):
+        ex.step()
+    assert ex.log.contact_count >= 1 and {c["obstacle"] for c in ex.log.contacts} == {"obstacle_blip"}
+    assert {round(c["t_s"], 9) for c in ex.log.contacts} == {round(t_touch, 9)}  # the state the step began from
+    assert len(ex.log.contact_episodes) == 1

@@ -18,11 +18,14 @@ from scipy.sparse.csgraph import NegativeCycleError, csgraph_from_dense, floyd_w
 from chekhov_app.errors import PlanningError
 from chekhov_app.planner.schedule import (
     DEFAULT_ALPHA,
+    Remaining,
     Schedule,
     SegmentBounds,
     Windows,
+    WindowStatus,
     minimal_network,
     propagate,
+    remaining_window,
     reschedule,
     schedule,
 )
@@ -188,9 +191,32 @@ def test_window_infeasible_names_event_and_earliest_time():
     assert err.value.reason == "window_infeasible" and "event 0" in str(err.value)
 
 
+# ---------------------------------------------------------------- what is left of a window after elapsed time
+
+
+def test_remaining_window_clamps_a_passed_lower_bound_and_shifts_the_upper():
+    # issue 17: the task's [5, 18] s seen from a replan at 5.065 s was handed to reschedule as [-0.065, 12.935]
+    left = remaining_window((5.0, 18.0), 5.065)
+    assert left.status is WindowStatus.OPEN and left.lo_s == 0.0 and left.hi_s == pytest.approx(12.935)
+    assert remaining_window((5.0, 18.0), 2.0) == Remaining(3.0, 16.0, WindowStatus.OPEN)
+    assert remaining_window((0.0, math.inf), 1e3) == Remaining(0.0, math.inf, WindowStatus.OPEN)
+    assert remaining_window((5.0, 18.0), 18.0) == Remaining(0.0, 0.0, WindowStatus.OPEN)  # exactly at the deadline
+    # the remaining window is always one reschedule accepts as a task total
+    reschedule(EXAMPLE, [0.0], 0.5, 1.0, total_s=(left.lo_s, left.hi_s))
+
+
+def test_remaining_window_past_its_upper_bound_is_missed_not_negative():
+    assert remaining_window((5.0, 18.0), 18.001) == Remaining(0.0, 0.0, WindowStatus.MISSED)
+    assert remaining_window([1.5, 6.0], 40.0).status == "missed"  # a StrEnum: reports print it as text
+
+
 @pytest.mark.parametrize(
     "call, field",
     [
+        (lambda: remaining_window((18.0, 5.0), 1.0, "duration"), "duration"),
+        (lambda: remaining_window((math.nan, 5.0), 1.0), "window"),
+        (lambda: remaining_window((1.0, 5.0), math.inf), "elapsed_s"),
+        (lambda: remaining_window("soon", 1.0, "windows[2]"), "windows[2]"),
         (lambda: SegmentBounds([1.0, 2.0], [1.5, 1.0]), "segment 2"),
         (lambda: SegmentBounds([-1.0], [1.0]), "durations.lower_s"),
         (lambda: SegmentBounds([1.0, 2.0], [3.0]), "durations.upper_s"),

@@ -274,6 +274,60 @@ def test_add_and_remove_obstacles_while_running(robot, scene):
     assert "dropped" in plant.obstacle_names and plant.robot_obstacle_contacts()
 
 
+def test_step_contacts_are_mujocos_own_list_of_the_last_step(robot, scene):
+    """The per-cycle contact check reads what mj_step's collision pass left in MjData: the same contacts a fresh
+    collision pass finds at the state that step started from, and nothing while the arm touches nothing."""
+    plant = Plant(robot, scene)
+    q0 = scene.pose_q("ready")
+    plant.reset(q0)
+    plant.step(robot.gravity(q0), n_steps=5)
+    assert not plant.in_contact and plant.step_contacts() == []
+    elbow = plant.mj_data.xpos[plant.mj_model.body("link4").id].copy()
+    plant.add_obstacle(Box("dropped", (0.2, 0.2, 0.2), tuple(elbow)))
+    assert not plant.in_contact  # no step has seen the box yet
+    before = plant.q, plant.qd
+    plant.step(robot.gravity(q0))
+    found = plant.step_contacts()
+    assert plant.in_contact and {c.obstacle_geom for c in found} == {"obstacle_dropped"}
+    plant.mj_data.qpos[:7], plant.mj_data.qvel[:7] = before  # back to where the step began: recompute
+    fresh = plant.robot_obstacle_contacts()
+    assert sorted((c.robot_geom, c.obstacle_geom) for c in fresh) == sorted((c.robot_geom, c.obstacle_geom) for c in found)
+    np.testing.assert_allclose(sorted(c.distance_m for c in fresh), sorted(c.distance_m for c in found), atol=1e-12)
+    plant.remove_obstacle("dropped")
+    plant.step(robot.gravity(q0))
+    assert not plant.in_contact and plant.step_contacts() == []
+
+
+def test_encoder_noise_drawn_in_blocks_is_the_per_call_stream(robot, scene):
+    plant = Plant(robot, scene, seed=5, noise_rad=0.01)
+    plant.reset(scene.pose_q("ready"))
+    got = np.array([plant.encoders() - plant.q for _ in range(600)])  # crosses two blocks
+    want = 0.01 * np.random.default_rng(5).standard_normal((600, 7))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+
+
+def test_clearance_bounds_skip_no_pair_that_matters(robot, scene):
+    """The pruned clearance (box and sphere bounds, nearest first, capped at the best so far) equals MuJoCo's
+    distance over every live pair, with a rotated box and a parked slot in the world."""
+    import mujoco
+
+    plant = Plant(robot, scene, spare_slots=2)
+    plant.add_obstacle(Box("tilted", (0.3, 0.05, 0.2), (0.45, 0.1, 1.1), (0.9238795, 0.0, 0.3826834, 0.0)))
+    m, d = plant.mj_model, plant.mj_data
+    rng = np.random.default_rng(3)
+    lim = robot.limits
+    for k in range(40):
+        plant.reset(rng.uniform(lim.position_lower, lim.position_upper))
+        margin = (0.02, 0.1, 0.3)[k % 3]
+        mujoco.mj_kinematics(m, d)
+        brute = margin
+        for i, r in enumerate(plant._rg):
+            for j, o in enumerate(plant._og):
+                if plant._pair_ok[i, j] and (m.geom_contype[o] | m.geom_conaffinity[o]):
+                    brute = min(brute, mujoco.mj_geomDistance(m, d, int(r), int(o), margin, None))
+        assert plant.clearance(margin).distance_m == pytest.approx(brute, abs=1e-9)
+
+
 def test_clearance_agrees_with_the_coal_checker(plant, robot, scene):
     """MuJoCo's geom distances against coal's (chekhov_app.collision) on the same scene geometry."""
     checker = robot.checker(scene, margin_m=0.0, self_collision=False)
