@@ -7,7 +7,7 @@ joint limit (clipped boxes, ``position_limit`` failures), joints that do not mov
 very long edges; and specs other than the default (per-joint boxes, other residual shares, other
 certificate sizes, a corridor cap that fails edges, other limits).
 
-The 10k run is marked slow (≈40–60 s on our shared 2 cores, the reference path is ≈3 ms per tube);
+The 10k run is marked slow (2–3 min wall on our shared 2 cores under load, the reference path is ≈3 ms CPU a tube);
 the 1k run is the one that always runs.
 """
 
