@@ -36,6 +36,8 @@ BAND_M = 1e-6
 SPHERE, HALFSPACE, HULL = 4, 5, 6
 """Obstacle kinds besides CAPSULE, CYLINDER, BOX: HULL is a mesh's bounding box (free far away, else undecided)."""
 _AP_ITERATIONS = 64
+_FAST = {"contract"}
+"""fastmath flags of the hot loop: fused multiply-add only (no reassociation, NaN/inf semantics kept)."""
 
 # Array layouts (float64, C order). Shape rows S: kind, centre xyz, rotation row-major (columns = local axes),
 # extents e (box: half sides; capsule / cylinder: half length, radius, 0; sphere: radius) -- S[1:16] is the
@@ -50,7 +52,7 @@ _OB = 20  # obstacle row: kind, movable, centre (3), R (9), e (3), bounding-sphe
 # ------------------------------------------------------------------------------------------ forward kinematics
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _fk(q, chain, geo, W, J, V, full):
     """Joint frames, then each moving geom's world centre (into W and V) and axes (into W).
 
@@ -77,7 +79,7 @@ def _fk(q, chain, geo, W, J, V, full):
         _place(J, j, geo, g, W, V, full or int(geo[g, 1]) == BOX)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _place(J, j, geo, g, W, V, boxy):
     """World centre and axes of geom g on joint frame j (all three columns when ``boxy``, else column 2)."""
     for a in range(3):
@@ -95,7 +97,7 @@ def _place(J, j, geo, g, W, V, boxy):
 def _scratch(chain, geo, topo):
     """(W, J, V): per-geom world shape rows, joint frames (J[0] the identity: the universe), and the broad
     phase's rows V = [geom centre x, y, z, bounding radius, then per chunk its sphere x, y, z, r]. Kinds,
-    extents, the fixed base's geoms and fixed chunks are filled here, once per call."""
+    extents, the fixed base's geoms and fixed chunks are filled here, once per call (see ``_obstacle_soa``)."""
     G = geo.shape[0]
     W = np.zeros((G, 16))
     J = np.zeros((chain.shape[0] + 1, 12))
@@ -113,7 +115,18 @@ def _scratch(chain, geo, topo):
     return W, J, V
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
+def _obstacle_soa(obs):
+    """Obstacle centres and bounding radii as rows [x, y, z, r, mask] (a half-space's r is inf): the chunk x
+    obstacle sphere test runs over them in one vectorisable loop."""
+    O = obs.shape[0]
+    T = np.zeros((5, max(O, 1)))
+    for o in range(O):
+        T[0, o], T[1, o], T[2, o], T[3, o] = obs[o, 2], obs[o, 3], obs[o, 4], obs[o, 17]
+    return T
+
+
+@nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _chunk_sphere(V, c, start, end):
     """Bounding sphere of geoms start..end-1 (their spheres) into V[4 + c, 0:4]: centroid and radius."""
     x = y = z = 0.0
@@ -344,7 +357,7 @@ def _cyl_vs_box(S, iscale, irad, B, margin, band):
                        0.0, 0.0, 0.0, CYLINDER, S[14], h, S[14], 0.0, iscale, irad, B, margin, band)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _env_state(W, g, geo, obs, o, margin, band):
     kind = int(obs[o, 0])
     gk = int(geo[g, 1])
@@ -372,7 +385,7 @@ def _env_state(W, g, geo, obs, o, margin, band):
     return UNDECIDED
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _self_state(W, i, j, geo, margin, band):
     ki, kj = int(geo[i, 1]), int(geo[j, 1])
     if ki == BOX or kj == BOX:
@@ -392,13 +405,14 @@ def _self_state(W, i, j, geo, margin, band):
     return _round_state(S, T, margin, band)
 
 
-@nb.njit(cache=True, inline="always")
-def _state(q, chain, geo, obs, topo, prm, W, J, V):
-    """VALID / INVALID / UNDECIDED of one configuration (W, J, V: scratch from _scratch).
+@nb.njit(cache=True, inline="always", fastmath=_FAST)
+def _state(q, chain, geo, obs, topo, prm, W, J, V, T):
+    """VALID / INVALID / UNDECIDED of one configuration (W, J, V, T: scratch from _scratch, _obstacle_soa).
 
     Two-level broad phase: chunks (runs of geoms on neighbouring links, ``_chunks``) get a bounding sphere per
-    configuration; an obstacle, or a self-pair group's two chunks, far from them skips all their geoms. Then
-    per geom its bounding sphere (and a box obstacle's own extent), then the narrow phase.
+    configuration, tested against every obstacle's in one loop; an obstacle (or a self-pair group's other chunk)
+    far from a chunk skips all its geoms. Then per geom its bounding sphere (and a box obstacle's or a plane's
+    own extent), then the narrow phase.
     """
     _fk(q, chain, geo, W, J, V, False)
     me, ms, band = prm[0], prm[1], prm[2]
@@ -408,22 +422,30 @@ def _state(q, chain, geo, obs, topo, prm, W, J, V):
     for c in range(C):
         if not topo[1 + c, 2]:
             _chunk_sphere(V, c, topo[1 + c, 0], topo[1 + c, 1])
-    for o in range(obs.shape[0]):
-        movable = obs[o, 1] != 0.0
-        kind = int(obs[o, 0])
-        ox, oy, oz, ro = obs[o, 2], obs[o, 3], obs[o, 4], obs[o, 17]
-        boxy = kind == BOX or kind == HULL
-        half = kind == HALFSPACE
-        nx, ny, nz = obs[o, 7], obs[o, 10], obs[o, 13]
-        for c in range(C):
-            if topo[1 + c, 2] and not movable:
-                continue  # the fixed base is tested against movable obstacles only
-            K = V[4 + c]
-            if not _sphere_near(K[0], K[1], K[2], K[3], ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz, me + band):
+    O = obs.shape[0]
+    OX, OY, OZ, OR, OM = T[0], T[1], T[2], T[3], T[4]
+    reach = me + band
+    for c in range(C):
+        fixed = topo[1 + c, 2] != 0
+        K = V[4 + c]
+        kx, ky, kz, kr = K[0], K[1], K[2], K[3] + reach
+        for o in range(O):  # chunk sphere x every obstacle's bounding sphere (vectorised)
+            dx, dy, dz = OX[o] - kx, OY[o] - ky, OZ[o] - kz
+            lim = kr + OR[o]
+            OM[o] = dx * dx + dy * dy + dz * dz <= lim * lim
+        for o in range(O):
+            if OM[o] == 0.0 or (fixed and obs[o, 1] == 0.0):
+                continue  # far, or the fixed base against a static obstacle (tested against movable ones only)
+            kind = int(obs[o, 0])
+            ox, oy, oz, ro = obs[o, 2], obs[o, 3], obs[o, 4], obs[o, 17]
+            boxy = kind == BOX or kind == HULL
+            half = kind == HALFSPACE
+            nx, ny, nz = obs[o, 7], obs[o, 10], obs[o, 13]
+            if (half or boxy) and not _sphere_near(kx, ky, kz, K[3], ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz,
+                                                   reach):
                 continue
             for g in range(topo[1 + c, 0], topo[1 + c, 1]):
-                if not _sphere_near(X[g], Y[g], Z[g], RB[g], ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz,
-                                    me + band):
+                if not _sphere_near(X[g], Y[g], Z[g], RB[g], ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz, reach):
                     continue
                 st = _env_state(W, g, geo, obs, o, me, band)
                 if st == HIT:
@@ -449,7 +471,7 @@ def _state(q, chain, geo, obs, topo, prm, W, J, V):
     return UNDECIDED if und else VALID
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _sphere_near(x, y, z, r, ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz, reach):
     """A sphere within reach of obstacle o: the plane for a half-space, else the obstacle's bounding sphere and,
     for a box, the box itself."""
@@ -467,15 +489,16 @@ def _sphere_near(x, y, z, r, ox, oy, oz, ro, obs, o, half, boxy, nx, ny, nz, rea
     return _axis_d2(l0, obs[o, 14]) + _axis_d2(l1, obs[o, 15]) + _axis_d2(l2, obs[o, 16]) <= lim * lim
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
 def _run(Q, chain, geo, obs, topo, prm, out, und, scan):
     """States of the rows of Q into ``out``. With ``scan``: stop at the first INVALID row and return its index
     (-1 if none), the UNDECIDED rows before it in ``und``, terminated by -1. The one loop every entry point calls,
     so the inlined pair tests are compiled once."""
     W, J, V = _scratch(chain, geo, topo)
+    T = _obstacle_soa(obs)
     m = 0
     for n in range(Q.shape[0]):
-        st = _state(Q[n], chain, geo, obs, topo, prm, W, J, V)
+        st = _state(Q[n], chain, geo, obs, topo, prm, W, J, V, T)
         out[n] = st
         if scan:
             if st == INVALID:
@@ -793,6 +816,7 @@ def _fk_py(q, chain, geo, topo):
 
 
 def _best(f, repeats: int) -> float:
+    """Least wall time of ``repeats`` calls: on a shared machine the minimum of short runs is the cost itself."""
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -802,14 +826,16 @@ def _best(f, repeats: int) -> float:
 
 
 def benchmark(scene_path: str | None = None, n: int = 20000, seed: int = 0, clutter: int = 0,
-              repeats: int = 3) -> dict[str, float]:
+              repeats: int = 30) -> dict[str, float]:
     """Kernel path vs the coal-only path on one scene (default ``scenes/wam_table.toml``), in this process.
 
     ``clutter`` > 0 adds that many random boxes, spheres and cylinders around the arm to the scene's static
-    obstacles. Times are the best of ``repeats`` in microseconds: per configuration batched (kernel alone, and
-    ``is_valid_batch`` = kernel + coal for the undecided), per single ``is_valid`` call, per configuration of the
-    coal-only path, and per 0.05 rad segment check (``all_valid`` vs coal with early exit). ``coal_fraction`` is
-    the share of configurations coal had to confirm; ``speedup`` is coal-only over ``is_valid_batch``.
+    obstacles. ``coal_fraction`` (share of the ``n`` random configurations coal had to confirm) and
+    ``valid_fraction`` come from all of them; times are the least over ``repeats`` short runs, in microseconds:
+    per configuration batched (``kernel_us``: the kernel alone; ``is_valid_batch_us``: kernel + coal for the
+    undecided; 2000 configurations a run), per single ``is_valid`` call, per configuration of the coal-only path
+    (the checker before the kernel), and per segment check of 0.05 rad steps from a valid configuration
+    (``all_valid`` vs coal with early exit). ``speedup`` = coal-only / ``is_valid_batch``.
     """
     from pathlib import Path
 
@@ -825,29 +851,28 @@ def benchmark(scene_path: str | None = None, n: int = 20000, seed: int = 0, clut
                                    margin_m=checker.margin_m, allowed_self_pairs=checker.allowed_self_pairs)
     rng = np.random.default_rng(seed)
     lim = robot.limits
-    Q = rng.uniform(lim.position_lower, lim.position_upper, (n, robot.model.nq))
+    Q = rng.uniform(lim.position_lower, lim.position_upper, (max(n, 2000), robot.model.nq))
     kernel = checker.kernel
-    m = min(n, 3000)
     states = kernel.classify(Q)
-    t_kernel = _best(lambda: kernel.classify(Q), repeats) / n
-    t_batch = _best(lambda: checker.is_valid_batch(Q), repeats) / n
-    t_single = _best(lambda: [checker.is_valid(q) for q in Q[:m]], repeats) / m
-    t_coal = _best(lambda: checker._coal_valid_batch(Q[:m]), 1) / m
-    if not np.array_equal(checker._coal_valid_batch(Q[:m]), checker.is_valid_batch(Q[:m])):
+    if not np.array_equal(checker._coal_valid_batch(Q[:2000]), checker.is_valid_batch(Q[:2000])):
         raise AssertionError("the kernel path and coal disagree")
-    # segment checks: from valid configurations, 0.05 rad steps towards a random one (up to 0.5 rad away)
-    starts = Q[:400][checker.is_valid_batch(Q[:400])][:100]
+    B, S, C = Q[:2000], Q[:500], Q[:300]
+    t_kernel = _best(lambda: kernel.classify(B), repeats) / len(B)
+    t_batch = _best(lambda: checker.is_valid_batch(B), repeats) / len(B)
+    t_single = _best(lambda: [checker.is_valid(q) for q in S], repeats) / len(S)
+    t_coal = _best(lambda: checker._coal_valid_batch(C), max(1, repeats // 6)) / len(C)
+    starts = Q[:400][checker.is_valid_batch(Q[:400])][:50]
     segs = []
     for a in starts:
         b = a + np.clip(rng.normal(0, 0.3, a.shape), -0.5, 0.5)
         segs.append(np.linspace(a, b, int(np.ceil(np.abs(b - a).max() / 0.05)) + 1))
-    t_seg = _best(lambda: [checker.all_valid(S) for S in segs], repeats) / len(segs)
-    t_seg_coal = _best(lambda: [all(checker._coal_valid(q) for q in S) for S in segs], 1) / len(segs)
+    t_seg = _best(lambda: [checker.all_valid(X) for X in segs], repeats) / len(segs)
+    t_seg_coal = _best(lambda: [all(checker._coal_valid(q) for q in X) for X in segs], max(1, repeats // 6)) / len(segs)
     us = 1e6
-    return {"configs": float(n), "obstacles": float(kernel.n_obstacles), "kernel_us": t_kernel * us,
+    return {"configs": float(len(Q)), "obstacles": float(kernel.n_obstacles), "kernel_us": t_kernel * us,
             "is_valid_batch_us": t_batch * us, "is_valid_us": t_single * us, "coal_us": t_coal * us,
             "coal_fraction": float(np.mean(states == UNDECIDED)), "valid_fraction": float(np.mean(states == VALID)),
-            "speedup": t_coal / t_batch, "segment_samples": float(np.mean([len(S) for S in segs])),
+            "speedup": t_coal / t_batch, "segment_samples": float(np.mean([len(X) for X in segs])),
             "segment_us": t_seg * us, "segment_coal_us": t_seg_coal * us}
 
 
