@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import statistics
 import time
 from argparse import Namespace
@@ -74,7 +75,9 @@ def run(scene_path: Path, *, repeats: int = 3, forces=(), scenarios=None, cache_
     scene = load_scene(scene_path)
     names = [s.name for s in scene.scenarios] if scenarios is None else list(scenarios)
     per: dict[str, list[float]] = {}
+    per_cpu: dict[str, list[float]] = {}
     failed: dict[str, str] = {}
+    load = [os.getloadavg()[0]]
     for _ in range(repeats):
         for name in names:
             r, code = _cli_run(scene_path, name, cache_dir=cache_dir)
@@ -82,7 +85,10 @@ def run(scene_path: Path, *, repeats: int = 3, forces=(), scenarios=None, cache_
                 failed[name] = r["error"]
             elif r.get("real_time_factor"):  # an infeasible scenario never moves: no factor
                 per.setdefault(name, []).append(float(r["real_time_factor"]))
+                per_cpu.setdefault(name, []).append(float(r["cpu_real_time_factor"]))
+    load.append(os.getloadavg()[0])
     rtf = {n: float(statistics.median(v)) for n, v in per.items()}
+    rtf_cpu = {n: float(statistics.median(v)) for n, v in per_cpu.items()}
     costs, nodes = _cycle_costs(scene, cache_dir, cycle_seconds)
     rows = []
     for f in forces:
@@ -98,10 +104,12 @@ def run(scene_path: Path, *, repeats: int = 3, forces=(), scenarios=None, cache_
                      "replan": e["replan"], "stop": e["stop"], "windows_met": all(g["met"] for g in r["goals"]),
                      "outcome": str(r["outcome"]), "contacts": r.get("contact_count", 0),
                      "max_tracking_error_rad": r["max_tracking_error_rad"], "real_time_factor": r["real_time_factor"]})
-    vals = list(rtf.values())
+    vals, cpu_vals = list(rtf.values()), list(rtf_cpu.values())
     info = {"scene": Path(scene_path).name, "nodes": int(nodes), "repeats": repeats, "rtf_by_scenario": rtf,
             "rtf_runs": per, "rtf_median": float(np.median(vals)) if vals else None,
             "rtf_min": float(min(vals)) if vals else None, "failed": failed,
+            "cpu_rtf_by_scenario": rtf_cpu, "cpu_rtf_median": float(np.median(cpu_vals)) if cpu_vals else None,
+            "cpu_rtf_min": float(min(cpu_vals)) if cpu_vals else None, "load_average": load,
             "cycle_p50_us": float(np.percentile(costs, 50) * 1e6), "cycle_p99_us": float(np.percentile(costs, 99) * 1e6),
             "cycle_mean_us": float(costs.mean() * 1e6)}
     info["targets"] = targets(info, rows)
@@ -177,10 +185,14 @@ def markdown(rows, info) -> str:
               "defaults: scene from its file, roadmap from its cache, no traces (they are kept only for `--plot` / "
               "`--trace`). The factor counts simulation, control and every replan; not the first plan.", "",
               f"Median {info['rtf_median'] or 0:.1f}x, min {info['rtf_min'] or 0:.1f}x over "
-              f"{len(info['rtf_by_scenario'])} scenarios.", "",
-              "| scenario | real-time factor (median) | runs |", "|---|---|---|"]
+              f"{len(info['rtf_by_scenario'])} scenarios (wall clock; load average "
+              f"{info['load_average'][0]:.1f} before, {info['load_average'][1]:.1f} after, on 2 cores). "
+              f"On CPU time, which the neighbours do not inflate: median {info['cpu_rtf_median'] or 0:.1f}x, "
+              f"min {info['cpu_rtf_min'] or 0:.1f}x.", "",
+              "| scenario | real-time factor (median) | runs | CPU-time factor |", "|---|---|---|---|"]
     for n, v in info["rtf_by_scenario"].items():
-        lines.append(f"| {n} | {v:.1f}x | {', '.join(f'{x:.1f}' for x in info['rtf_runs'][n])} |")
+        lines.append(f"| {n} | {v:.1f}x | {', '.join(f'{x:.1f}' for x in info['rtf_runs'][n])} | "
+                     f"{info['cpu_rtf_by_scenario'][n]:.1f}x |")
     for n, err in info["failed"].items():
         lines.append(f"| {n} | error: {err} | |")
     lines += ["", f"Control cycle (nominal flight): p50 {info['cycle_p50_us']:.0f} us, "

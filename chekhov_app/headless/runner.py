@@ -122,6 +122,8 @@ class _RunState:
     plant: Any = None
     ex: Executive | None = None
     t_wall: float | None = None
+    t_cpu: float | None = None
+    cpu_s: float | None = None
     bar: Any = None
 
 
@@ -159,6 +161,7 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
                   "sim_s": 0.0, "wall_s": time.perf_counter() - t_plan}
         return report, None
     t_wall = state.t_wall = time.perf_counter()  # the real-time factor counts simulation + control, not the first plan
+    t_cpu = state.t_cpu = time.process_time()
     head["initial_plan_s"] = t_wall - t_plan
     plan_end = ex.plan.end_s
     limit = spec.max_sim_s if spec.max_sim_s is not None else plan_end + TIMEOUT_PAD_S + sum(
@@ -220,19 +223,21 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
         bar.close()
         state.bar = None
     wall = time.perf_counter() - t_wall
+    state.cpu_s = time.process_time() - t_cpu
     log = ex.log
     log.wall_s, log.sim_s = wall, plant.t
     if not ex.done:
         log.outcome = Outcome.STOPPED if ex.stopped else Outcome.TIMEOUT
-    return {**head, "outcome": Outcome(log.outcome), **_log_fields(ex, wb, plant, task, wall)}, ex
+    return {**head, "outcome": Outcome(log.outcome), **_log_fields(ex, wb, plant, task, wall, state.cpu_s)}, ex
 
 
 def _at_rest(plant) -> bool:
     return float(np.abs(plant.mj_data.qvel[: plant.qd.size]).max()) <= AT_REST_RAD_S
 
 
-def _log_fields(ex: Executive, wb, plant, task, wall: float) -> dict[str, Any]:
-    """The report's body from the executive's log and the plant's final state."""
+def _log_fields(ex: Executive, wb, plant, task, wall: float, cpu: float | None = None) -> dict[str, Any]:
+    """The report's body from the executive's log and the plant's final state. ``cpu``: this process's CPU time
+    over the same span as ``wall`` (on a shared machine the wall-clock factor also measures the neighbours)."""
     log = ex.log
     replans = [e.latency_s for e in log.escalations if e.level == "replan"]
     return {
@@ -250,7 +255,8 @@ def _log_fields(ex: Executive, wb, plant, task, wall: float) -> dict[str, Any]:
         "replan_latency_s": {"count": len(replans), "mean": float(np.mean(replans)) if replans else None,
                              "max": float(np.max(replans)) if replans else None},
         "real_time_factor": plant.t / wall if wall > 0 else None,
-        "sim_s": plant.t, "wall_s": wall, "events": log.events, "plans": log.plans,
+        "cpu_real_time_factor": plant.t / cpu if cpu else None,
+        "sim_s": plant.t, "wall_s": wall, "cpu_s": cpu, "events": log.events, "plans": log.plans,
     }
 
 
@@ -274,8 +280,9 @@ def _error_report(head: dict[str, Any], task, state: _RunState, err: Exception) 
     ex, plant = state.ex, state.plant
     if ex is not None and plant is not None and state.wb is not None:
         wall = time.perf_counter() - state.t_wall if state.t_wall is not None else 0.0
+        cpu = time.process_time() - state.t_cpu if state.t_cpu is not None else None
         try:
-            report.update(_log_fields(ex, state.wb, plant, task, wall))
+            report.update(_log_fields(ex, state.wb, plant, task, wall, cpu))
         except Exception as inner:  # noqa: BLE001 - the log itself is broken: say so, keep the first error
             report["report_error"] = error_line(inner)
     report.setdefault("goals", [{"name": g.pose, "reached": False, "arrival_s": None,
