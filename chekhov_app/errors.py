@@ -6,6 +6,7 @@ so the CLI can print ``str(err)`` and exit without a traceback.
 
 from __future__ import annotations
 
+import math
 import numbers
 import re
 import reprlib
@@ -87,3 +88,35 @@ def real_floats(value: object) -> np.ndarray:
         if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
             raise TypeError(f"{type(x).__name__} values are not real numbers")
     return raw.astype(float)
+
+
+# ------------------------------------------------------------------------ checking user values (one place)
+
+
+def number(name: str, value: object, lo: float, hi: float, *, lo_open: bool = False) -> float:
+    """``value`` as a float when it is a real number (not a bool, not text; numpy scalars count) in [lo, hi]
+    (``lo_open``: (lo, hi]); else ValueError ``name: ...`` on one line."""
+    x = math.nan
+    if not isinstance(value, (bool, np.bool_)) and isinstance(value, numbers.Real):
+        try:
+            x = float(value)
+        except (OverflowError, ValueError):
+            pass
+    low = "(" if lo_open else "["
+    if not (math.isfinite(x) and (lo < x if lo_open else lo <= x) and x <= hi):
+        raise ValueError(f"{name}: expected a number in {low}{lo:g}, {hi:g}], got {brief(value)}")
+    return x
+
+
+def count(name: str, value: object, lo: int, hi: float) -> int:
+    """``value`` as an int when it is an integer (Python or numpy, not a bool) in [lo, hi]; else ValueError."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or not lo <= int(value) <= hi:
+        raise ValueError(f"{name}: expected an integer in [{lo}, {hi:g}], got {brief(value)}")
+    return int(value)
+
+
+def choice(name: str, value: object, options) -> str:
+    """``value`` when it is one of the text ``options``; else ValueError naming them."""
+    if not isinstance(value, str) or value not in options:
+        raise ValueError(f"{name}: expected one of {', '.join(options)}, got {brief(value)}")
+    return value

@@ -167,6 +167,7 @@ class Workbench:
             self.restore_mode = RestoreMode.MANUAL if defer_restore else RestoreMode(restore)
         except ValueError:
             raise ValueError(f"restore: expected one of {', '.join(m.value for m in RestoreMode)}, got {restore!r}") from None
+        self._spec = None
         self._restoring = False  # a restore thread is running (read and written under the lock)
         self._last_event_t = 0.0
         self.last_restore_s: float | None = None  # seconds of the last background restore
@@ -642,10 +643,13 @@ class Workbench:
         return all(self._checker.self_collision_free(q) for q in S[:lead])  # the relaxation is for obstacles only
 
     def _tube_spec(self):
-        from .tubes import TubeSpec
+        """The roadmap's tube settings, parsed once (a parse costs a sixth of a tube)."""
+        if self._spec is None:
+            from .tubes import TubeSpec
 
-        d = self.roadmap.meta.get("tube_spec")
-        return TubeSpec.from_dict(d) if d else TubeSpec()
+            d = self.roadmap.meta.get("tube_spec")
+            self._spec = TubeSpec.from_dict(d) if d else TubeSpec()
+        return self._spec
 
     def _connect(self, s_node, s_q, g_node, g_q, budget_s: float = 0.0):
         """One leg: (cost, nodes, waypoints, tubes, edge ids, came from the fallback)."""
@@ -689,15 +693,15 @@ class Workbench:
     # ----------------------------------------------------------------------------- fallback and learning
 
     def _fallback_budget(self, fallback_s) -> float:
+        from .errors import number
+        from .roadmap.sampling_planner import MAX_BUDGET_S
+
         if fallback_s is None:
             return float(getattr(self._base_scene.roadmap, "fallback_budget_s", FALLBACK_BUDGET_S))
         try:
-            b = float(fallback_s)
-        except (TypeError, ValueError):
-            b = math.nan
-        if isinstance(fallback_s, bool) or not (math.isfinite(b) and b >= 0):
-            raise PlanningError(f"fallback_s: expected seconds >= 0 (got {fallback_s!r})", reason="bad_input")
-        return b
+            return number("fallback_s", fallback_s, 0.0, MAX_BUDGET_S)
+        except ValueError as err:
+            raise PlanningError(str(err), reason="bad_input") from None
 
     def _fallback(self, s_node, s_q, g_node, g_q, starts, goals, budget_s: float):
         """The sampling planner's answer for a leg the graph cannot give (see ``planner/fallback.py``); its interior

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PlanningError
-from ..roadmap.sampling_planner import PLANNERS, OmplPlanner
+from ..errors import PlanningError, choice, number
+from ..roadmap.sampling_planner import MAX_BUDGET_S, PLANNERS, OmplPlanner
 
 MAX_SPLITS = 3  # halvings of one segment whose tube fails to certify (a 1/8 piece is short enough in practice)
 
@@ -57,12 +57,11 @@ def sample_path(checker, limits, q_start, q_goal, *, budget_s: float, planner: s
 
     ``start_ok`` False: the start lies inside the margin band; the first motion is then judged by
     ``backs_out(qa, qb)`` (the planner's relaxed start rule) instead of the edge test. ``tube_for(qa, qb)``
-    builds a segment's flow tube. Raises ``PlanningError(reason="no_path_found")`` naming the budget used.
+    builds a segment's flow tube. Raises ``PlanningError(reason="no_path_found")`` naming the budget used, and
+    ValueError for a bad planner name or budget.
     """
-    if planner not in PLANNERS:
-        raise PlanningError(f"planner: expected one of {', '.join(PLANNERS)} (got {planner!r})", reason="bad_input")
-    if not (np.isfinite(budget_s) and budget_s > 0):
-        raise PlanningError(f"budget_s: expected seconds > 0 (got {budget_s!r})", reason="bad_input")
+    planner = choice("planner", planner, PLANNERS)
+    budget_s = number("budget_s", budget_s, 0.0, MAX_BUDGET_S, lo_open=True)
     t0 = time.perf_counter()
     qs, qg = np.asarray(q_start, float), np.asarray(q_goal, float)
     rule = None

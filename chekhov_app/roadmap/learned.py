@@ -10,12 +10,14 @@ never compiled are not stored: those poses are saved to the scene, and the next 
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..errors import count
 from ..tubes import FlowTube, TubeTable
 from . import cache
 from .cache import _p
@@ -44,8 +46,7 @@ class LearnedStore:
     clock: int = 0
 
     def __post_init__(self) -> None:
-        if isinstance(self.cap, bool) or not isinstance(self.cap, int) or self.cap < 0:
-            raise ValueError(f"cap: expected a count >= 0, got {self.cap!r}")
+        self.cap = count("cap", self.cap, 0, math.inf)
 
     def __len__(self) -> int:
         return len(self.nodes)

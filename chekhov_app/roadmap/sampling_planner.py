@@ -20,6 +20,7 @@ ProblemDefinition, planner and simplifier, which costs microseconds against mill
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -30,9 +31,12 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from ..errors import choice, count, number
 from .edges import segment_samples
 
 PLANNERS = ("RRTConnect", "RRT", "PRM")
+MAX_BUDGET_S = 3600.0  # a planning budget above an hour is a typo, not a wish
+MAX_RESOLUTION_RAD = 0.5  # coarser motion checks would step over obstacles (a scene's edge_resolution_rad bound)
 _SEED_MODULUS = 2**32 - 1  # OMPL seeds are uint32 and must be > 0
 
 
@@ -160,14 +164,12 @@ class OmplPlanner:
 
     def __init__(self, checker, limits, planner: str = "RRTConnect", resolution_rad: float = 0.05, *,
                  motion_rule=None, reuse: bool = False):
-        if planner not in PLANNERS:
-            raise ValueError(f"planner: expected one of {', '.join(PLANNERS)} (got {planner!r})")
-        if not (np.isfinite(resolution_rad) and resolution_rad > 0):
-            raise ValueError(f"resolution_rad: must be a finite value > 0 (got {resolution_rad!r})")
+        planner = choice("planner", planner, PLANNERS)
+        resolution_rad = number("resolution_rad", resolution_rad, 0.0, MAX_RESOLUTION_RAD, lo_open=True)
         self.checker = checker
         self.limits = limits
         self.planner = planner
-        self.resolution_rad = float(resolution_rad)
+        self.resolution_rad = resolution_rad
         self.reuse = bool(reuse)
         self._kept = None
         lo = np.asarray(limits.position_lower, dtype=float)
@@ -247,15 +249,12 @@ class OmplPlanner:
         """
         t0 = time.perf_counter()
         qs, qg = self._config(q_start, "q_start"), self._config(q_goal, "q_goal")
-        if not (np.isfinite(time_limit_s) and time_limit_s > 0):
-            raise ValueError(f"time_limit_s: must be a finite value > 0 (got {time_limit_s!r})")
-        if simplify_time_s is not None and not (np.isfinite(simplify_time_s) and simplify_time_s > 0):
-            raise ValueError(f"simplify_time_s: must be None or a finite value > 0 (got {simplify_time_s!r})")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed: must be an integer >= 0 (got {seed!r})")
-        if max_checks is not None and (isinstance(max_checks, bool) or not isinstance(max_checks, (int, np.integer))
-                                       or max_checks < 1):
-            raise ValueError(f"max_checks: must be None or an integer >= 1 (got {max_checks!r})")
+        time_limit_s = number("time_limit_s", time_limit_s, 0.0, MAX_BUDGET_S, lo_open=True)
+        if simplify_time_s is not None:
+            simplify_time_s = number("simplify_time_s", simplify_time_s, 0.0, MAX_BUDGET_S, lo_open=True)
+        seed = count("seed", seed, 0, 2**63 - 1)
+        if max_checks is not None:
+            max_checks = count("max_checks", max_checks, 1, math.inf)
         self._state_valid.checks = 0
         self._validator.checks = 0
 

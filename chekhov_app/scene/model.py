@@ -406,6 +406,8 @@ class Scene:
         if self.path is not None and not isinstance(self.path, Path):
             if not isinstance(self.path, (str, os.PathLike)):
                 c.fail("path", f"expected a file path, got {c.kind_of(self.path)}")
+            if not os.fspath(self.path):
+                c.fail("path", "is empty (Path('') would be the working folder, not a scene file)")
             _set(self, "path", Path(self.path))
         self._check_references()
         current = {(p, self.robot) for p in self.poses if p.is_tool_pose}

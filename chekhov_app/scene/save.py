@@ -274,8 +274,9 @@ def _ensure_gap(table: Table) -> None:
         return
     if live:
         last = body[live[-1]][1]
-        if isinstance(last, (Table, AoT)):
-            raise LayoutError("a blank line wanted after a child section")
+        if isinstance(last, (Table, AoT)):  # the table ends in a child section: the gap goes at that section's end
+            _ensure_gap(_end(last))
+            return
         if isinstance(last, Comment):
             if not last.trivia.trail.endswith("\n"):
                 last.trivia.trail += "\n"

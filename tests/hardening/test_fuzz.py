@@ -471,7 +471,7 @@ def _scene_entries() -> list[Entry]:
               valid=empty, why="an empty list, tuple or 1-D array: no obstacles"),
         Entry("Scene(poses)", "pose", lambda v: S.Scene("s", poses=v),
               valid=empty, why="an empty list, tuple or 1-D array: no poses"),
-        Entry("Scene(path)", "path", lambda v: S.Scene("s", path=v), known=("scene-path-empty",),
+        Entry("Scene(path)", "path", lambda v: S.Scene("s", path=v),
               valid=lambda v: v is None or isinstance(v, (str, os.PathLike)) and v != "",
               why="where the scene lives: any non-empty str or PathLike is a file name (not opened here)"),
         Entry("Scene(solved)", "solved", lambda v: S.Scene("s", solved=v), valid=lambda v: isinstance(v, Mapping),
@@ -511,34 +511,7 @@ def _scene_entries() -> list[Entry]:
 # Escapes found in code this area may not change, reproduced and tolerated until fixed: id -> Known, with the
 # entries that show one naming it in ``known=``. The signatures are specific to the cause, so a new kind of
 # escape in the same entry still fails. Fixed ones are listed in docs/reliability.md.
-_PLANNER_IN = "`planner not in PLANNERS` compares an array with each name (numpy's unnamed ValueError); the message's !r spans lines"
-_ISFINITE = "np.isfinite(x) and x > 0 on an unchecked value: TypeError for None/str/complex, numpy's unnamed ValueError for nests"
-KNOWN: dict[str, Known] = {
-    "scene-path-empty": Known("chekhov_app/scene/model.py:409 Scene(path=''): Path('') is '.', a folder, taken as the scene file",
-                              r"^accepted ''", ""),
-    "learned-cap-repr": Known("chekhov_app/roadmap/learned.py:48 LearnedStore(cap=array): the message's !r spans lines",
-                              r"^not one line: .cap: expected a count", np.zeros((3, 3))),
-    "learned-cap-numpy": Known("chekhov_app/roadmap/learned.py:47 LearnedStore(cap=np.int64(3)): isinstance(cap, int) refuses numpy integers",
-                               r"^rejected a value valid= documents .*: cap: expected a count", np.int64(3)),
-    "ompl-planner-check": Known(f"chekhov_app/roadmap/sampling_planner.py:159 OmplPlanner(planner=array): {_PLANNER_IN}",
-                                r"^(not one line: .planner: expected one of|does not start with 'planner': The truth value)",
-                                np.zeros((2, 2))),
-    "ompl-number-checks": Known(f"chekhov_app/roadmap/sampling_planner.py:161,246 OmplPlanner(resolution_rad=None), solve(time_limit_s): {_ISFINITE}",
-                                r"^(TypeError: |does not start with '(resolution_rad|time_limit_s)': )", None),
-    "ompl-unbounded": Known("chekhov_app/roadmap/sampling_planner.py:161,246 resolution_rad / time_limit_s: bools, 0-d arrays and any size "
-                            "pass (resolution_rad = 1e300 checks no motion; time_limit_s has no cap)", r"^accepted ", True),
-    "ompl-seed": Known("chekhov_app/roadmap/sampling_planner.py:250 OmplPlanner.solve(seed): seeds >= 2**63 pass; the message's !r spans lines",
-                       r"^(accepted \d|not one line: .seed: must be an integer)", 2**64),
-    "fallback-planner-check": Known(f"chekhov_app/planner/fallback.py:62 sample_path(planner=array): {_PLANNER_IN}",
-                                    r"^(not one line: .bad_input: planner: expected one of|does not start with 'planner': The truth value)",
-                                    np.zeros((2, 2))),
-    "fallback-budget-checks": Known(f"chekhov_app/planner/fallback.py:64 sample_path(budget_s=None): {_ISFINITE}",
-                                    r"^(TypeError: |does not start with 'budget_s': )", None),
-    "fallback-budget-unbounded": Known("chekhov_app/planner/fallback.py:64 sample_path(budget_s=True): bools, 0-d arrays and budgets past "
-                                       "a scene's 3600 s pass", r"^accepted ", True),
-    "workbench-fallback-budget": Known("chekhov_app/workbench.py:689 Workbench._fallback_budget: float(x) takes numpy bools and 0-d "
-                                       "arrays, and no budget is too large (a scene caps fallback_budget_s at 3600 s)", r"^accepted ", np.True_),
-}
+KNOWN: dict[str, Known] = {}
 
 
 def _joints(bound: float) -> Callable[[Any], bool]:
@@ -774,28 +747,23 @@ def _recent_entries() -> list[Entry]:
         return Workbench(wb._base_scene, robot=wb.robot, roadmap=wb.roadmap, restore=restore)
 
     return [
-        Entry("LearnedStore(cap)", "cap", lambda v: LearnedStore(n_compiled=3, cap=v), known=("learned-cap-repr", "learned-cap-numpy"),
+        Entry("LearnedStore(cap)", "cap", lambda v: LearnedStore(n_compiled=3, cap=v),
               valid=lambda v: integer(v, 0, INF),
               why="a count of learned vertices kept (a cap above any graph's size just never evicts)"),
-        Entry("OmplPlanner(planner)", "planner", lambda v: ompl(planner=v), (EDGES, JUNK, spellings(*PLANNERS)),
-              known=("ompl-planner-check",), valid=planner,
+        Entry("OmplPlanner(planner)", "planner", lambda v: ompl(planner=v), (EDGES, JUNK, spellings(*PLANNERS)), valid=planner,
               why="one of PLANNERS"),
         Entry("OmplPlanner(resolution_rad)", "resolution_rad", lambda v: ompl(resolution_rad=v),
-              known=("ompl-number-checks", "ompl-unbounded"),
               valid=seconds(0.5), why="a motion-check step in (0, 0.5] rad (a scene's edge_resolution_rad bound)"),
         Entry("OmplPlanner.solve(time_limit_s)", "time_limit_s", lambda v: ompl().solve(Q0, Q1, time_limit_s=v),
-              known=("ompl-number-checks", "ompl-unbounded"),
               valid=seconds(3600.0), why="a time budget in (0, 3600] s (a scene's MAX_BUDGET_S)"),
-        Entry("OmplPlanner.solve(seed)", "seed", lambda v: ompl().solve(Q0, Q1, seed=v), known=("ompl-seed",),
+        Entry("OmplPlanner.solve(seed)", "seed", lambda v: ompl().solve(Q0, Q1, seed=v),
               valid=lambda v: integer(v, 0, 2**63 - 1),
               why="an integer seed in [0, 2**63)"),
-        Entry("sample_path(budget_s)", "budget_s", lambda v: _fallback(budget_s=v),
-              known=("fallback-budget-checks", "fallback-budget-unbounded"), valid=seconds(3600.0),
+        Entry("sample_path(budget_s)", "budget_s", lambda v: _fallback(budget_s=v), valid=seconds(3600.0),
               why="a time budget in (0, 3600] s (a scene's MAX_BUDGET_S)"),
         Entry("sample_path(planner)", "planner", lambda v: _fallback(planner=v), (EDGES, JUNK, spellings(*PLANNERS)),
-              known=("fallback-planner-check",),
               valid=planner, why="one of PLANNERS"),
-        Entry("Workbench.plan_route(fallback_s)", "fallback_s", plan, examples=60, known=("workbench-fallback-budget",),
+        Entry("Workbench.plan_route(fallback_s)", "fallback_s", plan, examples=60,
               valid=lambda v: v is None or (x := num(v)) is not None and 0 <= x <= 3600,
               why="the scene's budget, or seconds in [0, 3600] (0: no fallback)"),
         Entry("Workbench(restore)", "restore", rebuilt, (tuple(RestoreMode), EDGES, JUNK), examples=40,

@@ -87,5 +87,5 @@ def test_a_fallback_that_finds_nothing_says_why_in_one_line(small_table):
     msg = str(e.value)
     assert e.value.reason == "no_path_found" and "\n" not in msg
     assert "RRTConnect" in msg and "1e-09 s budget" in msg
-    with pytest.raises(PlanningError, match="fallback_s: expected seconds >= 0"):
+    with pytest.raises(PlanningError, match=r"fallback_s: expected a number in \[0, 3600\]"):
         fresh.plan(b, start=a, fallback_s=-1)

@@ -99,7 +99,7 @@ def test_the_cap_evicts_the_least_recently_used(scene):
     gone = np.flatnonzero((wb.edges[:, 0] == order[0]) | (wb.edges[:, 1] == order[0]))
     assert gone.size and not set(gone.tolist()) & set(wb._extra.samples)  # events no longer check its edges
     assert not np.isfinite(wb.edge_weights()[gone]).any()
-    with pytest.raises(ValueError, match="cap: expected a count"):
+    with pytest.raises(ValueError, match="cap: expected an integer"):
         learned.LearnedStore(n_compiled=3, cap=-1)
     arrays = wb._learned.to_arrays()
     assert all(a.dtype != object for a in arrays.values())  # plain arrays: nothing to unpickle

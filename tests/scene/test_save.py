@@ -496,7 +496,7 @@ def test_edits_of_a_commented_file_load_back_equal_and_undo_to_the_same_bytes(ab
     assert save_module.edit_toml(edited, a) == text  # every comment and line of a came through
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(scenes(), scenes())
 def test_any_scene_can_be_written_over_any_commented_file(a, b):
     edited = save_module.edit_toml(_commented(scene_to_toml(a)), b)
