@@ -60,7 +60,7 @@ def execute(args: argparse.Namespace, scene=None) -> tuple[dict[str, Any], Any, 
         report["trace"] = {"every_cycles": spec.trace_every, "t_s": log.trace_t, "q_rad": log.trace_q,
                            "reference_rad": log.trace_ref}
     if report["outcome"] == Outcome.ERROR:
-        return report, ex, RunExit.ERROR
+        return report, ex, RunExit.BAD_INPUT if report.get("bad_input") else RunExit.ERROR
     ok = report["outcome"] in (Outcome.COMPLETED, Outcome.INFEASIBLE)
     return report, ex, RunExit.OK if ok else RunExit.NOT_COMPLETED
 

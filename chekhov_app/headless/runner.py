@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import PlanningError
+from ..errors import CompileError, PlanningError, SceneError
 from ..executive.executive import Executive
 
 TRACE_EVERY = 10  # control cycles between trace samples (100 Hz) when traces are kept (plots, --trace)
@@ -276,7 +276,9 @@ def _deadline(task, ex: Executive | None) -> dict[str, Any] | None:
 def _error_report(head: dict[str, Any], task, state: _RunState, err: Exception) -> dict[str, Any]:
     """The report of a run that failed inside: what failed, in one line, and whatever was collected."""
     report: dict[str, Any] = {**head, "outcome": Outcome.ERROR, "error": error_line(err),
-                              "error_trace": _trace_lines(err)}
+                              "error_trace": _trace_lines(err),
+                              # the scene's own content was at fault (a pose that cannot compile, say), not the code
+                              "bad_input": isinstance(err, (SceneError, CompileError))}
     ex, plant = state.ex, state.plant
     if ex is not None and plant is not None and state.wb is not None:
         wall = time.perf_counter() - state.t_wall if state.t_wall is not None else 0.0
