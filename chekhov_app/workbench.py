@@ -168,6 +168,7 @@ class Workbench:
         except ValueError:
             raise ValueError(f"restore: expected one of {', '.join(m.value for m in RestoreMode)}, got {restore!r}") from None
         self._spec = None
+        self._box_probe = None
         self._restoring = False  # a restore thread is running (read and written under the lock)
         self._last_event_t = 0.0
         self.last_restore_s: float | None = None  # seconds of the last background restore
@@ -373,17 +374,15 @@ class Workbench:
         return entering, leaving
 
     def _detect(self, box) -> np.ndarray:
-        """Directed edge ids ``box`` blocks: the swept-volume index for compiled edges, coal for added ones."""
+        """Directed edge ids ``box`` blocks: the swept-volume index for compiled edges, the kernel probe (coal where
+        it is undecided) for added ones near the box."""
         ids = self.roadmap.blocked_by(box, self.robot)
         if self._extra.samples:
-            from .collision import ObstacleProbe
-
             from .collision.checker import MIN_SECURITY_MARGIN_M
 
             lo, hi = _world_bounds(box, max(self.margin_m, MIN_SECURITY_MARGIN_M))
             near = self._extra.candidates(lo, hi)
-            probe = ObstacleProbe(self.robot, box, self.margin_m) if near else None
-            extra = [e for e in near if probe.collides(self._extra.samples[e]).any()]
+            extra = [e for e in near if self._collides(box, self._extra.samples[e]).any()]
             if extra:
                 ids = np.union1d(ids, np.array(extra, np.int64))
         return np.asarray(ids, np.int64)
@@ -814,7 +813,7 @@ class Workbench:
         outs, ins, samples, bounds = [], [], [], []
         for u, (t_out, t_in) in links.items():
             S = segment_samples(qv, self._nodes[u], self.resolution_rad)
-            blockers = sum(bool(self._probe(b).collides(S).any()) for b in self._obstacles.values())
+            blockers = sum(bool(self._collides(b, S).any()) for b in self._obstacles.values())
             outs.append((u, t_out.weight(self.objective), blockers))
             ins.append((u, t_in.weight(self.objective), blockers))
             samples.append(S)
@@ -827,7 +826,7 @@ class Workbench:
         for i, e in enumerate(ids):
             self._extra.add(int(e), samples[i % len(samples)], tubes[i], bounds[i % len(samples)])
         for bname, box in self._obstacles.items():
-            hit = [int(e) for e in ids if self._probe(box).collides(self._extra.samples[int(e)]).any()]
+            hit = [int(e) for e in ids if self._collides(box, self._extra.samples[int(e)]).any()]
             if hit:
                 self._blocked_by[bname] = np.union1d(self._blocked_by[bname], hit)
         self._nodes = np.vstack([self._nodes, qv])
@@ -995,7 +994,7 @@ class Workbench:
                     continue
                 t_out = build_tube(qv, self._nodes[v], self.robot.limits, spec)
                 t_in = build_tube(self._nodes[v], qv, self.robot.limits, spec)
-                blockers = sum(self._probe(b).collides(S).any() for b in self._obstacles.values())
+                blockers = sum(self._collides(b, S).any() for b in self._obstacles.values())
                 outs.append((int(v), t_out.weight(self.objective), blockers))
                 ins.append((int(v), t_in.weight(self.objective), blockers))
                 samples.append(S)
@@ -1010,7 +1009,7 @@ class Workbench:
                 self._extra.samples[int(e)] = samples[j]
                 self._extra.tubes[int(e)] = tubes[j][0 if i < n_out else 1]
             for bname, box in self._obstacles.items():
-                hit = [int(e) for e in ids if self._probe(box).collides(self._extra.samples[int(e)]).any()]
+                hit = [int(e) for e in ids if self._collides(box, self._extra.samples[int(e)]).any()]
                 if hit:
                     self._blocked_by[bname] = np.union1d(self._blocked_by[bname], hit)
             self._nodes = np.vstack([self._nodes, qv])
@@ -1018,10 +1017,14 @@ class Workbench:
             self._poses[name] = pose
             return PoseReport(name, v, ids, tuple(neigh), time.perf_counter() - t0)
 
-    def _probe(self, box):
-        from .collision import ObstacleProbe
+    def _collides(self, box, Q) -> np.ndarray:
+        """Which configurations of Q come within the margin of ``box``: one kept kernel probe per Workbench (an
+        ObstacleProbe costs ~5 ms to build), coal for what it leaves undecided."""
+        if self._box_probe is None:
+            from .collision import BoxProbe
 
-        return ObstacleProbe(self.robot, box, self.margin_m)
+            self._box_probe = BoxProbe(self.robot, self.margin_m)
+        return self._box_probe.collides(box, Q)
 
     def remove_pose(self, name: str) -> None:
         with self._lock:

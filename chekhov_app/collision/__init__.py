@@ -1,5 +1,5 @@
 """Collision checking (coal through pinocchio) of WAM configurations against a scene."""
 
-from .checker import CollisionChecker, Contact, ObstacleProbe, coal_shape
+from .checker import BoxProbe, CollisionChecker, Contact, ObstacleProbe, coal_shape
 
-__all__ = ["CollisionChecker", "Contact", "ObstacleProbe", "coal_shape"]
+__all__ = ["BoxProbe", "CollisionChecker", "Contact", "ObstacleProbe", "coal_shape"]

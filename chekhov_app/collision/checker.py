@@ -379,3 +379,28 @@ class ObstacleProbe:
         for i in np.flatnonzero(states == UNDECIDED):
             out[i] = pin.computeCollisions(self._model, self._data, self._gm, self._gd, Q[i], True)
         return out
+
+
+class BoxProbe:
+    """``ObstacleProbe(robot, box, margin).collides(Q)`` for any box, with one kernel kept across boxes.
+
+    An ObstacleProbe costs ~5 ms to build (a pinocchio GeometryModel and GeometryData of its own); the planner
+    asks one question per obstacle event and per new edge, each time about another box. Here a box is one row
+    written into the kept kernel, and only the configurations the kernel leaves undecided build a coal probe.
+    """
+
+    def __init__(self, robot, margin_m: float):
+        self._robot, self._margin_m = robot, float(margin_m)
+        self._kernel = CollisionKernel(robot, margin_m=self._margin_m, self_margin_m=0.0,
+                                       min_margin_m=MIN_SECURITY_MARGIN_M)
+
+    def collides(self, box, Q) -> np.ndarray:
+        Q = np.ascontiguousarray(Q, dtype=np.float64).reshape(-1, self._robot.model.nq)
+        M = _se3(box.position, box.wxyz)
+        self._kernel.set_obstacles([obstacle_row(coal.Box(*map(float, box.size)), M.rotation, M.translation, True)])
+        states = self._kernel.classify(Q)
+        out = states == INVALID
+        und = np.flatnonzero(states == UNDECIDED)
+        if und.size:
+            out[und] = ObstacleProbe(self._robot, box, self._margin_m).collides(Q[und])
+        return out

@@ -304,3 +304,24 @@ def test_first_call_after_construction_does_not_compile():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
     first, batch = map(float, out.stdout.split())
     assert first < 0.2 and batch < 0.2, out.stdout
+
+
+def test_box_probe_equals_obstacle_probe_for_any_box():
+    """BoxProbe (one kernel kept across boxes, what the planner uses per event) decides as ObstacleProbe does."""
+    from chekhov_app.collision import BoxProbe, ObstacleProbe
+    from chekhov_app.robot import load_robot
+    from chekhov_app.scene import Box, load_scene
+
+    robot = load_robot(load_scene("scenes/wam_table.toml"))
+    rng = np.random.default_rng(7)
+    probe = BoxProbe(robot, 0.02)
+    Q = rng.uniform(robot.limits.position_lower, robot.limits.position_upper, (400, 7))
+    hits = 0
+    for k in range(12):
+        w = rng.normal(size=4)
+        box = Box(f"b{k}", tuple(rng.uniform(0.05, 0.5, 3)), tuple(rng.uniform((-0.5, -0.8, 0.8), (1.0, 0.8, 1.8))),
+                  tuple(w / np.linalg.norm(w)))
+        got = probe.collides(box, Q)
+        np.testing.assert_array_equal(got, ObstacleProbe(robot, box, 0.02).collides(Q))
+        hits += int(got.sum())
+    assert hits > 0
