@@ -5,8 +5,8 @@ random cube in the workspace (start and goal kept valid), then every ordered pai
 with no movable obstacle (what a user asks most). A refusal counts as a failure.
 
 Rows, the equal-quality comparison first:
-- ``Chekhov as flown``: the facade as the README shows it (a default ``Workbench``: the all-pairs restore runs inside
-  the obstacle call), ``add_obstacle`` then ``plan_route(..., shortcut=30)``, the plan the executive flies, with the
+- ``Chekhov as flown``: the facade as the README shows it (a default ``Workbench``: the all-pairs restore runs on
+  its background thread), ``add_obstacle`` then ``plan_route(..., shortcut=30)``, the plan the executive flies, with the
   sampling fallback at the same budget OMPL gets. Where the fallback answered, the same query is asked again at
   once: the roadmap has learned it, and that repeat is timed on its own.
 - ``RRTConnect + simplify`` (and RRT, PRM fresh per query): OMPL with the same CollisionChecker, margin and 0.05 rad
@@ -445,7 +445,7 @@ def write(rows, pred, info, summary, out: Path, stem: str, fac: dict | None = No
              f"{info['random_problems']} random problems with a box + {info['pose_problems']} ordered pose pairs)", "",
              f"Rerun: `chekhov bench table2 scenes/{info['scene']}.toml`. Wall clock on this shared 2-core machine, one "
              f"run; every planner gets the same problems and a {info['time_limit_s']:g} s budget; a refusal is a failure.",
-             f"*{FLOWN}*: a default `Workbench` (restore inside the obstacle call), `add_obstacle` + "
+             f"*{FLOWN}*: a default `Workbench` (the all-pairs restore on its background thread), `add_obstacle` + "
              "`plan_route(shortcut=30)` with the sampling fallback at the same budget. OMPL time = solve + simplifyMax; "
              "its setup and our final path check are the *overhead* column. Executed duration and path length are means "
              f"over problems both that planner and {FLOWN} solved.", "", "## Targets", "",
