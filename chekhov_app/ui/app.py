@@ -1,13 +1,30 @@
 """The browser workbench: a viser page over one ``Workbench`` and one arm ``Driver``.
 
-Three kinds of thread meet here, each with one job:
+Threads, each with one job:
 
 * viser's callback threads only *submit* jobs (a gizmo drag, a button) to the worker; they never plan;
 * the worker (``worker.Worker``) runs every state change in order, one at a time; drag and IK updates are
   coalesced per key, so the newest pose wins and a slow replan never builds a queue; between jobs it
-  finishes the deferred all-pairs restore;
-* the frame loop steps the driver and poses the arm at ``frame_hz`` (default 60), and feeds driver events
-  (arrivals, escalations) back to the worker.
+  finishes the deferred all-pairs restore once the obstacles are still;
+* the sim thread (``sim.SimLoop``) steps the driver in real time at a fixed rate and publishes immutable
+  ``SimSnapshot`` values; when it falls behind it drops that time and counts it (shown on the page);
+* the frame loop only draws: the latest snapshot's arm pose and active segment, and the newest plan drawing
+  the worker computed; it hands the snapshot's new events and plan changes to the worker;
+* a self-planning driver (the executive) plans its obstacle replans on its own replanner thread, off the sim
+  lock, and swaps the new plan in at a control cycle (``executive_driver.py``).
+
+Locks, in the one order any thread takes them: the driver lock (stepping, plant and executive state) -> the
+Workbench lock. The executive driver never even waits for the Workbench lock while it holds its own (it
+try-locks, see ``executive_driver.py``), and the frame loop takes neither (it reads snapshots). ``server.atomic()``
+is not a lock, but while any thread is inside one viser holds back every message to every client, so an atomic
+block only writes view handles: nothing in it computes, plans or takes a lock (the old code recoloured from
+``wb.blocked_edges()`` and rebuilt the plan view under a ``_view_lock`` inside atomic blocks, and the frame loop
+took that lock inside its own block: the opposite order). The plan view is touched only by the frame loop while
+it runs (and by the worker otherwise), so it has no lock of its own.
+
+Per obstacle event the page gets only what changed: the roadmap chunks whose edges flipped (from the report's
+``blocked`` / ``freed``), the status line, and a new plan when there is one. Every update is a whole property
+value, which viser coalesces per client: a slow client gets the newest state, not a queue.
 
 Replanning follows the paper's anytime order: an obstacle event updates the blocked edges and the exact
 shortest path of the *active* pair (the node the arm is heading to -> the next goal). When that path or a
@@ -39,8 +56,10 @@ from ..robot.limits import NDOF
 from ..scene import Box, Delay, Freeze, GoalChange, Pose, Push
 from .bounds import InputBounds, check_bindable, one_line, save_target
 from .driver import Driver, DriverEvent, KinematicPreviewDriver
+from .sim import SimLoop, SimSnapshot
 from .tasks import TaskRun
-from .views import ARM, GHOST_BAD, GHOST_OK, GHOST_TARGET, ArmView, ObstacleView, PlanView, RoadmapView
+from .views import (ARM, EDGE_CHUNK, GHOST_BAD, GHOST_OK, GHOST_TARGET, ArmView, ObstacleView, PlanDrawing, PlanView,
+                    RoadmapView)
 from .worker import Worker
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -49,6 +68,7 @@ METRICS_KEPT = 5000  # recent updates kept for tests and figures (between 5000 a
 NEW_BOX_SIZE_M = (0.12, 0.12, 0.12)
 NEW_BOX_POSITION = (0.45, 0.0, 1.35)
 RESTORE_QUIET_S = 0.3  # obstacle stillness before the deferred all-pairs restore runs
+FIGURES_EVERY_S = 0.25  # the live figures are redrawn at most this often (they are not part of an event's answer)
 #: Planning failures that no relaxation of the timing can fix.
 _STRUCTURAL = ("blocked", "disconnected", "unknown_pose", "collision", "bad_input", "limits")
 #: A new pose whose joints are all within this of a roadmap node's [rad] is that node (a tube needs two configurations).
@@ -110,7 +130,7 @@ class WorkbenchApp:
 
     def __init__(self, wb, *, host: str = "127.0.0.1", port: int = 8080, driver: Driver | None = None,
                  frame_hz: float = 60.0, frame_loop: bool = True, verbose: bool = False,
-                 bounds: InputBounds | None = None):
+                 bounds: InputBounds | None = None, edge_chunk: int = EDGE_CHUNK):
         if not (isinstance(frame_hz, (int, float)) and 1.0 <= frame_hz <= 240.0):
             raise ValueError(f"frame_hz: expected 1..240, got {frame_hz!r}")
         self.wb = wb
@@ -127,7 +147,17 @@ class WorkbenchApp:
         self._exec_t0 = self._exec_clock0 = 0.0  # sim time and task clock at that start
         self._scheduled: dict[int, float] = {}  # executive goal index -> scheduled task-time arrival
         self._robot = wb.robot.clone()  # FK / Jacobians for the views, off the Workbench's own scratch data
-        self._view_lock = threading.Lock()  # the plan view is rebuilt by the worker and recoloured per frame
+        self.sim = SimLoop(self.driver)
+        self.sim.on_error = self._job_failed
+        self._drawing: tuple[int, PlanDrawing | None] = (0, None)  # (number, drawing) the worker posted
+        self._drawn = 0  # the number of the drawing the frame loop applied
+        self._events_seen = 0  # SimSnapshot event numbers the worker has handled
+        self._plan_id_seen = self.sim.snapshot.plan_id
+        self._planning_seen = False
+        self._figures_dirty = False
+        self._figures_t = 0.0
+        self._lost_events = 0
+        self._tube_on = True
         self.metrics = Metrics()
         self.events: deque[str] = deque(maxlen=12)
         self.status_text = ""
@@ -137,7 +167,6 @@ class WorkbenchApp:
         self.plan_seq = 0
         self.task: TaskRun | None = None
         self.loop = False
-        self.paused = False
         self._rest_node = self._node_at(wb.current_q)
         self._plan_t0 = 0.0  # task time at which the current plan's clock starts
         self._ik_q: np.ndarray | None = None
@@ -148,9 +177,10 @@ class WorkbenchApp:
         self._last_internal: tuple | None = None  # the last internal error whose traceback went to stderr
         self._box_counter = 0
         self._stop = threading.Event()
-        self._since_track = 0.0
+        self._track_t = -math.inf
         self._last_event_t = 0.0
         self._frame_loop_on = bool(frame_loop)
+        self._edge_chunk = int(edge_chunk)
         check_bindable(host)  # OSError now: viser would wait forever on an address this machine does not have
         self.server = viser.ViserServer(host=host, port=port, verbose=verbose, label="Chekhov workbench")
         self.worker = Worker(on_error=self._job_failed, idle=self._idle)
@@ -168,17 +198,29 @@ class WorkbenchApp:
         host = self.server.get_host()
         return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.port}/"
 
+    @property
+    def paused(self) -> bool:
+        return self.sim.paused
+
     def start(self) -> "WorkbenchApp":
+        """Start the worker; with ``frame_loop`` also the sim thread (real time), the replanner and the frame loop."""
         self.worker.start()
         if self._frame_loop_on:
+            if hasattr(self.driver, "start_replanner"):
+                self.driver.on_error = self._job_failed
+                self.driver.start_replanner()
+            self.sim.start()
             self._frame_thread.start()
         return self
 
     def stop(self) -> None:
         self._stop.set()
-        self.worker.stop()
         if self._frame_thread.is_alive():
             self._frame_thread.join(2.0)
+        self.sim.stop()
+        if hasattr(self.driver, "stop_replanner"):
+            self.driver.stop_replanner()
+        self.worker.stop()
         self.server.stop()
 
     def wait_idle(self, timeout_s: float = 10.0) -> bool:
@@ -209,7 +251,7 @@ class WorkbenchApp:
         self.obstacles = ObstacleView(s.scene, scene.static, base_dir, self._on_gizmo)
         for box in wb.obstacles.values():
             self.obstacles.add(box)
-        self.roadmap = RoadmapView(s.scene)
+        self.roadmap = RoadmapView(s.scene, chunk=self._edge_chunk)
         self._rebuild_roadmap()
         self.plan_view = PlanView(s.scene)
         self.arm.set_q(wb.current_q, force=True)
@@ -288,8 +330,8 @@ class WorkbenchApp:
                                            title="arrival: scheduled vs actual [s]", scales=xs, aspect=2.0)
         with g.add_folder("View", expand_by_default=False):
             self.show_roadmap = g.add_checkbox("roadmap", True)
-            self.show_free = g.add_checkbox("free edges", bool(self.roadmap.show_free),
-                                            hint="blocked edges are always drawn")
+            self.show_free = g.add_checkbox("all edges", bool(self.roadmap.show_free),
+                                            hint="the full roadmap; off: only the blocked edges (faint) and the plan")
             self.show_tube = g.add_checkbox("flow tube", True)
 
         self.task_dd.on_update(lambda _: self._refresh_task_text())
@@ -445,13 +487,17 @@ class WorkbenchApp:
         # Replanning runs outside the atomic block: while a block is open viser sends nothing to any client,
         # and with the executive a replan takes ~0.1 s, so back-to-back drag events starved every websocket.
         # The new plan is drawn in its own batch (_show_plan); recolour, status and figures go as one batch.
+        # Only the delta goes out: the roadmap chunks whose edges flipped, the status line, and a plan if it
+        # changed; the figures follow at most every FIGURES_EVERY_S (the frame loop asks for them).
         changed_plan = self._replan_after(report)
         with self.server.atomic():
-            self.roadmap.recolor(self.wb.blocked_edges())
+            self.roadmap.apply_delta(report.blocked, report.freed)
             ui_ms = (time.perf_counter() - t_submit) * 1e3
             self.metrics.record_update(report.seq, (report.detection_s + report.active_path_s) * 1e3, ui_ms,
                                        report.edges_changed)
             self._set_status(report.summary() + self._plan_suffix(changed_plan))
+        self._figures_dirty = True
+        if not self._frame_thread.is_alive():
             self._refresh_figures()
         self.server.flush()
 
@@ -548,9 +594,11 @@ class WorkbenchApp:
         st = self.driver.state()
         start = None if from_state else self._replan_start()
         ahead = st.segment_left_s if start is not None and st.running else 0.0
-        route = run.route(run.clock_s + ahead)
+        route = run.route(self._task_time() + ahead)
         for msg in route.dropped:
             self._event(f"escalation: {msg}; planning the rest without it")
+        if start is None:  # from where the arm is (the UI never writes wb.current_q: the arm's q is the sim's)
+            start = np.array(st.q, float)
         try:
             try:
                 plan = self.wb.plan_route(list(route.goals), start=start, duration=route.duration,
@@ -571,7 +619,7 @@ class WorkbenchApp:
     def _fly(self, plan, *, ahead_s: float = 0.0) -> None:
         self.plan_seq += 1
         self.driver.set_plan(plan, seq=self.plan_seq)
-        self._plan_t0 = (self.task.clock_s if self.task is not None else 0.0) + ahead_s
+        self._plan_t0 = self._task_time() + ahead_s
         self._rest_node = None
         self._show_plan(plan)
         if plan.n_segments == 0:
@@ -584,9 +632,8 @@ class WorkbenchApp:
     def _show_plan(self, plan) -> None:
         self.plan = plan
         goal = self.task.next_goal if self.task is not None else plan.goal
-        with self._view_lock, self.server.atomic():
-            self.plan_view.show(plan, self._robot)
-            self._apply_visibility()
+        self._post_drawing(self.plan_view.drawing(plan, self._robot))
+        with self.server.atomic():
             if goal in self.wb.node_names:
                 self.ghost_target.set_q(self.wb.nodes[self.wb.node_names[goal]])
                 self.ghost_target.set_visible(True)
@@ -596,7 +643,7 @@ class WorkbenchApp:
     def _start_executive(self) -> bool:
         """Hand the rest of the task to a self-planning driver (the executive): it plans, flies and replans."""
         run = self.task
-        route = run.route(run.clock_s)
+        route = run.route(self._task_time())
         for msg in route.dropped:
             self._event(f"escalation: {msg}; planning the rest without it")
         self.plan_seq += 1
@@ -613,11 +660,21 @@ class WorkbenchApp:
             self._hold(str(err))
             return True
         self._exec_offset = run.reached if run.timed else 0
-        self._exec_t0, self._exec_clock0 = self.driver.state().t_s, run.clock_s
+        self._exec_t0, self._exec_clock0 = self.driver.state().t_s, self._task_time()
         self._scheduled = {}
         self._rest_node = None
         self._sync_executive_plan()
         return True
+
+    def _sync_executive_plan_job(self) -> None:
+        if self._sync_executive_plan():
+            self._status_plan()
+
+    def _status_after_replan(self) -> None:
+        """The driver's replan finished (with or without a new plan): the status line stops saying replanning."""
+        if self._self_planning and self.wb.last_report is not None:
+            self._sync_executive_plan()
+            self._status_plan(changed=False)
 
     def _sync_executive_plan(self) -> bool:
         """Draw the executive's current plan if it changed (it replans on its own); True when it did."""
@@ -632,23 +689,23 @@ class WorkbenchApp:
         self._show_plan(plan)
         return True
 
-    def _executive_goal(self, ev: DriverEvent) -> None:
+    def _executive_goal(self, ev: DriverEvent, at_s: float) -> None:
         run = self.task
         if run is None or ev.plan_seq != self.plan_seq or run.next_goal is None:
             return
-        self._goal_reached(run, lambda: self._scheduled.get(ev.event, run.clock_s), self._start_executive)
+        self._goal_reached(run, lambda: self._scheduled.get(ev.event, run.clock(at_s)), self._start_executive, at_s)
 
-    def _goal_reached(self, run, scheduled_s, after_approach) -> None:
-        """Log the arrival at ``run.next_goal`` (against ``scheduled_s()`` when timed) and advance the task;
-        ``after_approach`` starts the task proper once the arm is at its start pose."""
+    def _goal_reached(self, run, scheduled_s, after_approach, at_s: float) -> None:
+        """Log the arrival at ``run.next_goal`` at sim time ``at_s`` (against ``scheduled_s()`` when timed) and
+        advance the task; ``after_approach`` starts the task proper once the arm is at its start pose."""
         goal = run.next_goal
         if run.timed:
-            scheduled = scheduled_s()
-            self.metrics.record_arrival(scheduled, run.clock_s)
-            self._event(f"arrived at {goal!r}: scheduled {scheduled:.2f} s, actual {run.clock_s:.2f} s")
-            self._refresh_figures()
+            scheduled, actual = scheduled_s(), run.clock(at_s)
+            self.metrics.record_arrival(scheduled, actual)
+            self._event(f"arrived at {goal!r}: scheduled {scheduled:.2f} s, actual {actual:.2f} s")
+            self._figures_dirty = True
         was_approach = run.phase == "approach"
-        run.goal_reached()
+        run.goal_reached(at_s)
         if was_approach:
             self._event(f"task {run.name!r}: at the start pose; the task clock starts")
             after_approach()
@@ -662,7 +719,7 @@ class WorkbenchApp:
     def _finish_task(self) -> None:
         run = self.task
         if self.loop and run.start is not None:
-            run.restart()
+            run.restart(self._now())
             self._event(f"task {run.name!r}: loop {run.loops}")
             self._begin()
             return
@@ -670,8 +727,8 @@ class WorkbenchApp:
         self.task = None
         self.plan = None
         self.driver.set_plan(None, seq=self.plan_seq)
-        with self._view_lock, self.server.atomic():
-            self.plan_view.clear()
+        self._post_drawing(None)
+        with self.server.atomic():
             self.ghost_target.set_visible(False)
         self._status_plan()
 
@@ -680,14 +737,21 @@ class WorkbenchApp:
         self.plan = None
         self._rest_node = self._node_at(self.driver.state().q)
         self._event(f"escalation: {why}; holding")
-        with self._view_lock, self.server.atomic():
-            self.plan_view.clear()
+        self._post_drawing(None)
 
     def _plan_suffix(self, changed: bool) -> str:
+        """`` · plan 9 nodes, 3.20 s from graph for replan 41 (new)``, `` · no plan``; `` · replanning`` while the
+        driver computes a plan for the world the line describes (the drawn plan is then the one still flown).
+        ``for replan N``: the obstacle event the executive's plan was computed after (a self-planning driver)."""
         if self.plan is None:
-            return " · no plan" if self.task is not None else ""
-        return (f" · plan {len(self.plan.nodes)} nodes, {self.plan.duration_s:.2f} s from {self.plan.source}"
-                f"{' (new)' if changed else ''}")
+            text = " · no plan" if self.task is not None else ""
+        else:
+            world = getattr(self.driver, "plan_world", 0) if self._self_planning else 0
+            text = (f" · plan {len(self.plan.nodes)} nodes, {self.plan.duration_s:.2f} s from {self.plan.source}"
+                    f"{f' for replan {world}' if world else ''}{' (new)' if changed else ''}")
+        if self._self_planning and getattr(self.driver, "planning", False):
+            text += " · replanning"
+        return text
 
     # ------------------------------------------------------------------------------ task
 
@@ -705,18 +769,20 @@ class WorkbenchApp:
 
     def _run(self, name: str) -> None:
         self.task = TaskRun.from_task(self.wb.scene.task(name))
+        self.task.clock0_s = self._now()
         if self.paused:
             self._event("paused: press Pause / resume to start moving")
         self._begin()
 
     def _goto(self, pose: str) -> None:
         self.task = TaskRun.go_to(pose)
+        self.task.clock0_s = self._now()
         self._begin()
 
     def _begin(self) -> None:
         run = self.task
         if run.phase == "approach" and self._rest_node is not None and self._rest_node == self.wb.node_names.get(run.start):
-            run.goal_reached()  # already at the start pose: the clock starts now
+            run.goal_reached(self._now())  # already at the start pose: the clock starts now
         else:
             self._event(f"task {run.name!r}: " + (f"approaching the start pose {run.start!r}" if run.phase == "approach"
                                                   else f"to {run.next_goal!r}"))
@@ -724,30 +790,37 @@ class WorkbenchApp:
         self._status_plan()
 
     def _pause(self, paused: bool | None) -> None:
-        self.paused = (not self.paused) if paused is None else bool(paused)
-        self._event("paused" if self.paused else "resumed")
+        self.sim.paused = (not self.sim.paused) if paused is None else bool(paused)
+        if self.sim.paused and self.sim.running:  # when this job ends the arm stands still on the page too
+            deadline = time.monotonic() + 2.0
+            while not self.sim.snapshot.paused and time.monotonic() < deadline:
+                time.sleep(0.005)
+            drawn = self.frame_count
+            while self._frame_thread.is_alive() and self.frame_count < drawn + 2 and time.monotonic() < deadline:
+                time.sleep(0.005)
+        self._event("paused" if self.sim.paused else "resumed")
 
-    def _status_plan(self) -> None:
+    def _status_plan(self, changed: bool = True) -> None:
         rep = self.wb.last_report
         head = rep.summary() if rep is not None else "no obstacle events yet"
-        self._set_status(head + self._plan_suffix(True))
+        self._set_status(head + self._plan_suffix(changed))
 
-    def _on_driver_events(self, events: list[DriverEvent]) -> None:
-        for ev in events:
+    def _on_driver_events(self, events: list[tuple[int, float, DriverEvent]]) -> None:
+        for _, at_s, ev in events:
             if self._self_planning:
                 if ev.kind == "goal":
-                    self._executive_goal(ev)
+                    self._executive_goal(ev, at_s)
                 elif ev.kind == "escalation":
                     self._event(f"escalation: {ev.message}")
                     self._sync_executive_plan()
                 continue
             if ev.kind in ("arrival", "done"):
                 if ev.plan_seq == self.plan_seq and self.plan is not None:
-                    self._arrived(ev)
+                    self._arrived(ev, at_s)
             elif ev.kind in ("escalation", "disturbance", "info"):
                 self._event(f"{ev.kind}: {ev.message}")
 
-    def _arrived(self, ev: DriverEvent) -> None:
+    def _arrived(self, ev: DriverEvent, at_s: float) -> None:
         plan = self.plan
         if ev.kind == "done":
             self._rest_node = ev.node if ev.node >= 0 else self._node_at(self.driver.state().q)
@@ -755,20 +828,20 @@ class WorkbenchApp:
         for _ in range(hits):
             if self.plan is not plan:
                 break
-            self._reach_goal(plan, ev.event)
+            self._reach_goal(plan, ev.event, at_s)
 
-    def _reach_goal(self, plan, event: int) -> None:
-        """The arm reached the task's next goal at ``plan`` event ``event``: log it, advance, plan what follows."""
+    def _reach_goal(self, plan, event: int, at_s: float | None = None) -> None:
+        """The arm reached the task's next goal at ``plan`` event ``event`` (at sim time ``at_s``, default now):
+        log it, advance, plan what follows."""
         run = self.task
         if run is None or run.next_goal is None:
             return
         self._goal_reached(run, lambda: self._plan_t0 + float(plan.schedule.times_s[event] - plan.schedule.times_s[0]),
-                           self._plan_task)
+                           self._plan_task, self._now() if at_s is None else at_s)
 
     def _disturb(self, d) -> None:
-        ev = self.driver.apply(d)
+        ev = self.driver.apply(d)  # returned, not queued: listed once, here
         self._event(f"{ev.kind}: {ev.message}")
-        self.driver.poll_events()  # the event is listed above; do not list it twice
 
     def _goal_change(self, pose: str) -> None:
         run = self.task
@@ -844,7 +917,7 @@ class WorkbenchApp:
         except ChekhovError as err:  # dragged off the workspace (or junk from a browser): nothing to solve
             res, why, detail = None, "workspace", one_line(str(err).removeprefix("tool gizmo: "), 120)
         else:
-            res = self.wb.ik(position, wxyz, seed_q=self._ik_q if self._ik_q is not None else self.wb.current_q)
+            res = self.wb.ik(position, wxyz, seed_q=self._ik_q if self._ik_q is not None else np.array(self.sim.snapshot.q))
             why = None if res.success else res.reason
             detail = f"{res.position_error_m * 1e3:.0f} mm short" if why == "unreachable" else ""
         self._ik_ok, self._ik_why, self._ik_detail = why is None, why, detail
@@ -1000,23 +1073,28 @@ class WorkbenchApp:
 
     def _poses_changed(self, select: str | None = None) -> None:
         poses = self._pose_names()
+        state = self._roadmap_state()  # computed before the atomic block, which holds back every send
+        tasks = [t.name for t in self.wb.scene.tasks] or ["(none)"]
+        task_text = self._task_text(self.task_dd.value)
         with self.server.atomic():
-            self._rebuild_roadmap()
+            self.roadmap.rebuild(*state)
             for dd in (self.goto_dd, self.change_dd, self.pose_dd):
                 dd.options = poses or ["(none)"]
             if select in poses:
                 self.pose_dd.value = select
-            tasks = [t.name for t in self.wb.scene.tasks] or ["(none)"]
             self.task_dd.options = tasks
-            self._refresh_task_text()
+            self.task_md.content = task_text
 
     def _pose_names(self) -> list[str]:
         return sorted(self.wb.node_names)
 
-    def _rebuild_roadmap(self) -> None:
+    def _roadmap_state(self) -> tuple:
         wb = self.wb
         xyz = self._robot.fk_batch(wb.nodes, "tool")[:, :3, 3]
-        self.roadmap.rebuild(xyz, wb.edges, np.asarray(wb.graph.alive), wb.node_names, wb.blocked_edges())
+        return xyz, wb.edges, np.asarray(wb.graph.alive), wb.node_names, wb.blocked_edges()
+
+    def _rebuild_roadmap(self) -> None:
+        self.roadmap.rebuild(*self._roadmap_state())
 
     def _refresh_box_dropdown(self, select: str | None = None) -> None:
         names = sorted(self.wb.obstacles) or ["(none)"]
@@ -1025,11 +1103,10 @@ class WorkbenchApp:
             self.box_dd.value = select
 
     def _apply_visibility(self) -> None:
-        on = bool(self.show_roadmap.value)
-        for h in (self.roadmap.points, self.roadmap.pose_points, self.roadmap.segments, *self.roadmap.labels.values()):
-            if h is not None:
-                h.visible = on
-        self.plan_view.set_tube_visible(bool(self.show_tube.value))
+        self.roadmap.set_visible(bool(self.show_roadmap.value))
+        self._tube_on = bool(self.show_tube.value)  # the plan view belongs to the frame loop: it applies this
+        if not self._frame_thread.is_alive():
+            self.plan_view.set_tube_visible(self._tube_on)
 
     # ------------------------------------------------------------------------------ text and figures
 
@@ -1056,23 +1133,19 @@ class WorkbenchApp:
 
     def _frame_loop(self) -> None:
         period = 1.0 / self.frame_hz
-        last = time.perf_counter()
-        next_t = last
-        window_t, window_n = last, 0
+        next_t = time.perf_counter()
+        window_t, window_n = next_t, 0
         while not self._stop.is_set():
             now = time.perf_counter()
-            dt = min(now - last, 0.25)
-            last = now
             try:
-                self.tick(dt)
+                self._draw(self.sim.snapshot)
             except Exception as err:  # keep drawing; the failure is listed with the events
                 self._job_failed(err)
             window_n += 1
             if now - window_t >= 1.0:
                 self.frame_rate_hz = window_n / (now - window_t)
                 window_t, window_n = now, 0
-                self.perf_md.content = (f"{self.frame_rate_hz:.0f} frames/s · driver: {self.driver.name} · "
-                                        f"clients: {len(self.server.get_clients())}")
+                self.perf_md.content = self._perf_text()
             next_t += period
             sleep = next_t - time.perf_counter()
             if sleep > 0:
@@ -1080,37 +1153,95 @@ class WorkbenchApp:
             else:
                 next_t = time.perf_counter()
 
+    def _perf_text(self) -> str:
+        snap = self.sim.snapshot
+        behind = (f"sim fell behind {snap.behind}× ({snap.dropped_s:.2f} s not simulated)" if snap.behind
+                  else "sim in real time")
+        text = (f"{self.frame_rate_hz:.0f} frames/s · {behind} · driver: {self.driver.name} · "
+                f"clients: {len(self.server.get_clients())}")
+        stats = getattr(self.driver, "replan_stats", None)
+        if stats is not None:
+            st = stats()
+            text += (f" · replans off the sim lock {st['served']}, under it {st['under_lock'] + st['in_step_plans']}"
+                     f" ({st['in_step_s']:.2f} s)")
+        return text
+
     def tick(self, dt_s: float) -> np.ndarray:
-        """One frame: step the driver by ``dt_s`` (0 while paused), pose the arm, hand driver events to the
-        worker. The frame thread calls it at ``frame_hz``; with ``frame_loop=False`` the caller does."""
+        """One frame with the sim stepped by the caller: advance the sim by ``dt_s`` (0 while paused) in this
+        thread, then draw it as the frame loop would. With ``frame_loop=False`` tests and scripts call this; with
+        the frame loop running the sim thread owns the clock and this must not be called."""
+        if self.sim.running:
+            raise RuntimeError("tick: the sim thread is running (frame_loop=True); it steps the driver itself")
+        snap = self.sim.advance(dt_s)
+        self._draw(snap)
+        return np.array(snap.q)
+
+    def _draw(self, snap: SimSnapshot) -> None:
+        """Draw one snapshot (arm, active segment, the newest plan drawing, tracking figure) and hand its new
+        events and plan changes to the worker. Runs on the frame loop (or in ``tick``)."""
         run = self.task
-        dt = 0.0 if self.paused else max(float(dt_s), 0.0)
-        q = self.driver.step(dt)
-        if run is not None and run.timed:
-            run.clock_s += dt
-        self.wb.current_q = q
-        st = self.driver.state()
-        self._since_track += dt_s
+        number, drawing = self._drawing
         with self.server.atomic():
-            self.arm.set_q(q)
-            if self._view_lock.acquire(blocking=False):
-                try:
-                    self.plan_view.set_active(st.segment if st.running else -1)
-                finally:
-                    self._view_lock.release()
-            if run is not None and dt > 0.0 and st.running and self._since_track >= 0.2:
-                self._since_track = 0.0
+            self.arm.set_q(snap.q)
+            if number != self._drawn:
+                self._drawn = number
+                if drawing is None:
+                    self.plan_view.clear()
+                else:
+                    self.plan_view.apply(drawing)
+            self.plan_view.set_active(snap.segment if snap.running else -1)
+            if self.plan_view.tube_wanted != self._tube_on:
+                self.plan_view.set_tube_visible(self._tube_on)
+            if run is not None and snap.running and not snap.paused and snap.sim_s - self._track_t >= 0.2:
+                self._track_t = snap.sim_s
                 m = self.metrics
-                m.track_t.append(run.clock_s)
-                m.track_err.append(st.tracking_error_rad)
+                m.track_t.append(run.clock(snap.sim_s))
+                m.track_err.append(snap.tracking_error_rad)
                 self.fig_track.data = (np.asarray(m.track_t, float), np.asarray(m.track_err, float))
         self.frame_count += 1
-        events = self.driver.poll_events()
-        if events:
-            self.worker.submit(lambda: self._on_driver_events(events))
-        if self._self_planning and self.plan is not None and self.driver.plan() is not self.plan:
-            self.worker.submit(self._sync_executive_plan, key="sync-plan")  # the executive replanned by itself
-        return q
+        if snap.event_count > self._events_seen:
+            self.worker.submit(self._consume_events, key="driver-events")
+        if snap.plan_id != self._plan_id_seen and self._self_planning:
+            self._plan_id_seen = snap.plan_id
+            self.worker.submit(self._sync_executive_plan_job, key="sync-plan")  # the executive replanned
+        if snap.planning != self._planning_seen:
+            self._planning_seen = snap.planning
+            if not snap.planning:
+                self.worker.submit(self._status_after_replan, key="status")
+        if self._figures_dirty and time.perf_counter() - self._figures_t >= FIGURES_EVERY_S:
+            self._figures_dirty = False
+            self._figures_t = time.perf_counter()
+            self.worker.submit(self._refresh_figures, key="figures")
+
+    def _post_drawing(self, drawing: PlanDrawing | None) -> None:
+        """Hand a plan drawing (None: no plan) to the frame loop, which applies the newest one it finds; without
+        a frame loop apply it here (the worker is then the only thread drawing the plan)."""
+        self._drawing = (self._drawing[0] + 1, drawing)
+        if not self._frame_thread.is_alive():
+            with self.server.atomic():
+                self._drawn = self._drawing[0]
+                if drawing is None:
+                    self.plan_view.clear()
+                else:
+                    self.plan_view.apply(drawing)
+
+    def _consume_events(self) -> None:
+        """Worker: the driver events of the latest snapshot that were not handled yet, in order."""
+        snap = self.sim.snapshot
+        new, lost = snap.events_after(self._events_seen)
+        if lost:
+            self._lost_events += lost
+            self._event(f"internal: {lost} driver events were not kept long enough to be listed")
+        if new:
+            self._events_seen = new[-1][0]
+            self._on_driver_events(new)
+
+    def _now(self) -> float:
+        """Sim seconds now (the task clock's time base)."""
+        return self.sim.snapshot.sim_s
+
+    def _task_time(self) -> float:
+        return self.task.clock(self._now()) if self.task is not None else 0.0
 
     # ================================================================================ helpers
 

@@ -48,6 +48,7 @@ class DriverState:
     tracking_error_rad: float
     running: bool
     plan_seq: int
+    planning: bool = False  # a replan is in flight (drivers that plan off the sim lock; see executive_driver.py)
 
 
 @runtime_checkable
@@ -58,6 +59,9 @@ class Driver(Protocol):
     ``start_task(goals, duration=, windows=, goal_names=, seq=)``, ``plan()``, ``obstacle_event(report)`` and
     ``change_goal(index, pose)``; the UI then hands it tasks and obstacle changes instead of plans, and
     reports goals from its ``goal`` events.
+
+    The UI's sim thread (``ui/sim.py``) is the only caller of ``step`` while it runs; ``state``, ``plan`` and
+    ``poll_events`` feed its snapshots, and the other calls come from the UI worker.
     """
 
     name: str
@@ -70,7 +74,8 @@ class Driver(Protocol):
         spliced in at that node; any other plan starts now from where the arm is."""
 
     def apply(self, disturbance) -> DriverEvent:
-        """Act on a scene disturbance value object (Push, Delay, Freeze, ...) or say why not."""
+        """Act on a scene disturbance value object (Push, Delay, Freeze, ...) or say why not (the event is
+        returned, not also queued for ``poll_events``)."""
 
     def poll_events(self) -> list[DriverEvent]:
         """Events since the last poll, oldest first."""
@@ -139,7 +144,6 @@ class KinematicPreviewDriver:
             else:
                 ev = DriverEvent(self._clock, "info", f"{kind}: ignored by the {self.name} (no dynamics); "
                                  "the executive driver acts on it")
-            self._events.append(ev)
             return ev
 
     def poll_events(self) -> list[DriverEvent]:

@@ -4,6 +4,9 @@ Scene windows and the task duration are seconds from the task start. Whenever th
 task at task time ``now_s``, the remaining goals keep their absolute windows, shifted into the new plan's
 clock; a window that has already closed is dropped and reported, so the arm still finishes the task and the
 escalation is visible instead of the plan silently failing.
+
+The task clock is the sim's (``SimSnapshot.sim_s``, which stops while paused): a run keeps only the sim time
+at which its clock started, so the sim thread never writes to it and the worker reads one consistent value.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ class TaskRun:
     duration: tuple[float, float] | None = None
     phase: str = "task"
     reached: int = 0  # goals reached so far in this pass
-    clock_s: float = 0.0
+    clock0_s: float = 0.0  # sim seconds at which the task clock started
     loops: int = 0
 
     @classmethod
@@ -44,6 +47,10 @@ class TaskRun:
     @classmethod
     def go_to(cls, pose: str) -> "TaskRun":
         return cls(f"go to {pose}", None, [pose])
+
+    def clock(self, sim_s: float) -> float:
+        """Task time at sim time ``sim_s`` (0 during the untimed approach)."""
+        return sim_s - self.clock0_s if self.timed else 0.0
 
     @property
     def timed(self) -> bool:
@@ -84,16 +91,17 @@ class TaskRun:
                 duration = (max(lo, 0.0), hi)
         return Route(left, windows or None, duration, tuple(dropped))
 
-    def goal_reached(self) -> None:
-        """Advance past the goal just reached (the start pose ends the approach and starts the clock)."""
+    def goal_reached(self, sim_s: float = 0.0) -> None:
+        """Advance past the goal just reached at sim time ``sim_s`` (the start pose ends the approach and starts
+        the clock)."""
         if self.phase == "approach":
-            self.phase, self.clock_s, self.reached = "task", 0.0, 0
+            self.phase, self.clock0_s, self.reached = "task", sim_s, 0
         else:
             self.reached += 1
 
-    def restart(self) -> None:
+    def restart(self, sim_s: float = 0.0) -> None:
         self.loops += 1
-        self.reached, self.clock_s = 0, 0.0
+        self.reached, self.clock0_s = 0, sim_s
         self.phase = "approach" if self.start is not None else "task"
 
     def rename(self, old: str, new: str) -> None:

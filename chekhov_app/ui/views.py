@@ -7,6 +7,7 @@ arm view, a Robot clone for the tool paths), so the frame loop and the worker ne
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -18,7 +19,7 @@ from .geometry import body_meshes, obstacle_mesh, unit_sphere
 
 RGB = tuple[int, int, int]
 FREE_EDGE: RGB = (228, 233, 240)
-BLOCKED_EDGE: RGB = (225, 40, 40)
+BLOCKED_EDGE: RGB = (245, 175, 175)  # faint: a box may block thousands of edges
 PLAN_PATH: RGB = (235, 85, 0)
 TUBE: RGB = (255, 200, 130)
 TUBE_ACTIVE: RGB = (255, 110, 0)
@@ -156,32 +157,47 @@ class ObstacleView:
 
 #: Above this many undirected edges the free ones start hidden (they would bury the arm and the plan).
 FREE_EDGES_SHOWN_UP_TO = 1000
+#: Undirected edges per scene node of the roadmap: an obstacle event resends only the chunks it changed.
+EDGE_CHUNK = 256
 
 
 class RoadmapView:
-    """Nodes as points (tool positions), every undirected edge as one segment of a single batched object.
+    """Nodes as points (tool positions), every undirected edge as one segment, in chunks of ``EDGE_CHUNK``
+    segments, each chunk its own line-segments node.
 
-    Blocked edges are always drawn (red); free ones can be hidden (``show_free``), which collapses their
-    segments to zero length inside the same object, so the count and the ids stay fixed.
+    An obstacle event changes only the chunks holding a pair whose state flipped (``apply_delta``, from the
+    report's ``blocked`` / ``freed`` edge ids): each such chunk is resent whole (its colours, or its points when
+    free edges are hidden). Whole chunks, not per-edge deltas, because viser keeps only the newest message per
+    node and property for a client that has not read the older one yet: a slow client then gets the newest state
+    of every chunk instead of a backlog (or a lost delta). Blocked edges are drawn faint (the plan drawn thick on
+    top stays readable when a box blocks thousands of edges); free ones can be hidden (``show_free``), which
+    collapses their segments to zero length in place, so counts and ids stay fixed.
     """
 
-    def __init__(self, scene, *, point_size_m: float = 0.009, thickness_px: float = 1.0):
+    def __init__(self, scene, *, point_size_m: float = 0.009, thickness_px: float = 1.0, chunk: int = EDGE_CHUNK):
         self._scene = scene
         self._point_size = point_size_m
         self._thickness = thickness_px
+        self._chunk = int(chunk)
         self.points = None
         self.pose_points = None
-        self.segments = None
+        self.chunks: list = []
         self.labels: dict[str, object] = {}
         self.pairs = np.zeros((0, 2), np.int64)
         self.edge_pair = np.zeros(0, np.int64)
-        self.blocked_pairs = np.zeros(0, bool)
+        self.blocked_count = np.zeros(0, np.int32)  # blocked directed edges per pair
         self.tool_xyz = np.zeros((0, 3))
         self.show_free: bool | None = None  # None: decide from the roadmap's size at the first rebuild
+        self.visible = True
+        self.sent_chunks = 0  # chunk updates sent since the last rebuild (tests and the load report read it)
+
+    @property
+    def blocked_pairs(self) -> np.ndarray:
+        return self.blocked_count > 0
 
     def rebuild(self, tool_xyz: np.ndarray, edges: np.ndarray, alive: np.ndarray, names: dict[str, int],
                 blocked_edges: np.ndarray) -> None:
-        """Redraw from scratch (after poses were added / removed); obstacles only recolour."""
+        """Redraw from scratch (after poses were added / removed); obstacle events only recolour."""
         self.tool_xyz = np.asarray(tool_xyz, float)
         edges = np.asarray(edges, np.int64).reshape(-1, 2)
         live = alive[edges[:, 0]] & alive[edges[:, 1]]
@@ -200,65 +216,118 @@ class RoadmapView:
         named = set(names.values())
         other = np.array([v for v in np.flatnonzero(alive) if v not in named], np.int64)
         posed = np.array(sorted(v for v in named if v < len(alive) and alive[v]), np.int64)
-        for h in (self.points, self.pose_points, self.segments):
+        for h in (self.points, self.pose_points, *self.chunks, *self.labels.values()):
             if h is not None:
                 h.remove()
-        for h in self.labels.values():
-            h.remove()
         self.points = self._scene.add_point_cloud("/roadmap/nodes", _f32(self.tool_xyz[other].reshape(-1, 3)),
                                                   NODE, point_size=self._point_size, point_shape="circle",
-                                                  precision="float32")
+                                                  precision="float32", visible=self.visible)
         self.pose_points = self._scene.add_point_cloud("/roadmap/poses", _f32(self.tool_xyz[posed].reshape(-1, 3)),
                                                        POSE_NODE, point_size=3.0 * self._point_size,
-                                                       point_shape="circle", precision="float32")
-        self.blocked_pairs = np.zeros(len(self.pairs), bool)
-        self.segments = self._scene.add_line_segments("/roadmap/edges", self._points(), self._colors(),
-                                                      thickness=self._thickness, thickness_units="screen")
+                                                       point_shape="circle", precision="float32", visible=self.visible)
+        self.blocked_count = self._count(blocked_edges)
+        self.chunks = []
+        for k in range(max(1, -(-len(self.pairs) // self._chunk))):
+            self.chunks.append(self._scene.add_line_segments(
+                f"/roadmap/edges/{k}", self._points(k), self._colors(k), thickness=self._thickness,
+                thickness_units="screen", visible=self.visible))
         self.labels = {}
         for name, v in sorted(names.items()):
             if v < len(alive) and alive[v]:
                 self.labels[name] = self._scene.add_label(f"/roadmap/labels/{name}", name,
                                                           position=self.tool_xyz[v] + np.array([0.0, 0.0, 0.03]),
-                                                          font_screen_scale=0.8, anchor="bottom-center")
-        self.recolor(blocked_edges)
+                                                          font_screen_scale=0.8, anchor="bottom-center",
+                                                          visible=self.visible)
+        self.sent_chunks = 0
 
-    def _colors(self) -> np.ndarray:
-        n = max(len(self.pairs), 1)
-        c = np.empty((n, 2, 3), np.uint8)
+    def _count(self, blocked_edges) -> np.ndarray:
+        count = np.zeros(len(self.pairs), np.int32)
+        p = self._pairs_of(blocked_edges)
+        np.add.at(count, p, 1)
+        return count
+
+    def _pairs_of(self, edge_ids) -> np.ndarray:
+        ids = np.asarray(edge_ids, np.int64).reshape(-1)
+        ids = ids[(ids >= 0) & (ids < len(self.edge_pair))]  # edges added after the last rebuild are not drawn
+        p = self.edge_pair[ids]
+        return p[p >= 0]
+
+    def _span(self, k: int) -> slice:
+        return slice(k * self._chunk, min((k + 1) * self._chunk, len(self.pairs)))
+
+    def _colors(self, k: int) -> np.ndarray:
+        blocked = self.blocked_pairs[self._span(k)]
+        c = np.empty((max(len(blocked), 1), 2, 3), np.uint8)
         c[:] = FREE_EDGE
-        if len(self.pairs):
-            c[self.blocked_pairs] = BLOCKED_EDGE
+        if len(blocked):
+            c[blocked] = BLOCKED_EDGE
         return c
 
-    def _points(self) -> np.ndarray:
-        if not len(self.pairs):
+    def _points(self, k: int) -> np.ndarray:
+        span = self._span(k)
+        if span.stop <= span.start:
             return np.zeros((1, 2, 3), np.float32)
-        pts = self.tool_xyz[self.pairs]
+        pts = self.tool_xyz[self.pairs[span]]
         if not self.show_free:
-            free = ~self.blocked_pairs
+            free = ~self.blocked_pairs[span]
             pts[free, 1] = pts[free, 0]
         return _f32(pts)
+
+    def segment_points(self) -> np.ndarray:
+        """Every segment as drawn, in pair order (the chunks' points concatenated)."""
+        if not len(self.pairs):
+            return np.zeros((0, 2, 3), np.float32)
+        return np.concatenate([np.asarray(h.points) for h in self.chunks])[: len(self.pairs)]
+
+    def segment_colors(self) -> np.ndarray:
+        if not len(self.pairs):
+            return np.zeros((0, 2, 3), np.uint8)
+        return np.concatenate([np.asarray(h.colors) for h in self.chunks])[: len(self.pairs)]
+
+    def _send(self, chunks) -> None:
+        for k in chunks:
+            h = self.chunks[int(k)]
+            if not self.show_free:
+                h.points = self._points(int(k))
+            h.colors = self._colors(int(k))
+            self.sent_chunks += 1
 
     def set_show_free(self, show: bool) -> None:
         if bool(show) != self.show_free:
             self.show_free = bool(show)
-            if self.segments is not None:
-                self.segments.points = self._points()
+            for k, h in enumerate(self.chunks):
+                h.points = self._points(k)
+
+    def set_visible(self, visible: bool) -> None:
+        self.visible = bool(visible)
+        for h in (self.points, self.pose_points, *self.chunks, *self.labels.values()):
+            if h is not None:
+                h.visible = self.visible
+
+    def apply_delta(self, blocked, freed) -> int:
+        """Apply one obstacle event's ``blocked`` / ``freed`` directed edge ids; resend only the chunks whose
+        pairs changed state. Returns how many segments changed colour."""
+        pb, pf = self._pairs_of(blocked), self._pairs_of(freed)
+        if not len(pb) and not len(pf):
+            return 0
+        touched = np.unique(np.concatenate([pb, pf]))
+        before = self.blocked_count[touched] > 0
+        np.add.at(self.blocked_count, pb, 1)
+        np.add.at(self.blocked_count, pf, -1)
+        np.maximum(self.blocked_count, 0, out=self.blocked_count)
+        flipped = touched[(self.blocked_count[touched] > 0) != before]
+        if len(flipped):
+            self._send(np.unique(flipped // self._chunk))
+        return int(len(flipped))
 
     def recolor(self, blocked_edges: np.ndarray) -> int:
-        """Colour segments whose pair has a blocked direction; returns how many segments changed colour."""
-        blocked = np.zeros(len(self.pairs), bool)
-        ids = np.asarray(blocked_edges, np.int64)
-        ids = ids[(ids >= 0) & (ids < len(self.edge_pair))]
-        p = self.edge_pair[ids]
-        blocked[p[p >= 0]] = True
-        changed = int(np.count_nonzero(blocked != self.blocked_pairs))
-        self.blocked_pairs = blocked
-        if changed and self.segments is not None:
-            self.segments.colors = self._colors()
-            if not self.show_free:
-                self.segments.points = self._points()
-        return changed
+        """Set the blocked state from the full list (a resync); resends only the chunks that differ."""
+        count = self._count(blocked_edges)
+        flipped = np.flatnonzero((count > 0) != self.blocked_pairs)
+        self.blocked_count = count
+        if len(flipped):
+            self._send(np.unique(flipped // self._chunk))
+        return int(len(flipped))
 
 
 def tube_radii_m(robot, Q: np.ndarray, corridor_rad: np.ndarray) -> np.ndarray:
@@ -274,11 +343,24 @@ def tube_radii_m(robot, Q: np.ndarray, corridor_rad: np.ndarray) -> np.ndarray:
     return np.clip(out, *TUBE_RADIUS_RANGE_M)
 
 
+@dataclass(frozen=True)
+class PlanDrawing:
+    """Everything the page shows of one plan, computed off the frame thread (FK, tube radii) and applied by it."""
+
+    path: np.ndarray  # (n, 2, 3) float32 tool-path segments (n may be 0)
+    glyph_xyz: np.ndarray  # (G, 3) float32
+    glyph_scale: np.ndarray  # (G,) float32
+    segment_of_glyph: np.ndarray  # (G,) int64
+    tool_path: np.ndarray  # (m, 3) the sampled tool positions
+
+
 class PlanView:
     """The plan's tool path (highlighted), its flow tubes as translucent glyphs, and the active segment.
 
     The glyph node is created once with a fixed instance count and only its per-instance props change, so a
-    replan sends a few kB of arrays and never makes the browser build (and compile) a new mesh.
+    replan sends a few kB of arrays and never makes the browser build (and compile) a new mesh. ``drawing``
+    computes a plan's arrays on any thread; ``apply`` / ``clear`` / ``set_active`` touch the handles and are called
+    from one thread only (the frame loop while it runs), so nothing here needs a lock.
     """
 
     def __init__(self, scene, *, glyphs: int = 40):
@@ -299,25 +381,36 @@ class PlanView:
         self.active_segment = -1
         self.tool_path = np.zeros((0, 3))
         self.shown = False
+        self.tube_wanted = True
 
-    def show(self, plan, robot, *, dt_s: float = 0.04) -> None:
+    def drawing(self, plan, robot, *, dt_s: float = 0.04) -> PlanDrawing:
+        """The arrays for ``plan`` (``robot``: a Robot the caller's thread owns; FK uses its scratch data)."""
         times, Q = plan.sample(dt_s)
         X = robot.fk_batch(Q, "tool")[:, :3, 3]
-        self.tool_path = X
-        if len(X) >= 2:
-            self.path.points = _f32(np.stack([X[:-1], X[1:]], axis=1))
-            self.path.colors = np.broadcast_to(np.array(PLAN_PATH, np.uint8), (len(X) - 1, 2, 3)).copy()
-        self.path.visible = len(X) >= 2
+        path = _f32(np.stack([X[:-1], X[1:]], axis=1)) if len(X) >= 2 else np.zeros((0, 2, 3), np.float32)
         tg = np.linspace(plan.start_s, plan.end_s, self._n)
         Qg = plan.at(tg)[0]
         seg = np.array([plan.segment_at(t) for t in tg], np.int64)
         corridor = np.array([plan.tubes[j].corridor_radius for j in seg], float) if plan.tubes else np.zeros((self._n, 7))
-        self.segment_of_glyph = seg
+        return PlanDrawing(path, _f32(robot.fk_batch(Qg, "tool")[:, :3, 3]), _f32(tube_radii_m(robot, Qg, corridor)),
+                           seg, np.asarray(X, float))
+
+    def show(self, plan, robot, *, dt_s: float = 0.04) -> None:
+        self.apply(self.drawing(plan, robot, dt_s=dt_s))
+
+    def apply(self, d: PlanDrawing) -> None:
+        self.tool_path = d.tool_path
+        if len(d.path):
+            self.path.points = d.path
+            self.path.colors = np.broadcast_to(np.array(PLAN_PATH, np.uint8), (len(d.path), 2, 3)).copy()
+        self.path.visible = len(d.path) > 0
+        self.segment_of_glyph = d.segment_of_glyph
         self.active_segment = -1
-        self.tube.batched_positions = _f32(robot.fk_batch(Qg, "tool")[:, :3, 3])
-        self.tube.batched_scales = _f32(tube_radii_m(robot, Qg, corridor))
+        self.tube.batched_positions = d.glyph_xyz
+        self.tube.batched_scales = d.glyph_scale
         self.tube.batched_colors = self._glyph_colors(-1)
         self.shown = True
+        self.tube.visible = self.tube_wanted
 
     def _glyph_colors(self, active: int) -> np.ndarray:
         c = np.empty((self._n, 3), np.uint8)
@@ -331,7 +424,8 @@ class PlanView:
             self.active_segment = segment
 
     def set_tube_visible(self, visible: bool) -> None:
-        self.tube.visible = bool(visible) and self.shown
+        self.tube_wanted = bool(visible)
+        self.tube.visible = self.tube_wanted and self.shown
 
     def clear(self) -> None:
         self.path.visible = False

@@ -33,7 +33,7 @@ def open_workbench(browser, url: str, *, timeout_ms: int = 30000):
     page = browser.new_page(viewport=VIEWPORT)
     page.goto(url)
     page.wait_for_function("() => { const n = window.__viserMutable?.nodeRefFromName;"
-                           " return n && n['/arm/link4'] && n['/roadmap/edges'] && n['/movable/crate']; }",
+                           " return n && n['/arm/link4'] && n['/roadmap/edges/0'] && n['/movable/crate']; }",
                            timeout=timeout_ms)
     dismiss_toasts(page)
     return page
@@ -234,7 +234,7 @@ class Served:
 def wait_loaded(page, *, timeout_ms: int = 120000) -> None:
     """Until the page has the arm, the roadmap and the movable boxes (after a goto or a reload)."""
     page.wait_for_function("() => { const n = window.__viserMutable?.nodeRefFromName;"
-                           " return n && n['/arm/link4'] && n['/roadmap/edges'] && n['/movable/crate']; }",
+                           " return n && n['/arm/link4'] && n['/roadmap/edges/0'] && n['/movable/crate']; }",
                            timeout=timeout_ms)
     dismiss_toasts(page)
 

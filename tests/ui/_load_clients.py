@@ -8,7 +8,8 @@ workspace box, uniform random rotation) ``rate_hz`` times a second, ending and s
 They read everything the server sends (a client that stops reading would only measure its own socket
 buffer) but decode only the initial replay. The probe clicks "Add box", waits for the new box's gizmo and the
 status line that follows it, then removes that box the same way: the time from click to that status line is
-how long a real user's action waits behind the load (the worker queue, the GIL, the broadcast). ``status``,
+how long a real user's action waits behind the load (the worker queue, the GIL, the broadcast); the time until
+a status line without "replanning" is when the page shows the plan for a world that includes the action. ``status``,
 ``add``, ``remove`` and ``box_dd`` in the spec are the uuids of those widgets.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -117,11 +119,27 @@ async def _wait_index(c: ViserWsClient, pred, start: int, timeout_s: float) -> i
 async def probe(spec: dict, gate: Gate, t_end: list[float]) -> dict:
     status, add, remove, box_dd = spec["status"], spec["add"], spec["remove"], spec["box_dd"]
     wait_s = spec["probe_wait_s"]
-    latencies: list[tuple[str, float, float]] = []  # (action, seconds, monotonic send time)
+    # (action, seconds to the action's status line, monotonic send time, seconds to a status line with the plan
+    # current: not "replanning")
+    latencies: list[tuple[str, float, float, float]] = []
     failures: list[str] = []
 
     def is_status(m):
         return m.get("type") == "GuiUpdateMessage" and m.get("uuid") == status and "_markdown" in m.get("updates", {})
+
+    def replan_seq(text: str, pattern: str) -> int:
+        m = re.search(pattern, text)
+        return int(m.group(1)) if m else -1
+
+    def plan_current(since: int):
+        """A status line whose plan accounts for event ``since``: no replan in flight, or a plan computed for
+        that event or a later one ("for replan N")."""
+        def pred(m):
+            if not is_status(m):
+                return False
+            text = m["updates"]["_markdown"]
+            return "replanning" not in text or replan_seq(text, r"for replan (\d+)") >= since
+        return pred
 
     async def timed(action, sent, done_pred) -> tuple[float, int] | None:
         n0 = len(c.messages)
@@ -131,11 +149,17 @@ async def probe(spec: dict, gate: Gate, t_end: list[float]) -> dict:
         try:
             i = await _wait_index(c, done_pred, n0, wait_s)
             j = await _wait_index(c, is_status, i + 1, wait_s)
+            dt = time.monotonic() - t0
         except TimeoutError:
             failures.append(f"{action}: no answer within {wait_s:g} s")
             return None
-        dt = time.monotonic() - t0
-        latencies.append((action, dt, t0))
+        since = replan_seq(c.messages[j]["updates"]["_markdown"], r"^replan (\d+):")
+        try:  # censored at plan_wait_s: the probe's next action is due (counted, not a failure)
+            await _wait_index(c, plan_current(since), j, spec["plan_wait_s"])
+            to_plan = time.monotonic() - t0
+        except TimeoutError:
+            to_plan = float("inf")
+        latencies.append((action, dt, t0, to_plan))
         return dt, j
 
     async with ViserWsClient(spec["port"]) as c:

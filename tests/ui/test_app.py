@@ -12,7 +12,7 @@ import pytest
 
 from chekhov_app.scene import load_scene
 from chekhov_app.ui import WorkbenchApp
-from chekhov_app.ui.views import GHOST_BAD, GHOST_OK
+from chekhov_app.ui.views import BLOCKED_EDGE, GHOST_BAD, GHOST_OK
 
 
 
@@ -54,12 +54,12 @@ def test_page_draws_scene_roadmap_and_arm(ui, wb):
     assert set(ui.obstacles.gizmos) == {b.name for b in scene.movable}
     undirected = {tuple(sorted(e)) for e in wb.edges.tolist()}
     assert len(ui.roadmap.pairs) == len(undirected)
-    assert ui.roadmap.segments.points.shape == (len(undirected), 2, 3)
+    assert ui.roadmap.segment_points().shape == (len(undirected), 2, 3)
     assert set(ui.roadmap.labels) == set(wb.node_names)
     # segments join the tool positions of their nodes
     xyz = wb.tool_positions()
     p = ui.roadmap.pairs[5]
-    np.testing.assert_allclose(ui.roadmap.segments.points[5], xyz[p], atol=1e-5)
+    np.testing.assert_allclose(ui.roadmap.segment_points()[5], xyz[p], atol=1e-5)
     assert ui.status_text.startswith("ready: ")
     # the live arm is posed at the current configuration: its hand body sits at pinocchio's hand frame
     names = ui.arm.body_names
@@ -76,7 +76,7 @@ def test_run_task_flies_every_goal_on_schedule(ui, wb):
     assert len(ui.metrics.arrivals) == len(goals)
     for _, scheduled, actual in ui.metrics.arrivals:
         assert actual == pytest.approx(scheduled, abs=0.06)  # one frame of 50 ms
-    np.testing.assert_allclose(wb.current_q, wb.nodes[wb.node_names[goals[-1]]], atol=1e-9)
+    np.testing.assert_allclose(ui.sim.snapshot.q, wb.nodes[wb.node_names[goals[-1]]], atol=1e-9)
     assert any("done" in e for e in ui.events)
 
 
@@ -106,8 +106,8 @@ def test_dragging_a_box_onto_the_plan_replans_and_recolours(ui, wb):
     for e in blocked:
         want[ui.roadmap.edge_pair[e]] = True
     np.testing.assert_array_equal(ui.roadmap.blocked_pairs, want)
-    colors = ui.roadmap.segments.colors
-    assert (colors[want] == (225, 40, 40)).all() and (colors[~want] != (225, 40, 40)).any(axis=-1).all()
+    colors = ui.roadmap.segment_colors()
+    assert (colors[want] == BLOCKED_EDGE).all() and (colors[~want] != BLOCKED_EDGE).any(axis=-1).all()
     assert ui.metrics.seq[-1] == rep.seq and ui.metrics.edges_changed[-1] == rep.edges_changed
 
 
@@ -380,11 +380,11 @@ def test_free_edges_can_be_hidden_while_blocked_ones_stay_drawn(ui, wb):
     ui.worker.submit(lambda: ui.roadmap.set_show_free(False))
     settle(ui)
     rm = ui.roadmap
-    pts = rm.segments.points
+    pts = rm.segment_points()
     length = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
     assert rm.blocked_pairs.any() and (length[~rm.blocked_pairs] == 0).all()
     np.testing.assert_allclose(pts[rm.blocked_pairs], rm.tool_xyz[rm.pairs[rm.blocked_pairs]], atol=1e-5)
     ui.request_move("crate", (0.3, 0.45, 0.81))  # recolouring keeps the free ones collapsed
     settle(ui)
-    length = np.linalg.norm(rm.segments.points[:, 1] - rm.segments.points[:, 0], axis=1)
+    length = np.linalg.norm(rm.segment_points()[:, 1] - rm.segment_points()[:, 0], axis=1)
     assert (length[~rm.blocked_pairs] == 0).all()

@@ -99,3 +99,35 @@ def test_mouse_drag_of_a_gizmo_replans_and_redraws(app, browser):
         _not_blank(_shot(page, "workbench_after_drag.png"))
     finally:
         page.close()
+
+
+def _replan_seq(text: str) -> int:
+    import re
+
+    m = re.match(r"replan (\d+):", text)
+    return int(m.group(1)) if m else -1
+
+
+def test_a_box_added_in_one_page_shows_as_a_new_replan_line_in_the_other(app, browser):
+    """Two browsers share one world: Add box clicked in page A is a new replan line (and a new box) in page B."""
+    app.request_run("pick_and_place")
+    assert app.wait_idle(30)
+    a = br.open_workbench(browser, app.url, timeout_ms=120000)
+    b = br.open_workbench(browser, app.url, timeout_ms=120000)
+    try:
+        line0 = br.wait_until(lambda: br.status_line(b), "page B's status line", 60)
+        seq0 = _replan_seq(line0)
+        boxes0 = set(app.wb.obstacles)
+        add = br.gui_button(a, "Add box")
+        add.wait_for(state="visible", timeout=60000)
+        add.click()
+        line = br.wait_until(lambda: (t := br.status_line(b)) and _replan_seq(t) > seq0 and t,
+                             "a new replan line in page B", 90)
+        (new,) = br.wait_until(lambda: set(app.wb.obstacles) - boxes0, "the box in the workbench", 30)
+        br.wait_until(lambda: br.has_scene_node(b, f"/movable/{new}"), "the new box in page B's scene", 90)
+        assert app.wb.last_report.event in ("add", "move", "remove") and _replan_seq(line) <= app.wb.last_report.seq
+        assert line.startswith("replan ") and " edges, " in line
+        _not_blank(_shot(b, "workbench_second_client.png"))
+    finally:
+        a.close()
+        b.close()

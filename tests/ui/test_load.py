@@ -5,15 +5,21 @@ clients run in a child process (``_load_clients.py``), each on its own websocket
 measures is the server. Checked: a probe user's action (Add box / Remove box) is answered within 2 s all
 through the load, memory stays flat, nothing fails, every update reached the planner, and afterwards the
 all-pairs distances equal a from-scratch Dijkstra and the blocked edges equal the index's answer for the
-boxes' final poses. ``test_load_quick`` (5 clients, 10 s, small roadmap) runs with the suite; the full run
-(20 clients, 60 s, default scene) is marked slow::
+boxes' final poses. ``test_load_quick`` (5 clients, 10 s, small roadmap) runs with the suite, with smoke bounds
+only; the full run (20 clients, 60 s, default scene) prints the figures against the targets (met / missed) and
+runs only when asked for (it takes ~2 min of a 2-core machine)::
 
-    python -m pytest tests/ui/test_load.py -m slow -s      # prints the figures
+    CHEKHOV_FULL_LOAD=1 python -m pytest tests/ui/test_load.py -m slow -s
+    python tests/ui/test_load.py [--clients 20] [--seconds 60]          # the same, as a script
+
+Two probe latencies: click -> the status line of that action (the event processed and shown), and click -> a
+status line whose plan is current (no "replanning": the plan drawn is the one for a world including the action).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -35,8 +41,12 @@ ROOT = HERE.parents[1]
 CLIENTS = HERE / "_load_clients.py"
 BOXES = ("crate", "parcel")
 WORKSPACE_LO, WORKSPACE_HI = (0.1, -0.7, 0.8), (0.9, 0.7, 1.4)
-PROBE_BOUND_S = 2.0
+PROBE_BOUND_S = 2.0  # smoke bound (CI): every action answered within this
 RSS_GROWTH_BOUND_MB = 150.0
+#: Targets of the full run (issue 16), printed met / missed, not asserted (timing on a shared machine).
+TARGET_PLAN_P95_MS = 150.0
+TARGET_EVENTS_PER_S = 30.0
+TARGET_FRAME_HZ = 30.0
 
 
 @dataclass
@@ -45,7 +55,8 @@ class LoadResult:
     duration_s: float
     updates_sent: int
     drags: int
-    probe_s: list[tuple[str, float]]
+    probe_s: list[tuple[str, float]]  # click -> the action's status line
+    plan_s: list[tuple[str, float]]  # click -> a status line with the plan current
     probe_failures: list[str]
     probe_sent: list[float]  # time.monotonic() of each probe click (one clock for both processes on Linux)
     rss_mb: list[tuple[float, float]]  # (seconds since the load started, RSS MB), one per second
@@ -58,6 +69,10 @@ class LoadResult:
     server_errors: list[str] = field(default_factory=list)
     bytes_in_per_client: float = 0.0
     connect_s: float = 0.0
+    sim_behind: int = 0  # times the sim thread fell behind real time during the load
+    sim_dropped_s: float = 0.0
+    sim_s: float = 0.0  # sim seconds simulated during the load
+    replans: dict = field(default_factory=dict)
 
     def window_max(self, t0: float, t1: float) -> float:
         vals = [mb for t, mb in self.rss_mb if t0 <= t < t1]
@@ -65,18 +80,45 @@ class LoadResult:
 
     def summary(self) -> str:
         lat = np.array([s for _, s in self.probe_s]) * 1e3
+        plan = np.array([s for _, s in self.plan_s]) * 1e3  # inf: not current before the probe moved on
+        censored = int(np.isinf(plan).sum())
         mb = np.array([m for _, m in self.rss_mb])
         w = self.duration_s / 3
         grow = self.window_max(2 * w, self.duration_s + 1) - self.window_max(0.0, w)
+        fps = np.array(self.frame_hz[1:] or self.frame_hz)
         return (f"{self.clients} clients x {self.duration_s:.0f} s: {self.updates_sent} updates sent "
                 f"({self.updates_sent / self.duration_s:.0f}/s) in {self.drags} drags; worker: {self.submitted} "
                 f"submitted, {self.coalesced} coalesced, {self.obstacle_events} obstacle events "
-                f"({self.obstacle_events / self.duration_s:.1f}/s); probe {len(lat)} actions: p50 "
-                f"{np.percentile(lat, 50):.0f} ms, p95 {np.percentile(lat, 95):.0f} ms, max {lat.max():.0f} ms; "
-                f"RSS {mb.min():.0f}..{mb.max():.0f} MB, last-third max minus first-third max {grow:+.1f} MB; "
-                f"frame loop {min(self.frame_hz):.0f}..{max(self.frame_hz):.0f} Hz; "
+                f"({self.events_per_s:.1f}/s); probe {len(lat)} actions: to status p50 "
+                f"{np.percentile(lat, 50):.0f} / p95 {np.percentile(lat, 95):.0f} / max {lat.max():.0f} ms, to plan "
+                f"current p50 {_pct(plan, 50):.0f} / p95 {_pct(plan, 95):.0f} / max "
+                f"{plan.max():.0f} ms ({censored} not current before the probe's next action); "
+                f"RSS {mb.min():.0f}..{mb.max():.0f} MB, last-third max minus first-third max "
+                f"{grow:+.1f} MB; frame loop min {fps.min():.0f} / median {np.median(fps):.0f} Hz; sim "
+                f"{self.sim_s:.1f} s in {self.duration_s:.1f} s, fell behind {self.sim_behind}x "
+                f"({self.sim_dropped_s:.2f} s dropped); replans {self.replans}; "
                 f"{self.bytes_in_per_client / 1e6 / self.duration_s:.2f} MB/s to each client; "
                 f"connect {self.connect_s:.1f} s")
+
+    @property
+    def events_per_s(self) -> float:
+        return self.obstacle_events / self.duration_s
+
+    def targets(self) -> list[str]:
+        """The issue's targets, each with the figure and met / missed."""
+        p95 = _pct(np.array([s for _, s in self.plan_s]) * 1e3, 95)
+        fps = min(self.frame_hz[1:] or self.frame_hz)
+        rows = [("probe action -> plan current p95", f"{p95:.0f} ms", f"<= {TARGET_PLAN_P95_MS:.0f} ms",
+                 p95 <= TARGET_PLAN_P95_MS),
+                ("obstacle events processed", f"{self.events_per_s:.1f}/s", f">= {TARGET_EVENTS_PER_S:.0f}/s",
+                 self.events_per_s >= TARGET_EVENTS_PER_S),
+                ("frame loop (slowest second)", f"{fps:.0f} Hz", f">= {TARGET_FRAME_HZ:.0f} Hz", fps >= TARGET_FRAME_HZ)]
+        return [f"target {name}: {got} ({want}): {'met' if ok else 'MISSED'}" for name, got, want, ok in rows]
+
+
+def _pct(values: np.ndarray, q: float) -> float:
+    """Percentile without interpolating (values may hold inf: a probe whose plan was not current in time)."""
+    return float(np.percentile(values, q, method="higher")) if len(values) else float("nan")
 
 
 def _uuid(handle) -> str:
@@ -102,7 +144,7 @@ def run_load(app: WorkbenchApp, *, clients: int, duration_s: float, rate_hz: flo
     """Drive ``app`` with ``clients`` dragging websockets plus one probe for ``duration_s``; sample RSS each second."""
     spec = dict(port=app.port, boxes=list(BOXES), clients=clients, duration_s=duration_s, rate_hz=rate_hz, seed=seed,
                 lo=list(WORKSPACE_LO), hi=list(WORKSPACE_HI), probe_every_s=probe_every_s, probe_first_s=1.0,
-                probe_wait_s=10.0, status=_uuid(app.status_md), add=_uuid(app.add_box_btn),
+                probe_wait_s=10.0, plan_wait_s=min(3.0, probe_every_s), status=_uuid(app.status_md), add=_uuid(app.add_box_btn),
                 remove=_uuid(app.remove_box_btn), box_dd=_uuid(app.box_dd))
     errors = record_errors(app)
     me = psutil.Process()
@@ -127,6 +169,7 @@ def run_load(app: WorkbenchApp, *, clients: int, duration_s: float, rate_hz: flo
     drain.start()
     w0 = app.worker
     sub0, coal0, ev0 = w0.submitted, w0.coalesced, len(app.metrics.seq)
+    snap0 = app.sim.snapshot
     out = None
     try:
         for line in proc.stdout:
@@ -134,10 +177,12 @@ def run_load(app: WorkbenchApp, *, clients: int, duration_s: float, rate_hz: flo
             if msg.get("event") == "started":
                 t_start[0] = time.monotonic()
                 sub0, coal0, ev0 = w0.submitted, w0.coalesced, len(app.metrics.seq)
+                snap0 = app.sim.snapshot
                 started.set()
             elif msg.get("event") == "done":
                 out = msg
         proc.wait(timeout=60)
+        snap1 = app.sim.snapshot
     finally:
         stop.set()
         started.set()
@@ -153,14 +198,18 @@ def run_load(app: WorkbenchApp, *, clients: int, duration_s: float, rate_hz: flo
             last.setdefault(box, []).append(pose)
     client_errors = list(out["errors"]) + [ln for ln in stderr if ln.strip()]
     return LoadResult(clients=clients, duration_s=out["load_s"], updates_sent=sum(d["sent"] for d in out["draggers"]),
-                      drags=sum(d["drags"] for d in out["draggers"]), probe_s=[(a, s) for a, s, _ in out["probe"]["latencies"]],
-                      probe_sent=[t for _, _, t in out["probe"]["latencies"]],
+                      drags=sum(d["drags"] for d in out["draggers"]),
+                      probe_s=[(a, s) for a, s, _, _ in out["probe"]["latencies"]],
+                      plan_s=[(a, p) for a, _, _, p in out["probe"]["latencies"]],
+                      probe_sent=[t for _, _, t, _ in out["probe"]["latencies"]],
                       probe_failures=out["probe"]["failures"], rss_mb=rss, frame_hz=fps or [app.frame_rate_hz],
                       submitted=w0.submitted - sub0, coalesced=w0.coalesced - coal0,
                       obstacle_events=len(app.metrics.seq) - ev0, last_pose=last, client_errors=client_errors,
                       server_errors=errors,
                       bytes_in_per_client=float(np.mean([d["bytes_in"] for d in out["draggers"]] or [0])),
-                      connect_s=out["connect_s"])
+                      connect_s=out["connect_s"], sim_behind=snap1.behind - snap0.behind,
+                      sim_dropped_s=snap1.dropped_s - snap0.dropped_s, sim_s=snap1.sim_s - snap0.sim_s,
+                      replans=dict(getattr(app.driver, "replan_stats", dict)()))
 
 
 def apsp_matches_dijkstra(wb: Workbench) -> float:
@@ -190,6 +239,8 @@ def check_after_load(app: WorkbenchApp, res: LoadResult, *, min_probes: int) -> 
     """The assertions, on a stopped app (nothing changes the workbench any more)."""
     wb = app.wb
     print("\nload:", res.summary())
+    for line in res.targets():
+        print("load:", line)
     assert not res.client_errors, res.client_errors[:5]
     assert not res.server_errors, res.server_errors[:5]
     # responsiveness: every probe action answered, each within the bound
@@ -255,7 +306,34 @@ def test_load_quick(ui_scene_path, capfd):
     _load_and_check(wb, capfd, clients=5, duration_s=10.0, probe_every_s=1.5, min_probes=4)
 
 
+FULL = os.environ.get("CHEKHOV_FULL_LOAD") == "1"
+
+
 @pytest.mark.slow
+@pytest.mark.skipif(not FULL, reason="the full load run takes ~2 min: CHEKHOV_FULL_LOAD=1 (or run this file)")
 def test_load_twenty_clients_one_minute(capfd):
+    full_run(capfd, clients=20, duration_s=60.0)
+
+
+def full_run(capfd=None, *, clients: int = 20, duration_s: float = 60.0) -> LoadResult:
     wb = Workbench.from_scene(ROOT / "scenes" / "wam_table.toml", defer_restore=True)
-    _load_and_check(wb, capfd, clients=20, duration_s=60.0, probe_every_s=2.5, min_probes=15)
+    if capfd is not None:
+        _load_and_check(wb, capfd, clients=clients, duration_s=duration_s, probe_every_s=2.5, min_probes=15)
+        return None
+    app = serve(wb)
+    try:
+        res = run_load(app, clients=clients, duration_s=duration_s, probe_every_s=2.5)
+    finally:
+        app.stop()
+    check_after_load(app, res, min_probes=max(2, int(duration_s / 4)))
+    return res
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description="the workbench load run (prints the figures and the targets)")
+    ap.add_argument("--clients", type=int, default=20)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    a = ap.parse_args()
+    full_run(clients=a.clients, duration_s=a.seconds)
