@@ -14,46 +14,22 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .search import _push, _sift_down
+from .search import _many
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _rows(indptr, heads, edge_ids, weights, rows, D, P):
-    """Dijkstra from every vertex in ``rows``: D[s] distances, P[s] the edge id into each vertex (-1: none)."""
+    """Dijkstra from every vertex in ``rows`` (in parallel): D[s] distances, P[s] the edge id into each vertex
+    (-1: none). Each row is the planner's own multi-source search with one seed and no goal."""
     n = indptr.size - 1
     m = heads.size
+    no_goal = np.full(n, np.inf)
     for r in prange(rows.size):
         s = rows[r]
-        heap_d = np.empty(m + 1)
-        heap_v = np.empty(m + 1, np.int64)
-        dist = D[s]
-        pred = P[s]
-        for v in range(n):
-            dist[v] = np.inf
-            pred[v] = -1
-        dist[s] = 0.0
-        heap_d[0] = 0.0
-        heap_v[0] = s
-        size = 1
-        while size > 0:
-            d = heap_d[0]
-            u = heap_v[0]
-            size -= 1
-            if size > 0:
-                _sift_down(heap_d, heap_v, size)
-            if d > dist[u]:
-                continue
-            for k in range(indptr[u], indptr[u + 1]):
-                w = weights[edge_ids[k]]
-                if not w < np.inf:
-                    continue
-                v = heads[k]
-                nd = d + w
-                if nd < dist[v]:
-                    dist[v] = nd
-                    pred[v] = edge_ids[k]
-                    _push(heap_d, heap_v, size, nd, v)
-                    size += 1
+        pred = np.empty(n, np.int64)
+        _many(indptr, heads, edge_ids, weights, np.array([s]), np.zeros(1), no_goal, D[s], pred,
+              np.empty(m + 1), np.empty(m + 1, np.int64))
+        P[s] = pred
 
 
 @nb.njit(cache=True, nogil=True)
