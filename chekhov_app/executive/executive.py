@@ -130,6 +130,14 @@ class RunLog:
     outcome: str = ""
     deadline_missed_s: float | None = None  # when the task's d_max was seen to have passed (seconds from start)
 
+    def plan_sources(self) -> dict[str, int]:
+        """How many of the plans flown came from the graph, a shortcut, the sampling fallback, learned nodes."""
+        c = {"graph": 0, "graph+shortcut": 0, "fallback": 0, "learned": 0}
+        for p in self.plans:
+            if p.get("source") in c:
+                c[p["source"]] += 1
+        return c
+
     def counts(self) -> dict[str, int]:
         c = {"absorb": 0, "reschedule": 0, "replan": 0, "stop": 0}
         for e in self.escalations:
@@ -251,7 +259,7 @@ class Executive:
         self._seg = 0
         self._executed = [float(plan.schedule.times_s[0])]
         self.log.plans.append({"t_s": now, "nodes": list(plan.nodes), "times_s": plan.schedule.times_s.tolist(),
-                               "goal_events": list(plan.goal_events)})
+                               "goal_events": list(plan.goal_events), "source": str(plan.source)})
         if plan.n_segments == 0:
             self._arrive_all(now)
             return
@@ -625,7 +633,7 @@ class Executive:
                     return self._no_plan(now, est, f"{reason}; no plan: {err2}")
             else:
                 # only a goal can be left out: a start-side failure (limits, collision, no tube out) fails every head
-                goal_side = err.reason in ("blocked", "disconnected") and "start:" not in str(err)
+                goal_side = err.reason in ("blocked", "disconnected", "no_path_found") and "start:" not in str(err)
                 plan = self._prefix_plan(remaining, est.q, windows, start_s) if goal_side else None
                 if plan is None:
                     return self._no_plan(now, est, f"{reason}; no plan: {err}")
@@ -646,7 +654,7 @@ class Executive:
         self._seg = 0
         self._executed = [start_s]
         self.log.plans.append({"t_s": now, "nodes": list(plan.nodes), "times_s": plan.schedule.times_s.tolist(),
-                               "goal_events": list(plan.goal_events)})
+                               "goal_events": list(plan.goal_events), "source": str(plan.source)})
         if plan.n_segments == 0:
             self._arrive_all(now)
             return True

@@ -244,6 +244,7 @@ def _log_fields(ex: Executive, wb, plant, task, wall: float, cpu: float | None =
         "goals": [g.to_dict() for g in log.goals],
         "deadline": _deadline(task, ex),
         "escalations": {**log.counts(), "events": [e.to_dict() for e in log.escalations]},
+        "plan_sources": log.plan_sources(),
         "contacts": log.contacts[:100], "contact_count": log.contact_count,
         "contact_episodes": log.contact_episodes,
         "min_clearance_m": None if math.isinf(log.min_clearance_m) else log.min_clearance_m,

@@ -10,7 +10,7 @@ import pytest
 from chekhov_app import Box, PlanningError, Workbench
 from chekhov_app.headless.runner import RunSpec, run
 from chekhov_app.planner import PlanSource
-from chekhov_app.scene import Goal, ObstacleAdd, Scenario, Task, load_scene
+from chekhov_app.scene import Goal, Scenario, Task, load_scene
 
 
 @pytest.fixture(scope="module")
@@ -64,16 +64,18 @@ def test_a_box_that_cuts_the_graph_gets_a_fallback_plan_mujoco_finds_clear(small
 
 
 def test_the_executive_flies_a_fallback_plan_without_contact(small_table):
+    """The box stands there from the start, so the executive's first plan must come from the fallback; MuJoCo
+    (contacts checked every control cycle) finds the flight clean, and the report counts the plan's source."""
     scene, rm = small_table
     probe = Workbench(scene, roadmap=rm)
     a, b, box, _ = _cut(probe, np.random.default_rng(4))
     task = Task("cut", a, (Goal(b),))
-    sc = Scenario("cut", "cut", "a box cuts every roadmap path", (ObstacleAdd(0.0, box),))
-    wb = Workbench(scene, roadmap=rm)
-    report, _ = run(replace(scene, tasks=(*scene.tasks, task), scenarios=(sc,)),
-                    RunSpec(scenario="cut", trace_every=0), workbench=wb)
+    sc = Scenario("cut", "cut", "a box cuts every roadmap path", ())
+    world = replace(scene, movable=(*scene.movable, box), tasks=(*scene.tasks, task), scenarios=(sc,))
+    report, _ = run(world, RunSpec(scenario="cut", trace_every=0), workbench=Workbench(world, roadmap=rm))
     assert report["outcome"] == "completed" and all(g["reached"] for g in report["goals"])
     assert report["contact_count"] == 0
+    assert report["plan_sources"]["fallback"] >= 1, report["plan_sources"]
 
 
 def test_a_fallback_that_finds_nothing_says_why_in_one_line(small_table):
