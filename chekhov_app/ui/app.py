@@ -526,9 +526,17 @@ class WorkbenchApp:
 
     # ------------------------------------------------------------------------------ planning
 
+    def _arm_state(self):
+        """What the arm does now. With the executive in real time: the latest snapshot (no wait for the sim lock,
+        which an in-step plan may hold; the executive plans from its own state anyway); else the driver's own
+        answer (the preview's state changes with every plan handed to it, between two snapshots)."""
+        if self._self_planning and self.sim.running:
+            return self.sim.snapshot
+        return self.driver.state()
+
     def _replan_start(self) -> int | None:
         """Node the next plan starts from: the one the arm is heading to, or the one it rests at."""
-        st = self.driver.state()
+        st = self._arm_state()
         if st.running and st.upcoming_node >= 0:
             return st.upcoming_node
         if not st.running:
@@ -735,22 +743,24 @@ class WorkbenchApp:
     def _hold(self, why: str) -> None:
         self.driver.set_plan(None, seq=self.plan_seq)
         self.plan = None
-        self._rest_node = self._node_at(self.driver.state().q)
+        self._rest_node = self._node_at(self._arm_state().q)
         self._event(f"escalation: {why}; holding")
         self._post_drawing(None)
 
     def _plan_suffix(self, changed: bool) -> str:
-        """`` · plan 9 nodes, 3.20 s from graph for replan 41 (new)``, `` · no plan``; `` · replanning`` while the
-        driver computes a plan for the world the line describes (the drawn plan is then the one still flown).
-        ``for replan N``: the obstacle event the executive's plan was computed after (a self-planning driver)."""
+        """`` · plan 9 nodes, 3.20 s from graph (new)``, `` · no plan``; with a self-planning driver also
+        `` · current at replan 41`` (the newest obstacle event its plan, or having none, accounts for) and
+        `` · replanning`` while it works on a newer one (the drawn plan is then the one still flown)."""
         if self.plan is None:
             text = " · no plan" if self.task is not None else ""
         else:
-            world = getattr(self.driver, "plan_world", 0) if self._self_planning else 0
             text = (f" · plan {len(self.plan.nodes)} nodes, {self.plan.duration_s:.2f} s from {self.plan.source}"
-                    f"{f' for replan {world}' if world else ''}{' (new)' if changed else ''}")
-        if self._self_planning and getattr(self.driver, "planning", False):
-            text += " · replanning"
+                    f"{' (new)' if changed else ''}")
+        if self._self_planning and self.task is not None:
+            world = getattr(self.driver, "plan_world", 0)
+            text += f" · current at replan {world}" if world else ""
+            if getattr(self.driver, "planning", False):
+                text += " · replanning"
         return text
 
     # ------------------------------------------------------------------------------ task
@@ -891,7 +901,7 @@ class WorkbenchApp:
             self.tool_gizmo.visible = False
             self.ghost_ik.set_visible(False)
             return "tool gizmo off"
-        q = np.array(self.driver.state().q, float)
+        q = np.array(self._arm_state().q, float)
         tool = self._robot.fk(q)
         self.tool_gizmo.position = tool[:3, 3]
         self.tool_gizmo.wxyz = _wxyz(tool[:3, :3])

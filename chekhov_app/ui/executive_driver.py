@@ -13,15 +13,17 @@ plan under the driver lock froze the arm. So the executive's plan calls from ``o
 
 1. under the lock, the executive is asked (``DEFER``); its first plan call raises ``_Deferred`` carrying the call,
    which leaves the executive exactly as it was (it mutates nothing before planning) and still flying;
-2. the replanner thread computes that call *without* the lock, for a moment ``t_at`` in the near future and the
+2. the replanner thread computes that call *without* the lock (and, when it fails, the executive's next call,
+   found by asking it again with that failure: ``DISCOVER``), for a moment ``t_at`` in the near future and the
    configuration the arm will be in then: the node ending the segment being flown when that segment is clear and
    ends soon (the anytime order: splice at the next node), else the executive's reference at now + a horizon
    learnt from past plan times;
 3. the sim thread, at the control cycle of ``t_at``, asks the executive again (``SERVE``): a call that matches
    the precomputed one (same goals, start within ``START_TOL_RAD`` of where the arm is, start time and windows
    within a few ms) gets the answer, so the lock is held only for the swap. A plan no longer clear in the world
-   of that moment, a call not computed, or a late answer start another round; after ``MAX_ROUNDS`` the call is
-   planned under the lock (counted in ``stats``, never silent).
+   of that moment starts another round (for the world of now, which also covers the changes that arrived
+   meanwhile: the newest world wins); a call not computed yet or a late answer too, and after ``MAX_ROUNDS`` of
+   those the action is run under the lock (counted in ``stats["under_lock"]``, never silent).
 
 The executive's own replans inside ``step`` (escalations, retries while stopped) still run under the lock: they
 are counted as ``stats["in_step_plans"]`` / ``["in_step_s"]`` and show up as sim lag (see the report).
@@ -48,23 +50,26 @@ from .driver import DriverEvent, DriverState
 START_TOL_RAD = 0.02  # the arm may be this far (max over joints) from a precomputed plan's start to fly it
 START_S_TOL = 0.003  # a precomputed plan's start time may differ this much from the swap's control cycle
 WINDOW_TOL_S = 0.005
-MAX_ROUNDS = 4
+MAX_ROUNDS = 8
+MAX_LATE = 6
 SPLICE_MAX_S = 1.5  # splice at the end of the segment being flown only when that is this close
 HORIZON_S = (0.04, 1.0)  # bounds of the lead given to an off-lock plan
 #: The sampling fallback's budget per leg while the workbench runs in real time: the fallback holds the Workbench
 #: lock, which every obstacle event needs, for its whole budget (the scene's default is 1 s).
 INTERACTIVE_FALLBACK_S = 0.1
 
-DIRECT, DEFER, SERVE = "direct", "defer", "serve"
+DIRECT, DEFER, SERVE, DISCOVER = "direct", "defer", "serve", "discover"
+MAX_CHAIN = 12  # plan calls one executive decision may make (its fallback ladder: no windows, goal prefixes, retreat)
 
 
 class _Deferred(Exception):
     """Raised at the executive's plan call to postpone it (deliberately not a PlanningError: nothing catches it)."""
 
-    def __init__(self, call: "_Call", stale: bool = False):
+    def __init__(self, call: "_Call", stale: bool = False, complete: bool = False):
         super().__init__(call.method)
         self.call = call
         self.stale = stale
+        self.complete = complete  # DISCOVER: the executive reached a call that has a plan: its chain is known
 
 
 @dataclass
@@ -102,7 +107,8 @@ class _PlanDesk:
     """What the executive sees as its Workbench: everything is the Workbench's, except that the two planning
     calls are answered according to ``mode`` (see the module docstring)."""
 
-    _OWN = frozenset({"_wb", "_plant", "mode", "answers", "asked", "stats", "fallback_s", "plan_world"})
+    _OWN = frozenset({"_wb", "_plant", "mode", "answers", "asked", "stats", "fallback_s", "plan_world",
+                      "refusal_worlds"})
 
     def __init__(self, wb, plant):
         object.__setattr__(self, "_wb", wb)
@@ -112,7 +118,9 @@ class _PlanDesk:
         object.__setattr__(self, "asked", [])
         object.__setattr__(self, "stats", {"in_step_plans": 0, "in_step_s": 0.0, "stale": 0, "new_call": 0})
         object.__setattr__(self, "fallback_s", None)  # cap on the sampling fallback's budget (None: the scene's)
-        object.__setattr__(self, "plan_world", 0)  # the obstacle event seq the last plan handed out was made for
+        #: The newest obstacle event (UpdateReport.seq) the executive's current decision accounts for.
+        object.__setattr__(self, "plan_world", 0)
+        object.__setattr__(self, "refusal_worlds", [])  # SERVE: worlds of the precomputed refusals handed out
 
     def __getattr__(self, name):
         return getattr(self._wb, name)
@@ -137,9 +145,9 @@ class _PlanDesk:
             world = _world_key(self._wb)[0]
             try:
                 plan = getattr(self._wb, method)(*args, **kwargs)
-                self.plan_world = world
                 return plan
             finally:
+                self.plan_world = max(self.plan_world, world)
                 self.stats["in_step_plans"] += 1
                 self.stats["in_step_s"] += time.perf_counter() - t0
         start = kwargs.get("start")
@@ -151,16 +159,26 @@ class _PlanDesk:
             start_q = np.array(start, float)
         call = _Call(method, args, dict(kwargs), float(self._plant.t), start_q)
         self.asked.append(call)
+        if self.mode == DISCOVER:  # which call follows the failures computed so far? (nothing is adopted)
+            for ans in self.answers:
+                if not ans.used and _same_question(ans.call, call):
+                    ans.used = True
+                    if ans.error is not None:
+                        raise ans.error
+                    raise _Deferred(call, complete=True)
+            raise _Deferred(call)
         if self.mode == SERVE:
             for ans in self.answers:
                 if not ans.used and _matches(ans.call, call):
                     ans.used = True
+                    if ans.error is not None:
+                        # A refusal from a moment ago stands (the executive retries on the next obstacle event
+                        # anyway); planning every failure again for the newest world would never end in a drag.
+                        self.refusal_worlds.append(ans.world[0])
+                        raise ans.error
                     if ans.world != _world_key(self._wb) and not _still_good(self._wb, ans):
                         self.stats["stale"] += 1
-                        raise _Deferred(call, stale=True)  # the world changed under the answer: plan again
-                    if ans.error is not None:
-                        raise ans.error
-                    self.plan_world = ans.world[0]
+                        raise _Deferred(call, stale=True)  # the world changed under the plan: plan again
                     return ans.plan
             self.stats["new_call"] += 1
         raise _Deferred(call)
@@ -173,8 +191,8 @@ def _world_key(wb) -> tuple:
 
 def _still_good(wb, ans: _Answer) -> bool:
     """A precomputed plan is still flyable in the current world: its roadmap edges unblocked, its local tubes clear
-    (the executive's own test, ``Executive._local_blocked``). A precomputed failure may not hold any more."""
-    if ans.error is not None or ans.plan is None:
+    (the executive's own test, ``Executive._local_blocked``)."""
+    if ans.plan is None:
         return False
     from ..roadmap.edges import segment_samples
 
@@ -189,6 +207,19 @@ def _still_good(wb, ans: _Answer) -> bool:
             if not wb.segment_clear(S, from_start=j == 0 and plan.nodes[0] < 0):
                 return False
     return True
+
+
+def _same_question(done: _Call, asked: _Call) -> bool:
+    """The same call up to its timing and start (DISCOVER mode runs before the swap moment)."""
+    if done.method != asked.method or len(done.args) != len(asked.args):
+        return False
+    if any(list(a) != list(b) if isinstance(a, list) else a != b for a, b in zip(done.args, asked.args)):
+        return False
+    ka, kb = done.kwargs, asked.kwargs
+    if set(ka) - {"fallback_s"} != set(kb) - {"fallback_s"} or ka.get("shortcut") != kb.get("shortcut"):
+        return False
+    return set(ka.get("windows") or {}) == set(kb.get("windows") or {}) and (ka.get("duration") is None) == (
+        kb.get("duration") is None)
 
 
 def _matches(done: _Call, asked: _Call) -> bool:
@@ -224,6 +255,8 @@ class _Request:
     shift_windows: bool  # its windows count from the plan's start (a replan) or from the task start (start)
     calls: list = field(default_factory=list)
     rounds: int = 0
+    tries: int = 1  # rounds that failed for another reason than a world that moved (bounded by MAX_ROUNDS)
+    lates: int = 0  # answers that came after their moment (each doubles the lead; bounded by MAX_LATE)
     done: threading.Event = field(default_factory=threading.Event)
     error: BaseException | None = None
 
@@ -236,6 +269,7 @@ class _Swap:
     served: threading.Event = field(default_factory=threading.Event)
     outcome: str = ""
     why: str = ""
+    stale: bool = False
 
 
 class ExecutiveDriver:
@@ -274,11 +308,12 @@ class ExecutiveDriver:
         self._busy = False
         self._stop = False
         self._thread: threading.Thread | None = None
-        self._plan_s = 0.08  # running estimate of an off-lock plan's seconds (sets the horizon)
+        self._plan_s = 0.08  # running estimate of an off-lock plan's seconds (before any was timed)
+        self._plan_times: deque = deque(maxlen=20)  # the latest off-lock plan times (set the horizon)
         self.on_error: Callable[[BaseException], None] | None = None
         self.log: deque = deque(maxlen=64)  # (request kind, round, outcome) of the latest rounds, for reports
         self.stats = {"deferred": 0, "served": 0, "rounds": 0, "late": 0, "spliced": 0, "under_lock": 0,
-                      "superseded": 0, "abandoned": 0, "plan_s_max": 0.0}
+                      "superseded": 0, "plan_s_max": 0.0}
 
     @contextmanager
     def _with_world(self):
@@ -336,7 +371,8 @@ class ExecutiveDriver:
 
     @property
     def plan_world(self) -> int:
-        """The obstacle event (``UpdateReport.seq``) the last plan the executive got was computed for."""
+        """The newest obstacle event (``UpdateReport.seq``) the executive's current decision accounts for (its plan,
+        or having none): what the page's "current at replan N" says."""
         return self._desk.plan_world
 
     def replan_stats(self) -> dict:
@@ -550,7 +586,8 @@ class ExecutiveDriver:
                 if req is None:
                     req = self._obstacle_request(changed[-1])
                     with self._with_world():
-                        if not self._ask(req):
+                        if not self._ask(req):  # it keeps what it flies: that decision is for the world of now
+                            self._desk.plan_world = max(self._desk.plan_world, _world_key(self.wb)[0])
                             continue
                 elif not req.calls:
                     with self._with_world():
@@ -569,14 +606,18 @@ class ExecutiveDriver:
                     req.done.set()
 
     def _horizon(self) -> float:
-        return min(max(1.5 * self._plan_s + 0.02, HORIZON_S[0]), HORIZON_S[1])
+        """The lead an off-lock plan gets: 1.25 x the 90th percentile of the recent plan times + 20 ms (a late
+        answer costs a whole round, a long lead only that much more staleness)."""
+        recent = sorted(self._plan_times) or [self._plan_s]
+        p90 = recent[min(int(0.9 * len(recent)), len(recent) - 1)]
+        return min(max(1.25 * p90 + 0.02, HORIZON_S[0]), HORIZON_S[1])
 
     def _solve(self, req: _Request) -> None:
         boost = 1.0
         while not self._stop:
             req.rounds += 1
             self.stats["rounds"] += 1
-            if req.rounds > MAX_ROUNDS:
+            if req.tries > MAX_ROUNDS:
                 self.stats["under_lock"] += 1
                 with self._with_world():
                     try:
@@ -589,8 +630,18 @@ class ExecutiveDriver:
                 t_at, q_at, node = self._when(req, boost, weights)
             t0 = time.perf_counter()
             answers = [self._compute(c, t_at, q_at, node, req.shift_windows) for c in req.calls]
+            while len(answers) < MAX_CHAIN and any(a.error is not None for a in answers[-1:]):
+                # The last answer is a failure: find the executive's next call now (DISCOVER), so the whole
+                # ladder is ready at the swap instead of costing a round per rung.
+                with self._with_world():
+                    more = self._discover(req, answers)
+                if more is None:
+                    break
+                req.calls.append(more)
+                answers.append(self._compute(more, t_at, q_at, node, req.shift_windows))
             took = time.perf_counter() - t0
             self._plan_s = 0.7 * self._plan_s + 0.3 * took
+            self._plan_times.append(took)
             self.stats["plan_s_max"] = max(self.stats["plan_s_max"], took)
             sw = _Swap(t_at, req, answers)
             with self._with_world():
@@ -601,6 +652,9 @@ class ExecutiveDriver:
                     self.log.append((req.kind, req.rounds, f"late: planned {took:.3f} s for a lead of "
                                                            f"{t_at - (self.plant.t - took):.3f} s"))
                     boost *= 2.0
+                    req.lates += 1
+                    if req.lates > MAX_LATE:
+                        req.tries = MAX_ROUNDS + 1
                     continue
                 else:
                     if node is not None:
@@ -616,9 +670,16 @@ class ExecutiveDriver:
                         sw.served.set()
             self.log.append((req.kind, req.rounds, sw.outcome + (f" ({sw.why})" if sw.why else "")))
             if sw.outcome == "again":
-                if req.kind == "obstacle" and self._inbox:
-                    self.stats["abandoned"] += 1  # a newer change is waiting: the executive is asked about it next
-                    return
+                if sw.stale:
+                    # The world moved under the plan (a drag): plan again for the world of now. That round also
+                    # covers the changes waiting meanwhile (the executive is asked against the current world), and
+                    # it is no reason to fall back to planning under the lock.
+                    with self._cv:
+                        self._inbox.clear()
+                        if self._pending:  # a task start or goal change waits: it plans for this world anyway
+                            return
+                else:
+                    req.tries += 1  # a call not computed yet (the executive's fallback ladder), or a late swap
                 continue
             if sw.outcome == "error":
                 return
@@ -681,18 +742,41 @@ class ExecutiveDriver:
         except PlanningError as err:
             return _Answer(done, None, err, world)
 
+    def _discover(self, req: _Request, answers: list) -> _Call | None:
+        """Under both locks: run ``req.act`` answering the computed calls' failures (a success or a call not
+        computed aborts it, leaving the executive as it was); the call that follows them, or None."""
+        desk = self._desk
+        for a in answers:
+            a.used = False
+        desk.mode, desk.asked, desk.answers = DISCOVER, [], answers
+        try:
+            req.act()
+            return None  # it decided without another plan (e.g. stopped: nothing is reachable)
+        except _Deferred as d:
+            return None if d.complete else d.call
+        except PlanningError:
+            return None
+        finally:
+            desk.mode = DIRECT
+            for a in answers:
+                a.used = False
+
     def _serve(self, sw: _Swap) -> None:
         """At the swap moment, under the lock: ask the executive again, answering from ``sw.answers``."""
         self._swap = None
         desk, req = self._desk, sw.req
-        desk.mode, desk.asked, desk.answers = SERVE, [], sw.answers
+        desk.mode, desk.asked, desk.answers, desk.refusal_worlds = SERVE, [], sw.answers, []
         try:
             req.act()
             sw.outcome = "served"
+            # the executive decided against the world of now, except where it was handed an older refusal
+            now = _world_key(self.wb)[0]
+            desk.plan_world = max(desk.plan_world, min([now, *desk.refusal_worlds]))
         except _Deferred as d:
             req.calls = list(desk.asked)
             sw.outcome = "again"
             sw.why = "stale: the world changed under the plan" if d.stale else f"{d.call.method} not precomputed"
+            sw.stale = d.stale
         except Exception as err:  # a PlanningError of a start, or a bug: the requester reports it
             req.error = err
             sw.outcome = "error"

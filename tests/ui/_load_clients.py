@@ -132,13 +132,13 @@ async def probe(spec: dict, gate: Gate, t_end: list[float]) -> dict:
         return int(m.group(1)) if m else -1
 
     def plan_current(since: int):
-        """A status line whose plan accounts for event ``since``: no replan in flight, or a plan computed for
-        that event or a later one ("for replan N")."""
+        """A status line whose plan accounts for event ``since``: no replan in flight, or the executive's plan
+        (or its having none) decided for that event or a later one ("current at replan N")."""
         def pred(m):
             if not is_status(m):
                 return False
             text = m["updates"]["_markdown"]
-            return "replanning" not in text or replan_seq(text, r"for replan (\d+)") >= since
+            return "replanning" not in text or replan_seq(text, r"current at replan (\d+)") >= since
         return pred
 
     async def timed(action, sent, done_pred) -> tuple[float, int] | None:

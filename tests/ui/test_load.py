@@ -266,8 +266,10 @@ def check_after_load(app: WorkbenchApp, res: LoadResult, *, min_probes: int) -> 
     # the all-pairs structure after thousands of deltas equals a fresh recompute
     err = apsp_matches_dijkstra(wb)
     # blocked edges = the index's answer for the final poses, box by box
+    # (compiled edges: nodes the fallback learned during the run have edges the index does not hold)
     want = np.unique(np.concatenate([wb.roadmap.blocked_by(b, wb.robot) for b in wb.obstacles.values()]))
-    np.testing.assert_array_equal(np.sort(wb.blocked_edges()), want)
+    got = np.sort(wb.blocked_edges())
+    np.testing.assert_array_equal(got[got < len(wb.roadmap.edges)], want)
     print(f"load: APSP vs Dijkstra max |diff| {err:.2e} over {len(wb.nodes)} nodes; blocked edges {len(want)} "
           f"= union of blocked_by for {sorted(wb.obstacles)}; apsp counts {wb.graph.apsp.counts()}")
     return {"apsp_max_abs_diff": err, "blocked": len(want)}
@@ -302,7 +304,7 @@ def _load_and_check(wb, capfd, *, clients, duration_s, probe_every_s, min_probes
 
 
 def test_load_quick(ui_scene_path, capfd):
-    wb = Workbench.from_scene(ui_scene_path, defer_restore=True, executor="serial")
+    wb = Workbench.from_scene(ui_scene_path, defer_restore=True, executor="serial", keep_learned=False)
     _load_and_check(wb, capfd, clients=5, duration_s=10.0, probe_every_s=1.5, min_probes=4)
 
 
@@ -316,7 +318,8 @@ def test_load_twenty_clients_one_minute(capfd):
 
 
 def full_run(capfd=None, *, clients: int = 20, duration_s: float = 60.0) -> LoadResult:
-    wb = Workbench.from_scene(ROOT / "scenes" / "wam_table.toml", defer_restore=True)
+    # keep_learned=False: nodes the fallback learns under the load stay out of the shared cache next to the scene
+    wb = Workbench.from_scene(ROOT / "scenes" / "wam_table.toml", defer_restore=True, keep_learned=False)
     if capfd is not None:
         _load_and_check(wb, capfd, clients=clients, duration_s=duration_s, probe_every_s=2.5, min_probes=15)
         return None
