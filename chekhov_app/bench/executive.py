@@ -1,14 +1,14 @@
 """Executive benchmark: the real-time factor a user gets, control-cycle cost, and the push envelope of the ladder.
 
-1. Real-time factor through ``chekhov run``: every shipped scenario of the scene (``--repeats`` times each) goes
-   through ``headless.cli.execute``, the function the CLI calls, with the CLI's defaults (scene loaded from its
-   file, roadmap from its cache, traces off as without ``--plot``/``--trace``); the report's ``real_time_factor``
-   (simulated seconds per wall second of simulation + control + replans, the first plan excluded). Median and min
-   over the scenarios (each scenario's median over its repeats).
+1. Real-time factor as a user gets it: every shipped scenario of the scene (``--repeats`` times each) is one
+   ``chekhov run SCENE --scenario NAME --headless --report`` in a fresh process (``headless.cli.execute`` with the
+   CLI's defaults: scene from its file, roadmap from its cache, no traces as without ``--plot``/``--trace``); the
+   report's ``real_time_factor`` (simulated seconds per wall second of simulation + control + replans, the first
+   plan excluded) and its CPU-time twin. Median and min over the scenarios (each scenario's median of its runs).
 2. Control cycle: the cost of every 1 ms cycle of a nominal flight (``Executive.step`` with the plant step).
 3. Push sweep: the scene's pick-and-place task with one push on link 4 (sideways, 0.1 s at 0.8 s) of increasing
-   force, through the same ``execute``; per force the highest ladder rung used (none < absorb < reschedule <
-   replan < stop), whether every window was met, MuJoCo contacts and the peak tracking error.
+   force, through ``execute`` in this process; per force the highest ladder rung used (none < absorb <
+   reschedule < replan < stop), whether every window was met, MuJoCo contacts and the peak tracking error.
 
 Each target is printed with "met" or "missed". Results: docs/benchmarks/executive.{csv,json,md,png}.
 """
@@ -20,6 +20,9 @@ import csv
 import json
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from argparse import Namespace
 from dataclasses import replace
@@ -36,22 +39,35 @@ ABSORB_ENVELOPE_N = 40.0  # pushes up to this are absorbed: no replan, every win
 TASK = "pick_and_place"
 
 
-def _cli_run(scene_path: Path, scenario: str, *, scene=None, cache_dir=None):
-    """One run exactly as ``chekhov run SCENE --scenario NAME --headless`` makes it (report, exit code)."""
+def _cli_run(scene_path: Path, scenario: str, *, scene=None):
+    """One run as ``chekhov run SCENE --scenario NAME --headless`` makes it, in this process (report, exit code)."""
     from ..headless.cli import execute
 
     args = Namespace(scene=scene_path, scenario=scenario, headless=True, report=None, plot=None, trace=False,
-                     no_shortcut=False, cache_dir=cache_dir)
+                     no_shortcut=False)
     report, _, code = execute(args, scene=scene)
     return report, code
 
 
-def _cycle_costs(scene, cache_dir, seconds: float):
+def _cli_process(scene_path: Path, scenario: str, out_dir: Path):
+    """One ``chekhov run SCENE --scenario NAME --headless --report`` in a fresh process, as a user starts it: its
+    report. A long-lived process measured ~10-40 % lower (the previous runs' heap and caches), which no user sees."""
+    out = Path(out_dir) / f"{scenario}.json"
+    proc = subprocess.run([sys.executable, "-m", "chekhov_app.cli", "run", str(scene_path), "--scenario", scenario,
+                           "--headless", "--report", str(out)], capture_output=True, text=True)
+    try:
+        return json.loads(out.read_text())
+    except (OSError, ValueError):
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"outcome": "error", "error": f"exit {proc.returncode}, no report: {tail}"}
+
+
+def _cycle_costs(scene, seconds: float):
     from ..executive.executive import Executive
     from ..sim import Plant
     from ..workbench import Workbench
 
-    wb = Workbench(scene, cache_dir=cache_dir)
+    wb = Workbench(scene)
     task = scene.task(TASK)
     plant = Plant(wb.robot, wb.scene)
     q0 = wb.nodes[wb.node_names[task.start]]
@@ -68,7 +84,7 @@ def _cycle_costs(scene, cache_dir, seconds: float):
     return costs, len(wb.nodes)
 
 
-def run(scene_path: Path, *, repeats: int = 3, forces=(), scenarios=None, cache_dir=None, cycle_seconds: float = 3.0):
+def run(scene_path: Path, *, repeats: int = 3, forces=(), scenarios=None, cycle_seconds: float = 3.0):
     """Measure; ``scenarios`` None: every shipped scenario of the scene that can start (not infeasible)."""
     from ..scene import Push, Scenario, load_scene
 
@@ -80,7 +96,8 @@ def run(scene_path: Path, *, repeats: int = 3, forces=(), scenarios=None, cache_
     load = [os.getloadavg()[0]]
     for _ in range(repeats):
         for name in names:
-            r, code = _cli_run(scene_path, name, cache_dir=cache_dir)
+            with tempfile.TemporaryDirectory() as tmp:
+                r = _cli_process(scene_path, name, Path(tmp))
             if r.get("error"):
                 failed[name] = r["error"]
             elif r.get("real_time_factor"):  # an infeasible scenario never moves: no factor
@@ -89,12 +106,12 @@ def run(scene_path: Path, *, repeats: int = 3, forces=(), scenarios=None, cache_
     load.append(os.getloadavg()[0])
     rtf = {n: float(statistics.median(v)) for n, v in per.items()}
     rtf_cpu = {n: float(statistics.median(v)) for n, v in per_cpu.items()}
-    costs, nodes = _cycle_costs(scene, cache_dir, cycle_seconds)
+    costs, nodes = _cycle_costs(scene, cycle_seconds)
     rows = []
     for f in forces:
         ds = (Push(at_s=0.8, link=4, force_n=(0.0, float(f), 0.0), duration_s=0.1),) if f > 0 else ()
         sc = Scenario(f"push_{f:g}", TASK, "", ds)
-        r, _ = _cli_run(scene_path, sc.name, scene=replace(scene, scenarios=(*scene.scenarios, sc)), cache_dir=cache_dir)
+        r, _ = _cli_run(scene_path, sc.name, scene=replace(scene, scenarios=(*scene.scenarios, sc)))
         if r.get("error"):
             failed[sc.name] = r["error"]
             continue
@@ -181,9 +198,10 @@ def markdown(rows, info) -> str:
              "## Targets", "", "| target | measured | status |", "|---|---|---|"]
     lines += [f"| {t['target']} | {t['value']} | {t['status']} |" for t in info["targets"]]
     lines += ["", f"## Real-time factor as `chekhov run` gives it ({info['repeats']} runs per scenario)", "",
-              "Each shipped scenario through `headless.cli.execute` (what `chekhov run --headless` calls) with its "
-              "defaults: scene from its file, roadmap from its cache, no traces (they are kept only for `--plot` / "
-              "`--trace`). The factor counts simulation, control and every replan; not the first plan.", "",
+              "Each shipped scenario as `chekhov run SCENE --scenario NAME --headless --report r.json`, one fresh "
+              "process per run, with its defaults: scene from its file, roadmap from its cache, no traces (kept only "
+              "for `--plot` / `--trace`). The factor is the report's: simulation, control and every replan, not the "
+              "first plan.", "",
               f"Median {info['rtf_median'] or 0:.1f}x, min {info['rtf_min'] or 0:.1f}x over "
               f"{len(info['rtf_by_scenario'])} scenarios (wall clock; load average "
               f"{info['load_average'][0]:.1f} before, {info['load_average'][1]:.1f} after, on 2 cores). "
@@ -218,7 +236,6 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="runs per scenario (the factor is their median)")
     ap.add_argument("--scenarios", default=None, help="comma-separated scenario names (default: all the scene's)")
     ap.add_argument("--forces", default="0,10,20,40,60,80,100,130,160,200")
-    ap.add_argument("--cache-dir", type=Path, default=None, help="roadmap cache (default: next to the scene, as run)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--quick", action="store_true", help="1 run per scenario, forces 0 and 40 N")
     a = ap.parse_args(argv)
@@ -229,7 +246,7 @@ def main(argv: list[str]) -> int:
     except ValueError:
         ap.error(f"--forces: expected comma-separated newtons, got {a.forces!r}")
     rows, info, costs = run(a.scene, repeats=1 if a.quick else a.repeats, forces=forces,
-                            scenarios=a.scenarios.split(",") if a.scenarios else None, cache_dir=a.cache_dir)
+                            scenarios=a.scenarios.split(",") if a.scenarios else None)
     write(rows, info, costs, a.out)
     print((a.out / "executive.md").read_text())
     return 0
