@@ -51,7 +51,8 @@ def _cli_run(scene_path: Path, scenario: str, *, scene=None):
 
 def _cli_process(scene_path: Path, scenario: str, out_dir: Path):
     """One ``chekhov run SCENE --scenario NAME --headless --report`` in a fresh process, as a user starts it: its
-    report. A long-lived process measured ~10-40 % lower (the previous runs' heap and caches), which no user sees."""
+    report. Runs in this long-lived process (every earlier Workbench's heap still around) measured lower: median
+    13.0x at load ~3, against 17.7x and 20.6x from fresh processes at load 2-3.5 (not a controlled comparison)."""
     out = Path(out_dir) / f"{scenario}.json"
     proc = subprocess.run([sys.executable, "-m", "chekhov_app.cli", "run", str(scene_path), "--scenario", scenario,
                            "--headless", "--report", str(out)], capture_output=True, text=True)
