@@ -671,7 +671,7 @@ class WorkbenchApp:
         self._exec_t0, self._exec_clock0 = self.driver.state().t_s, self._task_time()
         self._scheduled = {}
         self._rest_node = None
-        self._sync_executive_plan()
+        self._sync_executive_plan(fresh=True)
         return True
 
     def _sync_executive_plan_job(self) -> None:
@@ -684,9 +684,10 @@ class WorkbenchApp:
             self._sync_executive_plan()
             self._status_plan(changed=False)
 
-    def _sync_executive_plan(self) -> bool:
-        """Draw the executive's current plan if it changed (it replans on its own); True when it did."""
-        plan = self.driver.plan()
+    def _sync_executive_plan(self, fresh: bool = False) -> bool:
+        """Draw the executive's current plan if it changed (it replans on its own); True when it did. ``fresh``
+        asks the driver (waiting for the sim lock) instead of reading the latest snapshot (right after a start)."""
+        plan = self.sim.snapshot.plan if self.sim.running and not fresh else self.driver.plan()
         if plan is None or plan is self.plan:
             return False
         if self.task is not None:
