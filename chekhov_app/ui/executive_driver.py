@@ -25,11 +25,22 @@ plan under the driver lock froze the arm. So the executive's plan calls from ``o
    meanwhile: the newest world wins); a call not computed yet or a late answer too, and after ``MAX_ROUNDS`` of
    those the action is run under the lock (counted in ``stats["under_lock"]``, never silent).
 
-The executive's own replans inside ``step`` (escalations, retries while stopped) still run under the lock: they
-are counted as ``stats["in_step_plans"]`` / ``["in_step_s"]`` and show up as sim lag (see the report).
+Refusals computed ahead are handed out even if the world moved since (the executive retries on the next event
+anyway); plans are handed out only if still clear. ``plan_world`` is the newest obstacle event the executive's
+current decision accounts for (the page's "current at replan N"). Obstacle events reach the driver as messages
+(``obstacle_event`` returns at once; the newest per box wins): the sim thread mirrors the box into the physics at
+its next step and the replanner asks the executive.
 
-Lock order (the app's): driver lock -> Workbench lock. Nothing here holds the driver lock while it waits for
-anything but the Workbench.
+This relies on one property of ``Executive`` (read, not changed here): it mutates nothing before the plan calls of
+``obstacle_event`` / ``start`` / ``change_goal`` (``change_goal`` sets its goal first, which is idempotent, and logs
+it once per round). A public two-phase API there (``plan_request() -> call`` / ``adopt(plan, at_s)``) would remove
+the need for the desk. The executive's own replans inside ``step`` (escalations, retries while stopped) still run
+under the lock, with the interactive fallback budget: they are counted as ``stats["in_step_plans"]`` /
+``["in_step_s"]`` and show up as sim lag.
+
+Lock order (the app's): driver lock -> Workbench lock, and here the Workbench lock is only try-locked while the
+driver lock is held (``_with_world``, ``_try_serve``): a long plan or restore holding the Workbench lock never
+stops the sim.
 """
 
 from __future__ import annotations
