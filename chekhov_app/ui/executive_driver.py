@@ -33,7 +33,7 @@ its next step and the replanner asks the executive.
 
 This relies on one property of ``Executive`` (read, not changed here): it mutates nothing before the plan calls of
 ``obstacle_event`` / ``start`` / ``change_goal`` (``change_goal`` sets its goal first, which is idempotent, and logs
-it once per round). A public two-phase API there (``plan_request() -> call`` / ``adopt(plan, at_s)``) would remove
+the change each time it is asked, so its log may hold the same goal change two or three times). A public two-phase API there (``plan_request() -> call`` / ``adopt(plan, at_s)``) would remove
 the need for the desk. The executive's own replans inside ``step`` (escalations, retries while stopped) still run
 under the lock, with the interactive fallback budget: they are counted as ``stats["in_step_plans"]`` /
 ``["in_step_s"]`` and show up as sim lag.
