@@ -48,7 +48,8 @@ def verdicts(rows, info, summary) -> list[tuple[str, float, float, str, bool]]:
     allp = [x["event_to_path_s"] for x in rows if not x["all_blocked"]]
     got = {"event_p50_ms": _pct(allp, 50) * 1e3, "event_p99_ms": _pct(allp, 99) * 1e3,
            "lookup_p50_us": info["lookup_p50_us"],
-           "restore_speedup_min": min((s["restore_speedup_p50"] for s in summary), default=float("nan"))}
+           "restore_speedup_min": min((s["restore_speedup_p50"] for s in summary if isinstance(s["size_m"], float)),
+                                      default=float("nan"))}
     return [(label, got[key], bound, op, bool(got[key] <= bound if op == "<=" else got[key] >= bound))
             for label, key, bound, op in TARGETS]
 
