@@ -155,6 +155,8 @@ class Executive:
         from .estimator import StateEstimator
 
         self.wb = workbench
+        #: The sampling fallback's cap per plan [s] (the scene's roadmap.fallback_budget_s); see _fallback_s.
+        self._fallback_cap = float(getattr(workbench.scene.roadmap, "fallback_budget_s", 1.0))
         self.plant = plant
         self.robot = workbench.robot
         self.controller = controller or TubeController(self.robot)
@@ -223,7 +225,7 @@ class Executive:
         self._last_cmd = None  # commanded from another estimate than the one just reset
         t0 = time.perf_counter()
         plan = self.wb.plan_route(self._goals, start=start, duration=duration, windows=self._windows,
-                                  start_s=self._t_start, shortcut=self.shortcut)
+                                  start_s=self._t_start, shortcut=self.shortcut, fallback_s=self._fallback_s(duration))
         self.log.events.append({"t_s": self.plant.t, "event": "plan", "latency_s": time.perf_counter() - t0})
         self._warm(plan)
         self._adopt(plan, self.plant.t)
@@ -573,6 +575,14 @@ class Executive:
         self.log.escalations.append(Escalation(now, "reschedule", reason, time.perf_counter() - t0))
         return True
 
+    def _fallback_s(self, duration) -> float:
+        """What a replan's sampling fallback may spend: the task's remaining slack, capped by the scene's budget.
+        With a deadline, at most half of the time left before it (the motion needs the rest), never under 50 ms."""
+        if duration is None:
+            return self._fallback_cap
+        d_max = float(duration) if isinstance(duration, (int, float)) else float(duration[1])
+        return max(min(self._fallback_cap, 0.5 * d_max), 0.05)
+
     def _task_total(self, elapsed_s: float, now: float) -> tuple[float, float] | None:
         """The task's duration window left ``elapsed_s`` after its start, or None (no deadline, or one already
         missed: reported once, then the goals are still flown, late, rather than stopping the arm)."""
@@ -623,11 +633,12 @@ class Executive:
         partial = False
         try:
             plan = self.wb.plan_route(remaining, start=est.q, duration=duration, windows=windows, start_s=start_s,
-                                      shortcut=self.shortcut)
+                                      shortcut=self.shortcut, fallback_s=self._fallback_s(duration))
         except PlanningError as err:
             if err.reason.startswith("deadline") or err.reason.startswith("window"):
                 try:
-                    plan = self.wb.plan_route(remaining, start=est.q, start_s=start_s, shortcut=self.shortcut)
+                    plan = self.wb.plan_route(remaining, start=est.q, start_s=start_s, shortcut=self.shortcut,
+                                              fallback_s=self._fallback_s(duration))
                     self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(err)})
                 except PlanningError as err2:
                     return self._no_plan(now, est, f"{reason}; no plan: {err2}")
