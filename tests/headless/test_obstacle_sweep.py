@@ -5,7 +5,7 @@ replan). The sweep pins the class: for each kind of obstacle change and each tim
 (the last point after the last goal), the run must end with its report (no ``error``) and with the arm at rest
 inside its joint limits (a stopped run must also say why: a stop escalation). Boxes dropped onto the arm are
 collisions no planner can prevent: contacts are allowed, a run that does not end at rest is not. CI runs a coarse
-grid (24 runs, ~40 s); ``-m slow`` a dense one (320 runs, ~10 min: run only when selected explicitly).
+grid (24 runs, 17-42 s); ``-m slow`` a dense one (320 runs, 4-10 min: run only when selected explicitly).
 """
 
 from dataclasses import replace
@@ -111,8 +111,8 @@ def test_obstacle_changes_over_the_task_coarse(world):
 
 @pytest.mark.slow
 def test_obstacle_changes_over_the_task_dense(world, request):
-    """Every kind at 40 moments (0.2 s apart): ~10 min on 2 shared cores, so selected only by ``-m slow``."""
+    """Every kind at 40 moments (0.2 s apart), 320 runs: 4-10 min on 2 shared cores, so selected only by ``-m slow``."""
     if "slow" not in (request.config.getoption("markexpr") or ""):
-        pytest.skip("dense sweep (~10 min on 2 cores): run it with -m slow")
+        pytest.skip("dense sweep (320 runs, 4-10 min on 2 cores): run it with -m slow")
     g = _grid(world, 40)
     _sweep(world, [(kind, g) for kind in KINDS])
