@@ -242,5 +242,5 @@ def test_a_check_count_cap_stops_ompl_the_same_way_on_any_machine(wall_scene, ro
     assert not starved.success and starved.collision_checks < 200  # stopped at the first iteration past 20
     a, b = (planner.solve(Q[1], Q[0], 60.0, 5, max_checks=50_000) for _ in range(2))
     assert a.success and np.array_equal(a.path, b.path) and a.collision_checks == b.collision_checks
-    with pytest.raises(ValueError, match=r"^max_checks: must be None or an integer >= 1 \(got 0\)$"):
+    with pytest.raises(ValueError, match=r"^max_checks: expected an integer in \[1, inf\], got 0$"):
         planner.solve(Q[1], Q[0], 1.0, 5, max_checks=0)
