@@ -10,6 +10,7 @@ import math
 import numbers
 import re
 import reprlib
+from enum import StrEnum
 
 import numpy as np
 
@@ -32,12 +33,57 @@ class CompileError(ChekhovError):
     """The roadmap could not be compiled (e.g. a pre-grasp pose in collision)."""
 
 
-class PlanningError(ChekhovError):
-    """A planning request is infeasible; ``reason`` is a short machine-readable tag."""
+class Reason(StrEnum):
+    """Why a planning request was refused: the one vocabulary the planner raises and the executive, the UI and
+    the reports branch on (never the message text). The value is the tag a user reads at the head of the line."""
 
-    def __init__(self, message: str, *, reason: str):
-        self.reason = reason
-        super().__init__(f"{reason}: {message}")
+    BAD_INPUT = "bad_input"
+    UNKNOWN_POSE = "unknown_pose"
+    DUPLICATE = "duplicate"
+    LIMITS = "limits"
+    COLLISION = "collision"
+    IK_UNREACHABLE = "ik_unreachable"
+    IK_LIMITS = "ik_limits"
+    IK_COLLISION = "ik_collision"
+    BLOCKED = "blocked"
+    DISCONNECTED = "disconnected"
+    NO_PATH_FOUND = "no_path_found"
+    DEADLINE_TOO_SHORT = "deadline_too_short"
+    DEADLINE_TOO_LONG = "deadline_too_long"
+    WINDOW_INFEASIBLE = "window_infeasible"
+    STN_INCONSISTENT = "stn_inconsistent"
+    REFERENCE_FAILED = "reference_failed"
+    UNSUPPORTED_PROFILE = "unsupported_profile"
+
+    @property
+    def is_timing(self) -> bool:
+        """The path exists but its timing cannot meet the windows or the task duration: retrying without the
+        timing constraints (and shifting the windows) can still move the arm."""
+        return self in _TIMING
+
+    @property
+    def is_structural(self) -> bool:
+        """No timing relaxation helps: the request itself (a pose, a configuration, the world) must change."""
+        return not self.is_timing
+
+    @property
+    def no_route(self) -> bool:
+        """The world has no free route to the goal right now (an obstacle may yet move away)."""
+        return self in _NO_ROUTE
+
+
+_TIMING = frozenset({Reason.DEADLINE_TOO_SHORT, Reason.DEADLINE_TOO_LONG, Reason.WINDOW_INFEASIBLE,
+                     Reason.STN_INCONSISTENT})
+_NO_ROUTE = frozenset({Reason.BLOCKED, Reason.DISCONNECTED, Reason.NO_PATH_FOUND})
+
+
+class PlanningError(ChekhovError):
+    """A planning request is infeasible; ``reason`` (a ``Reason``) says why in a form code branches on, and the
+    message (``"<reason>: <field>: <problem>"``) says it in a form a user reads."""
+
+    def __init__(self, message: str, *, reason: Reason | str):
+        self.reason = Reason(reason)  # an unknown tag is a programming error: ValueError names it
+        super().__init__(f"{self.reason}: {message}")
 
 
 def _bounded_repr() -> reprlib.Repr:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numba as nb
@@ -556,7 +556,7 @@ class Executive:
         except PlanningError as err:
             self.log.events.append({"t_s": now, "event": "reschedule_failed", "reason": str(err)})
             return False
-        self.plan = replace(plan, schedule=sched, _refs=[])
+        self.plan = plan.with_schedule(sched)
         if x is not None:
             traj = reference(plan.tubes[j], x, self._target(j) - now, a0=a0)
             if getattr(traj, "mode", "") == "direct" or not self._clear(traj):

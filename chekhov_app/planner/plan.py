@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
+from functools import cached_property
 from enum import StrEnum
 
 import numpy as np
@@ -48,7 +49,6 @@ class Plan:
     goal: str = ""
     goal_events: tuple[int, ...] = ()
     source: PlanSource = PlanSource.GRAPH
-    _refs: list = field(default_factory=list, repr=False, compare=False)
 
     @property
     def n_segments(self) -> int:
@@ -66,14 +66,23 @@ class Plan:
     def duration_s(self) -> float:
         return self.end_s - self.start_s
 
-    def references(self) -> list:
+    def references(self) -> tuple:
         """One reference per segment, from rest at waypoint j to rest at j+1, lasting the scheduled duration."""
-        if not self._refs and self.tubes:
-            d = self.schedule.durations_s
-            for j, tube in enumerate(self.tubes):
-                x0 = np.concatenate([self.waypoints[j], np.zeros(NDOF)])
-                self._refs.append(reference(tube, x0, float(d[j])))
-        return self._refs
+        return self._references
+
+    @cached_property
+    def _references(self) -> tuple:
+        # derived from the fields alone, built on first use (the facade never pays for it); a frozen dataclass
+        # keeps it in the instance dict, so a Plan made by ``with_schedule`` or ``replace`` starts without it
+        d = self.schedule.durations_s
+        return tuple(reference(tube, np.concatenate([self.waypoints[j], np.zeros(NDOF)]), float(d[j]))
+                     for j, tube in enumerate(self.tubes))
+
+    def with_schedule(self, schedule: Schedule) -> Plan:
+        """The same path flown at another schedule (a reschedule): a new value, the references rebuilt."""
+        if len(schedule.durations_s) != self.n_segments:
+            raise ValueError(f"schedule: {len(schedule.durations_s)} segments for a plan of {self.n_segments}")
+        return replace(self, schedule=schedule)
 
     def segment_at(self, t_s: float) -> int:
         """Index of the segment active at absolute time t (clamped to the first / last)."""
