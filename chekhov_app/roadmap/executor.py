@@ -9,18 +9,18 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 from concurrent.futures import Future, ProcessPoolExecutor
-from typing import Any, Callable, Iterable, Protocol
+from typing import Any, Callable, Iterable
 
+from ..protocols import Executor, T
 
-class Executor(Protocol):
-    def submit(self, fn: Callable, *args: Any) -> Any: ...
+__all__ = ["Executor", "SerialExecutor", "dask_client", "local_pool", "run_all"]
 
 
 class SerialExecutor:
     """Runs each task at submit time; used for tests and tiny roadmaps."""
 
-    def submit(self, fn: Callable, *args: Any) -> Future:
-        f: Future = Future()
+    def submit(self, fn: Callable[..., T], /, *args: Any) -> Future[T]:
+        f: Future[T] = Future()
         try:
             f.set_result(fn(*args))
         except BaseException as err:  # surfaced by result(), as a pool would

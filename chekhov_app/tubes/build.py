@@ -12,11 +12,12 @@ process pools and dask can ship it.
 
 from __future__ import annotations
 
-from typing import Callable, Protocol
+from typing import Callable, Sequence
 
 import numpy as np
 
 from chekhov_app.errors import PlanningError
+from chekhov_app.protocols import Executor
 from chekhov_app.robot.limits import NDOF, Limits
 from chekhov_app.tubes.certificate import certify, worst_start
 from chekhov_app.tubes.follower import SegmentFollower
@@ -30,10 +31,6 @@ InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 ENERGY_MIN_PIECES = 16
 """The energy quadrature splits the motion at every profile switch and into at least this many pieces."""
-
-
-class _Executor(Protocol):
-    def submit(self, fn, *args): ...
 
 
 def _configuration(q, name: str, limits: Limits) -> np.ndarray:
@@ -151,7 +148,7 @@ def _build_reference(gen: SegmentFollower, q_a: np.ndarray, q_b: np.ndarray, lim
 
 
 def build_tube(q_a, q_b, limits: Limits, spec: TubeSpec | None = None, *,
-               rng: np.random.Generator | int | None = None,
+               rng: np.random.Generator | int | Sequence[int] | None = None,
                inverse_dynamics: InverseDynamics | None = None) -> FlowTube:
     """The flow tube of edge q_a → q_b (rest-to-rest, following the straight segment) under ``limits``.
 
@@ -193,7 +190,7 @@ def _edge_array(edges, n_nodes: int) -> np.ndarray:
 
 
 def build_tubes(Q, edges, limits: Limits, spec: TubeSpec | None = None, *, seed: int = 0,
-                inverse_dynamics: InverseDynamics | None = None, executor: _Executor | None = None,
+                inverse_dynamics: InverseDynamics | None = None, executor: Executor | None = None,
                 chunk_size: int = 512) -> TubeTable:
     """Tubes of all directed ``edges`` (m, 2) between nodes ``Q`` (n, 7), in edge order.
 

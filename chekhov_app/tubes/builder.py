@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import sys
 import threading
+from typing import NoReturn, Sequence, TypedDict
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
@@ -45,6 +46,20 @@ from chekhov_app.tubes.spec import TubeSpec
 from chekhov_app.tubes.tube import REASON_CHARS, Certificate, FlowTube, Weights, failure_bound
 
 MEMO_SIZE = 8
+
+
+class _Fixed(TypedDict):
+    """The FlowTube fields that every tube of one builder shares: its limits, gains and residual split."""
+
+    max_velocity: np.ndarray
+    max_acceleration: np.ndarray
+    max_jerk: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    reseed_threshold_rad: float
+    residual_velocity: np.ndarray
+    residual_acceleration: np.ndarray
+    residual_jerk: np.ndarray
 """Builders kept per thread by ``builder_for`` (a process rarely uses more than one set of limits and spec)."""
 _ZERO14 = [0.0] * (2 * PHASES)
 _NO_WORDS = np.zeros(0, dtype=np.uint32)
@@ -135,7 +150,7 @@ class TubeBuilder:
         self._n_vert = cs.n_random // 2
         self._n_inner = cs.n_random - self._n_vert
         kp, kd = spec.controller.gains(NDOF)
-        self._fixed = dict(
+        self._fixed = _Fixed(
             max_velocity=_read_only(limits.velocity), max_acceleration=_read_only(limits.acceleration),
             max_jerk=_read_only(limits.jerk), kp=_read_only(kp), kd=_read_only(kd),
             reseed_threshold_rad=float(spec.controller.reseed_threshold_rad),
@@ -154,7 +169,7 @@ class TubeBuilder:
 
     # ------------------------------------------------------------------ public
 
-    def build(self, q_a, q_b, *, rng: np.random.Generator | int | None = None,
+    def build(self, q_a, q_b, *, rng: np.random.Generator | int | Sequence[int] | None = None,
               inverse_dynamics: InverseDynamics | None = None) -> FlowTube:
         """The flow tube of edge q_a → q_b, as ``build_tube`` documents (same checks, same errors)."""
         q_a = np.array(q_a, dtype=float).reshape(-1)
@@ -190,7 +205,7 @@ class TubeBuilder:
             return _build_reference(self.follower, q_a, q_b, self.limits, self.spec, np.random.default_rng(seed),
                                     inverse_dynamics)
 
-    def _raise_bad_input(self, q_a, q_b):
+    def _raise_bad_input(self, q_a, q_b) -> NoReturn:
         _configuration(q_a, "q_a", self.limits)
         _configuration(q_b, "q_b", self.limits)
         raise ValueError("q_b: equals q_a; an edge needs two distinct configurations")
@@ -388,6 +403,9 @@ def _tally(flags: np.ndarray, names: tuple[str, ...], label: str, requested: np.
 
 
 _local = threading.local()
+# per thread: builders by (id(limits), id(spec)), holding both alive, and by (limits, spec) value
+_Memo = tuple[dict[tuple[int, int], tuple[Limits, TubeSpec, "TubeBuilder"]],
+              dict[tuple[Limits, TubeSpec], "TubeBuilder"]]
 
 
 def builder_for(limits: Limits, spec: TubeSpec | None = None) -> TubeBuilder:
@@ -399,21 +417,22 @@ def builder_for(limits: Limits, spec: TubeSpec | None = None) -> TubeBuilder:
     builder computes what a fresh one would.
     """
     spec = _DEFAULT_SPEC if spec is None else spec
-    memo = getattr(_local, "memo", None)
+    memo: _Memo | None = getattr(_local, "memo", None)
     if memo is None:
         memo = _local.memo = ({}, {})
     by_id, by_value = memo
     hit = by_id.get((id(limits), id(spec)))
     if hit is not None:
         return hit[2]
+    key = (limits, spec)
     try:
-        key = (limits, spec)
-        builder = by_value.get(key)
+        builder, hashable = by_value.get(key), True
     except TypeError:  # not a Limits / TubeSpec: the builder says which
-        key = builder = None
+        builder, hashable = None, False
     if builder is None:
         builder = TubeBuilder(limits, spec)
-        _bounded_put(by_value, key, builder)
+        if hashable:
+            _bounded_put(by_value, key, builder)
     _bounded_put(by_id, (id(limits), id(spec)), (limits, spec, builder))  # keeps both alive: the ids stay theirs
     return builder
 

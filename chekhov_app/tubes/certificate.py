@@ -72,13 +72,13 @@ def worst_start(follower: SegmentFollower, region: Region, q_a, q_b) -> WorstSta
     """max over x0 ∈ region of the reference's minimum time, exact by quasi-convexity (module doc)."""
     q_a, q_b = np.asarray(q_a, dtype=float), np.asarray(q_b, dtype=float)
     cq, cv = region.joint_corners()
-    dts, js, times = [], [], []
+    dts, js, durs = [], [], []
     for k in range(4):
         dt, jerk, dur = follower.residual(cq[k] - q_a, cv[k])
         dts.append(dt)
         js.append(jerk)
-        times.append(dur)
-    times = np.array(times)
+        durs.append(dur)
+    times = np.array(durs)
     arg = np.argmax(times, axis=0)
     cols = np.arange(NDOF)
     per_joint = times[arg, cols]
@@ -212,19 +212,24 @@ def certify(q_a, q_b, start_region: Region, goal_region: Region, duration_bounds
             notes.append(f"random ruckig_error: {err}")
             fail_kin += 1
             continue
+        if plan is None:  # only a start outside R_i can leave no candidate; the samples are inside
+            failures["random_no_plan"] += 1
+            notes.append(f"random no_plan: no reference from {x0.tolist()} fits the limits")
+            fail_kin += 1
+            continue
         plans.append(plan)
-        requested.append(t_req)
+        requested.append(float(t_req))
     if plans:
-        requested = np.array(requested)
+        req = np.array(requested)
         seg = follower.compose(plans, q_a, q_b)
-        checks, end_err, dur_err = _checks(seg, requested, q_b, goal_region, limits, spec)
+        checks, end_err, dur_err = _checks(seg, req, q_b, goal_region, limits, spec)
         checks["mode"] = np.array([p.mode == "start" and p.residual_s <= tau for p in plans])
         checks["on_segment"], _ = _line_checks(np.array([p.line_dt for p in plans]),
                                                np.array([p.line_j for p in plans]),
                                                np.array([p.line_start for p in plans]))
         ratio, _ = corridor_ratio(seg, q_a, q_b, corridor, spec.random_time_samples)
         checks["corridor"] = ratio <= 1.0
-        fail_kin += int(np.sum(~_tally(checks, failures, "random", requested, notes)))
+        fail_kin += int(np.sum(~_tally(checks, failures, "random", req, notes)))
         max_end, max_dur_err = max(max_end, float(end_err.max())), max(max_dur_err, float(dur_err.max()))
     if spec.corridor_cap_rad is not None and np.any(corridor > spec.corridor_cap_rad):
         failures["corridor_cap"] += 1

@@ -167,6 +167,11 @@ class SegmentFollower:
     ``limits_residual`` and ``limits_shared`` are the (3, 7) rows (v, a, j) of F, R and S = F − R.
     """
 
+    _limits: Limits | None
+    _line_key: bytes | None  # direction of the memoised line_limits, and its value
+    _line_limits: tuple[list[float], list[float]] | None
+    _direct: ReferenceGenerator | None
+
     def __init__(self, limits: Limits, residual_velocity, residual_acceleration, residual_jerk):
         if not isinstance(limits, Limits):
             raise ValueError(f"limits: expected a Limits, got {type(limits).__name__}")
@@ -180,8 +185,8 @@ class SegmentFollower:
         """Same, from the (7,) limit arrays a tube stores; skips building a ``Limits`` (≈50 µs) until needed."""
         self = cls.__new__(cls)
         self._limits = None
-        self._setup(*(np.asarray(x, dtype=float) for x in (velocity, acceleration, jerk)),
-                    (residual_velocity, residual_acceleration, residual_jerk))
+        v, a, j = (np.asarray(x, dtype=float) for x in (velocity, acceleration, jerk))
+        self._setup(v, a, j, (residual_velocity, residual_acceleration, residual_jerk))
         return self
 
     @property
@@ -231,7 +236,7 @@ class SegmentFollower:
         """Scalar (v, a, j) limits of s under the shared and the full joint limits, for direction ``d``."""
         d = np.asarray(d, dtype=float)
         key = d.tobytes() if shared is None else None
-        if key is not None and key == self._line_key:
+        if key is not None and key == self._line_key and self._line_limits is not None:
             return self._line_limits
         out = np.empty((2, 3))
         if not _scalar_limits(self.limits_shared if shared is None else shared, self.limits_full, d, out):

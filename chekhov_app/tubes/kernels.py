@@ -541,10 +541,10 @@ def certify_edge(q_a, q_b, d, goal, limits, res_t, res_j, res_dur, res_jerk, cor
             stats[7] = 1.0
             return
     for r in range(n_res):
-        total = 0.0
+        res_sum = 0.0
         for c in range(PHASES):
-            total += res[r, c]
-        if total != res_dur[r]:
+            res_sum += res[r, c]
+        if res_sum != res_dur[r]:
             stats[6] = 1.0
     n_corner = 4 * NDOF
     corner_dt, corner_jk = _residual_rows(res, np.arange(n_corner))

@@ -150,7 +150,7 @@ def build_cost(n_edges: int = 1000, seed: int = 0) -> dict[str, float]:
 
     build_tube(q_a[0], q_b[0], limits, spec)
     before(0)
-    times = {k: [] for k in ("fast_cpu", "fast_wall", "reference_cpu", "reference_wall")}
+    times: dict[str, list[float]] = {k: [] for k in ("fast_cpu", "fast_wall", "reference_cpu", "reference_wall")}
     for i in range(n_edges):
         for name, fn in (("fast", lambda: build_tube(q_a[i], q_b[i], limits, spec, rng=[seed, i])),
                          ("reference", lambda: before(i))):

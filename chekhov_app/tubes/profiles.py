@@ -102,9 +102,9 @@ def evaluate_segments(seg: Segments, times) -> tuple[np.ndarray, np.ndarray, np.
     if k != len(seg.duration):
         raise ValueError(f"times: expected {len(seg.duration)} rows, one per trajectory, got {k}")
     t0, _, p, v, a, j = _rows(seg)
-    out = tuple(np.empty((k, m, NDOF)) for _ in range(3))
-    _evaluate(t0, p, v, a, j, seg.duration, times, NDOF, *out)
-    return out
+    q_out, v_out, a_out = np.empty((k, m, NDOF)), np.empty((k, m, NDOF)), np.empty((k, m, NDOF))
+    _evaluate(t0, p, v, a, j, seg.duration, times, NDOF, q_out, v_out, a_out)
+    return q_out, v_out, a_out
 
 
 @numba.njit(cache=True)

@@ -7,9 +7,10 @@ worst case of Ruckig's minimum time, which for a box sits on a corner (see ``bui
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from chekhov_app.robot.limits import NDOF, Limits, finite_vector
 
@@ -116,7 +117,7 @@ def _half_widths(value, name: str) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class RegionSpec:
     """Per-node region sizes: R_g(v) = B(q_v, δq_g, δv_g) ⊂ R_i(v) = B(q_v, δq_i, δv_i), rest-to-rest.
 
@@ -132,14 +133,18 @@ class RegionSpec:
     Scalars apply to every joint; length-7 sequences size joints individually.
     """
 
-    goal_q_rad: np.ndarray | float = 0.01
-    goal_v_rad_s: np.ndarray | float = 0.05
-    start_q_rad: np.ndarray | float = 0.03
-    start_v_rad_s: np.ndarray | float = 0.15
+    goal_q_rad: np.ndarray
+    goal_v_rad_s: np.ndarray
+    start_q_rad: np.ndarray
+    start_v_rad_s: np.ndarray
+    _key: tuple[bytes, ...] = field(repr=False)
 
-    def __post_init__(self) -> None:
-        for name in ("goal_q_rad", "goal_v_rad_s", "start_q_rad", "start_v_rad_s"):
-            object.__setattr__(self, name, _half_widths(getattr(self, name), name))
+    def __init__(self, goal_q_rad: ArrayLike = 0.01, goal_v_rad_s: ArrayLike = 0.05,
+                 start_q_rad: ArrayLike = 0.03, start_v_rad_s: ArrayLike = 0.15) -> None:
+        # the fields hold read-only length-7 arrays; a scalar or sequence is accepted and broadcast here
+        for name, value in (("goal_q_rad", goal_q_rad), ("goal_v_rad_s", goal_v_rad_s),
+                            ("start_q_rad", start_q_rad), ("start_v_rad_s", start_v_rad_s)):
+            object.__setattr__(self, name, _half_widths(value, name))
         for g, i in (("goal_q_rad", "start_q_rad"), ("goal_v_rad_s", "start_v_rad_s")):
             if np.any(getattr(self, i) < getattr(self, g)):
                 raise ValueError(f"region_spec.{i}: must be >= {g} in every joint so R_g lies in R_i")
