@@ -62,7 +62,8 @@ def _write_temp(path: Path, data: bytes, staged: list[Path]) -> None:
 
 def save(stem: Path, key: str, arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> None:
     buf = io.BytesIO()
-    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    # load reads with allow_pickle=False: an object array (which only pickling could store) fails here, at save
+    np.savez(buf, allow_pickle=False, **{k: np.asarray(v) for k, v in arrays.items()})
     blob = buf.getvalue()
     meta = json.loads(json.dumps(meta, default=_jsonable))  # exactly what load will read back
     head = {"format": FORMAT_VERSION, "key": key, "npz_sha256": hashlib.sha256(blob).hexdigest(),

@@ -17,9 +17,9 @@ def knn_pairs(Q: np.ndarray, k: int) -> np.ndarray:
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
     kk = min(k + 1, n)
-    _, idx = cKDTree(Q).query(Q, k=kk)
+    _, idx = cKDTree(Q).query(Q, k=kk)  # kk >= 2: one row of kk neighbours per point
     rows = np.repeat(np.arange(n), kk - 1)
-    cols = idx[:, 1:].reshape(-1)
+    cols = np.asarray(idx)[:, 1:].reshape(-1)
     a, b = np.minimum(rows, cols), np.maximum(rows, cols)
     pairs = np.unique(np.stack([a, b], axis=1), axis=0)
     return pairs[pairs[:, 0] != pairs[:, 1]]

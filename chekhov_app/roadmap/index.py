@@ -22,7 +22,7 @@ every configuration (tests/roadmap/test_index.py).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numba as nb
@@ -245,12 +245,12 @@ def _query(B, margin, band, origin, voxel, dims, voxel_offsets, ent_key, ent_bm,
                     ch += 1
                 if blocked[p]:
                     break
-    keep = 0
+    n_left = 0
     for u in range(n_und):  # drop configurations of pairs a later hit already blocked
         if blocked[seg_pair[_chunk_of(seg_chunks, _chunk_of(chunk_offsets, und[u]))]] == 0:
-            und[keep] = und[u]
-            keep += 1
-    return np.flatnonzero(blocked), np.unique(und[:keep])
+            und[n_left] = und[u]
+            n_left += 1
+    return np.flatnonzero(blocked), np.unique(und[:n_left])
 
 
 @nb.njit(cache=True)
@@ -515,6 +515,10 @@ class SweptIndex:
     f_params: np.ndarray  # (Gf, 8)
     moving: np.ndarray  # (Gm,) geom ids in the robot's geometry model
     fixed_ids: np.ndarray  # (Gf,)
+    # derived in __post_init__: the packed entries the query kernel reads, and the exact-capsule mask bits
+    _ent_key: np.ndarray = field(init=False, repr=False)
+    _ent_bm: np.ndarray = field(init=False, repr=False)
+    _exact_bits: np.uint32 = field(init=False, repr=False)
 
     @classmethod
     def build(cls, caps: np.ndarray, sample_offsets: np.ndarray, table: GeomTable, margin_m: float,

@@ -132,9 +132,10 @@ def save(stem: Path, roadmap_key: str, store: LearnedStore) -> None:
 
 def load(stem: Path, roadmap_key: str) -> tuple[list[LearnedRecord], str]:
     """(records, how): the learned nodes of this roadmap, or [] with why none ("missing", "stale", "corrupt"...)."""
-    arrays, meta = cache.load(stem, _key(roadmap_key))
-    if arrays is None:
-        return [], str(meta)
+    loaded = cache.load(stem, _key(roadmap_key))
+    if loaded[0] is None:
+        return [], loaded[1]
+    arrays, _ = loaded
     try:
         q = np.asarray(arrays["q"], float).reshape(-1, 7)
         src, dst = np.asarray(arrays["link_src"], np.int64), np.asarray(arrays["link_dst"], np.int64)
@@ -147,8 +148,9 @@ def load(stem: Path, roadmap_key: str) -> tuple[list[LearnedRecord], str]:
         if len(src) and (src.min() < 0 or src.max() >= len(q) or np.any(learned & (dst >= src)) or dst.min() < 0):
             raise ValueError("a link points outside the file")
         links: list[list] = [[] for _ in range(len(q))]
-        for k in range(len(src)):
-            links[int(src[k])].append((int(dst[k]), bool(learned[k]), fw[k], bw[k]))
+        if fw is not None and bw is not None:  # None only when there are no links
+            for k in range(len(src)):
+                links[int(src[k])].append((int(dst[k]), bool(learned[k]), fw[k], bw[k]))
         return [LearnedRecord(q[i], tuple(links[i]), int(used[i])) for i in range(len(q))], "loaded"
     except (KeyError, ValueError, TypeError, IndexError) as err:
         return [], f"corrupt ({type(err).__name__}: {err})"

@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -29,6 +29,9 @@ from .executor import Executor, SerialExecutor, local_pool, run_all
 from .index import HIT, UNDECIDED, GeomTable, SweptIndex, fixed_geoms_collide
 from .sampling import sample_nodes
 from .worker import capsule_chunk, check_chunk, make_recipe, obstacle_to_dict, world
+
+if TYPE_CHECKING:
+    from ..robot import Robot
 
 CODE_REVISION = 2  # bump when compile output changes for the same inputs (2: bridging)
 
@@ -220,7 +223,7 @@ class Roadmap:
         # compile lays edges out as [pairs, reversed pairs]: then pair p's edges are p and p + P, already sorted
         self._edges_split = bool(len(self.edges) == 2 * n_p and np.array_equal(
             self._pair_edges, np.stack([np.arange(n_p), np.arange(n_p) + n_p], axis=1)))
-        self._robot = None
+        self._robot: Robot | None = None
 
     # ------------------------------------------------------------------------------------ compile
 
@@ -250,7 +253,9 @@ class Roadmap:
         own_pool = None
         if executor is None:
             executor = own_pool = local_pool()
-        elif executor == "serial":
+        elif isinstance(executor, str):
+            if executor != "serial":
+                raise ValueError(f"executor: expected an executor, None or 'serial', got {executor!r}")
             executor = SerialExecutor()
         t_all = time.perf_counter()
         try:
@@ -258,7 +263,7 @@ class Roadmap:
             base_dir = scene.path.parent if getattr(scene, "path", None) is not None else None
             checker = CollisionChecker(robot, scene.static, (), margin_m=rp.margin_m, base_dir=base_dir)
             recipe = make_recipe(robot, scene.static, rp.margin_m, base_dir, checker.allowed_self_pairs)
-            names, poses_q = [], []
+            names, pose_rows = [], []
             for p in scene.poses:
                 q = np.asarray(scene.pose_q(p.name), float)
                 contacts = checker.contacts(q)
@@ -271,8 +276,8 @@ class Roadmap:
                     stats.skipped_poses.append(p.name)
                     continue
                 names.append(p.name)
-                poses_q.append(q)
-            poses_q = np.array(poses_q, float).reshape(-1, 7)
+                pose_rows.append(q)
+            poses_q = np.array(pose_rows, float).reshape(-1, 7)
             sampled, _ = sample_nodes(robot, checker.is_valid, poses_q, rp, rp.samples, rp.seed)
             Q = np.vstack([poses_q, sampled])
             stats.pregrasp = len(poses_q)
@@ -347,9 +352,10 @@ class Roadmap:
                 key = json.loads(_p(stem, ".json").read_text()).get("key", "")
             except (OSError, ValueError) as err:
                 raise CompileError(f"{_p(stem, '.json')}: unreadable roadmap cache ({type(err).__name__})") from None
-        arrays, meta = cache.load(stem, key)
-        if arrays is None:
-            raise CompileError(f"{_p(stem, '.npz')}: roadmap cache is {meta}")
+        loaded = cache.load(stem, key)
+        if loaded[0] is None:
+            raise CompileError(f"{_p(stem, '.npz')}: roadmap cache is {loaded[1]}")
+        arrays, meta = loaded
         try:
             return cls(arrays, meta)
         except (KeyError, ValueError, TypeError) as err:
@@ -363,14 +369,15 @@ class Roadmap:
         key = cls.cache_key(scene, robot, tube_spec)
         reason = "forced"
         if not force:
-            arrays, meta = cache.load(stem, key)
-            if arrays is not None:
+            loaded = cache.load(stem, key)
+            if loaded[0] is not None:
+                arrays, meta = loaded
                 try:
                     return cls(arrays, meta), "loaded"
                 except (KeyError, ValueError, TypeError):
                     reason = "corrupt"
             else:
-                reason = meta
+                reason = loaded[1]
         rm = cls.compile(scene, robot, executor, skip_invalid=skip_invalid, progress=progress, tube_spec=tube_spec)
         rm.save(stem)
         return rm, f"compiled ({reason})"

@@ -171,7 +171,7 @@ class OmplPlanner:
         self.planner = planner
         self.resolution_rad = resolution_rad
         self.reuse = bool(reuse)
-        self._kept = None
+        self._kept: ob.Planner | None = None  # the planner kept across queries when ``reuse``
         lo = np.asarray(limits.position_lower, dtype=float)
         hi = np.asarray(limits.position_upper, dtype=float)
         self._ndof = ndof = len(lo)

@@ -104,6 +104,12 @@ def test_pose_in_collision_is_named(robot, make_scene):
     assert "into_table" not in rm.node_names and rm.meta["stats"]["skipped_poses"] == ["into_table"]
 
 
+def test_unknown_executor_name_is_refused_in_one_line(robot, make_scene):
+    # found by mypy: any string other than "serial" used to reach run_all and fail there with an AttributeError
+    with pytest.raises(ValueError, match=r"^executor: expected an executor, None or 'serial', got 'Serial'$"):
+        Roadmap.compile(make_scene(samples=5), robot, executor="Serial")
+
+
 def test_process_pool_and_dask_give_identical_roadmaps(robot, make_scene):
     pytest.importorskip("dask.distributed")
     from dask.distributed import Client, LocalCluster
