@@ -167,7 +167,7 @@ class ModelError:
 
     def __post_init__(self) -> None:
         _set(self, "at_s", _at(self.at_s))
-        scale = self.mass_scale
+        scale: object = self.mass_scale  # what the caller gave, a number or a sequence: normalised below
         if isinstance(scale, np.ndarray) and scale.ndim == 0 or isinstance(scale, np.generic):
             scale = scale.item()  # a numpy scalar or 0-d array is one number, like a float
         if not isinstance(scale, (list, tuple, np.ndarray)):

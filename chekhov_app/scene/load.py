@@ -55,7 +55,8 @@ def _array_of_tables(doc: dict, key: str) -> list[dict]:
 
 
 def _init_fields(cls: type, skip: Iterable[str] = ()) -> tuple[list[str], list[str]]:
-    required, optional = [], []
+    required: list[str] = []
+    optional: list[str] = []
     for f in fields(cls):
         if not f.init or f.name in skip:
             continue

@@ -156,7 +156,7 @@ def scene_document(scene: Scene) -> dict[str, Any]:
     doc["roadmap"] = _fields(scene.roadmap)
     tasks = []
     for t in scene.tasks:
-        task = {"name": t.name, "start": t.start}
+        task: dict[str, Any] = {"name": t.name, "start": t.start}
         if t.duration is not None:
             task["duration"] = _plain(t.duration)
         task["goals"] = [_fields(g) for g in t.goals]
@@ -325,7 +325,7 @@ def _insert(aot: AoT, index: int, table: Table) -> None:
         after = _end(table)
         after.value.append(None, Whitespace("\n"))
     following = aot[index] if index < n else None
-    kept = following.trivia.indent if following is not None else None
+    kept = following.trivia.indent if following is not None else ""  # only read back when following exists
     aot.insert(index, table)  # tomlkit may add cosmetic blank lines around the new table: undo them
     table.trivia.indent = ""
     if following is not None:
