@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Iterable, Mapping, Sequence, cast
 
 import warnings
 
@@ -31,6 +31,9 @@ import numpy as np
 import pinocchio as pin
 
 from .kernel import INVALID, UNDECIDED, VALID, CollisionKernel, obstacle_row
+
+if TYPE_CHECKING:
+    from ..scene import Box, Obstacle, Scene
 
 BASE_LINK = 0
 DEFAULT_MARGIN_M = 0.02
@@ -94,11 +97,12 @@ class CollisionChecker:
     Not thread-safe: one checker per thread (each owns its pinocchio Data and GeometryData).
     """
 
-    def __init__(self, robot, static: Iterable = (), movable: Iterable = (), *, margin_m: float | None = None,
+    def __init__(self, robot, static: Iterable[Obstacle] | Scene = (), movable: Iterable[Box] = (), *,
+                 margin_m: float | None = None,
                  self_margin_m: float = 0.0, base_dir: Path | None = None, floor: bool = True,
                  self_collision: bool = True, allowed_self_pairs: Sequence[tuple[str, str]] | None = None):
         if hasattr(static, "roadmap") and hasattr(static, "static"):  # a Scene (as ``robot.checker(scene)`` passes)
-            scene = static
+            scene = cast("Scene", static)
             static, movable = scene.static, tuple(movable) or scene.movable
             margin_m = scene.roadmap.margin_m if margin_m is None else margin_m
             if base_dir is None and getattr(scene, "path", None) is not None:
@@ -122,7 +126,7 @@ class CollisionChecker:
         for ob in static:
             self._static_objs.append(pin.GeometryObject(f"obstacle_{ob.name}", 0, _se3(ob.position, ob.wxyz), coal_shape(ob, base_dir)))
         self._arm = arm
-        self._movable: dict[str, object] = {}
+        self._movable: dict[str, Box] = {}
         self._self_enabled = self_collision
         self._allowed = None if allowed_self_pairs is None else {frozenset(p) for p in allowed_self_pairs}
         self._kernel = CollisionKernel(robot, margin_m=self.margin_m, self_margin_m=self.self_margin_m,
@@ -223,7 +227,7 @@ class CollisionChecker:
     # ----------------------------------------------------------------------------------- obstacles
 
     @property
-    def movable(self) -> Mapping[str, object]:
+    def movable(self) -> Mapping[str, Box]:
         return dict(self._movable)
 
     @property

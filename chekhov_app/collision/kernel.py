@@ -845,7 +845,7 @@ def benchmark(scene_path: str | None = None, n: int = 20000, seed: int = 0, clut
 
     scene = load_scene(scene_path or Path(__file__).resolve().parents[2] / "scenes" / "wam_table.toml")
     robot = load_robot(scene)
-    checker = CollisionChecker(robot, scene)  # type: ignore[arg-type]  # a Scene: its obstacles and margin
+    checker = CollisionChecker(robot, scene)  # a Scene: its obstacles and margin
     if clutter:
         checker = CollisionChecker(robot, list(scene.static) + random_clutter(clutter, seed), scene.movable,
                                    margin_m=checker.margin_m, allowed_self_pairs=checker.allowed_self_pairs)
