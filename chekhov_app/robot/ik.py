@@ -8,7 +8,7 @@ ones send the search on to the next restart.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Literal
+from typing import Callable, Literal, TypedDict
 
 import numpy as np
 import pinocchio as pin
@@ -24,6 +24,14 @@ MAX_ROTATION_TOLERANCE_RAD = np.pi
 #: Most random restarts one ``Robot.ik`` call makes: each is a full attempt (milliseconds), so a larger count is
 #: minutes of search on a pose that has no solution within the limits, where the answer comes after the last one.
 MAX_RESTARTS = 10_000
+
+
+class _Tolerances(TypedDict):
+    """The stopping rule every descent of one solve shares."""
+
+    max_iterations: int
+    position_tolerance_m: float
+    rotation_tolerance_rad: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,7 +143,7 @@ class IKSolver:
         position_tolerance_m: float,
         rotation_tolerance_rad: float,
     ) -> IKResult:
-        tol = dict(
+        tol = _Tolerances(
             max_iterations=max_iterations,
             position_tolerance_m=position_tolerance_m,
             rotation_tolerance_rad=rotation_tolerance_rad,
