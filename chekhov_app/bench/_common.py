@@ -18,16 +18,19 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
 DEFAULT_OUT = Path("docs") / "benchmarks"
 
 
-class TimingStats(NamedTuple):
-    """Order statistics of a list of durations, in milliseconds."""
+@dataclass(frozen=True)
+class TimingStats:
+    """Order statistics of a list of durations, in milliseconds (a dataclass: as a tuple, ``count`` hid
+    ``tuple.count``)."""
 
     count: int
     p50_ms: float
@@ -44,6 +47,9 @@ class TimingStats(NamedTuple):
         return cls(
             int(a.size), float(np.percentile(a, 50)), float(np.percentile(a, 95)), float(a.max()), float(a.mean())
         )
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
 
 
 class Stopwatch:

@@ -34,7 +34,8 @@ def roadmap(n: int, dim: int, k: int, rng: np.random.Generator):
     from scipy.spatial import cKDTree
 
     pts = rng.random((n, dim))
-    _, nb = cKDTree(pts).query(pts, min(k, n - 1) + 1)
+    _, found = cKDTree(pts).query(pts, min(k, n - 1) + 1)
+    nb = np.asarray(found)  # (n, k + 1): k + 1 >= 2 neighbours asked, so one row per point
     a = np.repeat(np.arange(n), nb.shape[1] - 1)
     b = nb[:, 1:].ravel()
     und = np.unique(np.sort(np.stack([a, b], 1), axis=1), axis=0)
@@ -74,7 +75,9 @@ class _Scipy:
 
         t0 = time.perf_counter()
         f = np.isfinite(w)
-        dijkstra(csr_matrix((w[f], (self.h[f], self.t[f])), shape=(self.n, self.n)), directed=True, indices=goal)
+        # scipy documents indices as "array_like or int"; scipy-stubs 1.17 lists only arrays and sequences
+        dijkstra(csr_matrix((w[f], (self.h[f], self.t[f])), shape=(self.n, self.n)), directed=True,
+                 indices=goal)  # type: ignore[call-overload]
         return time.perf_counter() - t0
 
 
@@ -149,11 +152,11 @@ def measure(
         out["batches"].append(
             {
                 "batch": kb_eff,
-                "update": C.TimingStats.of(ups)._asdict(),
-                "block": C.TimingStats.of(blocks)._asdict(),
-                "restore": C.TimingStats.of(restores)._asdict(),
-                "scipy_full": C.TimingStats.of(full)._asdict(),
-                "scipy_to_goal": C.TimingStats.of(goal)._asdict(),
+                "update": C.TimingStats.of(ups).as_dict(),
+                "block": C.TimingStats.of(blocks).as_dict(),
+                "restore": C.TimingStats.of(restores).as_dict(),
+                "scipy_full": C.TimingStats.of(full).as_dict(),
+                "scipy_to_goal": C.TimingStats.of(goal).as_dict(),
                 "affected_pairs_mean": float(np.mean(affected)),
                 "rebuilds": rebuilt,
             }
@@ -190,8 +193,7 @@ def _soak(tick, g, g_nopurge, pts, t, h, w, batches, updates, rng) -> dict[str, 
             series["no_purge_mb"].append(g_nopurge.memory_bytes() / 1e6)
         if (2 * i + 2) % 10 == 0:
             tick(1)
-    series["update"] = C.TimingStats.of(times)._asdict()  # type: ignore[assignment]
-    return series
+    return {**series, "update": C.TimingStats.of(times).as_dict()}
 
 
 def _calibrate(tick, g, engine_cls, n, t, h, w, rng) -> dict[str, Any]:
@@ -365,11 +367,11 @@ def _plot(results: list[dict[str, Any]], rows: list[dict[str, Any]], path: Path)
                               marker="o", ms=3, capsize=2, label=f"{b} edges, {dim}-D")
             ax[0, 1].plot(ns, [r["speedup_p50"] for r in sel], color=col, ls=styles.get(dim, ":"), marker="o",
                           ms=3, label=f"{b} edges, {dim}-D")
-        sel = sorted({(r["n"], r["scipy_full_p50_ms"], r["scipy_to_goal_p50_ms"]) for r in rows if r["dim"] == dim
-                      and r["batch_edges"] == min(colors)})
-        ax[0, 0].plot([s[0] for s in sel], [s[1] for s in sel], color="k", ls=styles.get(dim, ":"), lw=2,
+        base = sorted({(r["n"], r["scipy_full_p50_ms"], r["scipy_to_goal_p50_ms"]) for r in rows if r["dim"] == dim
+                       and r["batch_edges"] == min(colors)})
+        ax[0, 0].plot([s[0] for s in base], [s[1] for s in base], color="k", ls=styles.get(dim, ":"), lw=2,
                       label=f"scipy full APSP, {dim}-D")
-        ax[0, 0].plot([s[0] for s in sel], [s[2] for s in sel], color="grey", ls=styles.get(dim, ":"),
+        ax[0, 0].plot([s[0] for s in base], [s[2] for s in base], color="grey", ls=styles.get(dim, ":"),
                       label=f"scipy one goal, {dim}-D")
         res = sorted((r for r in results if r["dim"] == dim), key=lambda r: r["n"])
         ax[1, 0].plot([r["n"] for r in res], [r["structure_bytes_end"] / 1e6 for r in res], ls=styles.get(dim, ":"),
