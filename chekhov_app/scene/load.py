@@ -17,7 +17,7 @@ from ..errors import SceneError
 from . import _check as c
 from .disturbance import DISTURBANCE_KINDS, ObstacleAdd
 from .mesh import read_mesh
-from .model import Goal, Pose, RoadmapParams, RobotSpec, Scenario, Scene, Task, limits_from_overrides
+from .model import Goal, Pose, RoadmapParams, RobotSpec, Scenario, Scene, Task, limits_from_overrides, robot_hardware
 from .obstacle import Box, Mesh, OBSTACLE_TYPES
 
 MAX_FILE_BYTES = 4 * 1024 * 1024
@@ -75,15 +75,23 @@ def _make(cls: type, table: dict, where: str, *, skip: Iterable[str] = (), extra
 # --------------------------------------------------------------------------------------- sections
 
 
-def _robot(value: Any) -> RobotSpec:
+def _robot(value: Any, base_dir: Path | None = None) -> RobotSpec:
     table = _table(value, "robot", "[robot]")
-    _check_keys(table, "robot", [], ["mount_position", "mount_yaw", "limits"])
-    given = {}
+    _check_keys(table, "robot", [], ["model", "tool_frame", "mount_position", "mount_yaw", "limits"])
+    given: dict[str, Any] = {"base_dir": base_dir}
     if "limits" in table:
         limits = _table(table["limits"], "robot.limits", "[robot.limits]")
         with c.within("robot"):
-            given["limits"] = limits_from_overrides(limits)
-    return _make(RobotSpec, {k: v for k, v in table.items() if k != "limits"}, "robot", skip=["limits"], **given)
+            model = c.text(table.get("model", "wam"), "model")
+            tool_frame = c.text(table.get("tool_frame", ""), "tool_frame")
+            hardware, unknown = robot_hardware(model, tool_frame, base_dir)
+            missing = [k for k in unknown if k not in limits]
+            if missing:
+                c.fail(f"limits.{missing[0]}", f"robot {model!r} gives no {' or '.join(unknown)} limits; "
+                       "set them under [robot.limits]")
+            given["limits"] = limits_from_overrides(limits, hardware)
+    return _make(RobotSpec, {k: v for k, v in table.items() if k != "limits"}, "robot", skip=["limits", "base_dir"],
+                 **given)
 
 
 def _tagged(table: dict, where: str, key: str, registry: dict[str, type]) -> type:
@@ -141,7 +149,7 @@ def scene_from_dict(doc: dict, *, base_dir: Path | None = None, path: Path | Non
     _check_keys(head, "scene", ["name"], ["description"])
     sections: dict[str, Any] = {"name": head["name"], "description": head.get("description", "")}
     if "robot" in doc:
-        sections["robot"] = _robot(doc["robot"])
+        sections["robot"] = _robot(doc["robot"], base_dir)
     if "roadmap" in doc:
         sections["roadmap"] = _make(RoadmapParams, _table(doc["roadmap"], "roadmap", "[roadmap]"), "roadmap")
     builders = {

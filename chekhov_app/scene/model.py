@@ -51,6 +51,8 @@ MAX_SEED = 2**63 - 1
 ACC_JERK_WIDEN = 10.0  # scene overrides may raise acceleration / jerk up to this factor of the defaults
 
 _DEFAULT_LIMITS = Limits()
+_UNSET_LIMITS = Limits()
+"""The default of ``RobotSpec.limits``, told apart by identity: replaced by the named robot's hardware limits."""
 
 
 def _set(obj: object, name: str, value: Any) -> None:
@@ -86,25 +88,58 @@ def _known(names: Iterable[str]) -> str:
 # --------------------------------------------------------------------------------------------- robot
 
 
+def _unset_limits() -> Limits:
+    return _UNSET_LIMITS
+
+
 @dataclass(frozen=True)
 class RobotSpec:
-    """Where the WAM stands and the limits it is planned with.
+    """Which arm, where it stands and the limits it is planned with.
 
+    ``model``: ``"wam"`` (the default: assets/wam/wam.xml), ``"panda"`` (example-robot-data, the ``robots``
+    extra) or a URDF path (relative to the scene's folder, ``base_dir``); ``tool_frame``: the model frame the
+    tool poses are of ("" = the robot's own: the WAM's ``tool`` site, the Panda's ``panda_hand_tcp``).
     ``mount_position``: world position of the base plate [m]; ``mount_yaw``: rotation about world z
-    [rad] (0 = arm's zero-yaw direction along +x). ``limits`` may tighten the hardware position,
-    velocity and torque limits of ``Limits()`` and change acceleration / jerk up to 10x its defaults.
+    [rad] (0 = arm's zero-yaw direction along +x). ``limits`` (default: the robot's hardware limits) may
+    tighten the hardware position, velocity and torque limits and change acceleration / jerk up to 10x the
+    hardware values; a URDF without them must set acceleration and jerk.
     """
 
     mount_position: tuple[float, float, float] = (0.0, 0.0, 0.75)
     mount_yaw: float = 0.0
-    limits: Limits = field(default_factory=Limits)
+    limits: Limits = field(default_factory=_unset_limits)
+    model: str = "wam"
+    tool_frame: str = ""
+    base_dir: Path | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         _set(self, "mount_position", c.position(self.mount_position, "mount_position"))
         _set(self, "mount_yaw", c.number(self.mount_yaw, "mount_yaw", lo=-math.pi, hi=math.pi))
+        _set(self, "model", c.text(self.model, "model"))
+        _set(self, "tool_frame", c.text(self.tool_frame, "tool_frame"))
+        if self.base_dir is not None and not isinstance(self.base_dir, Path):
+            c.fail("base_dir", f"expected a folder path, got {c.kind_of(self.base_dir)}")
         if not isinstance(self.limits, Limits):
             c.fail("limits", f"expected a Limits object, got {c.kind_of(self.limits)}")
-        check_limits(self.limits)
+        hardware, unknown = robot_hardware(self.model, self.tool_frame, self.base_dir)
+        object.__setattr__(self, "_hardware", hardware)
+        object.__setattr__(self, "_unknown", unknown)
+        if self.limits is _UNSET_LIMITS:
+            if unknown:
+                c.fail(f"limits.{unknown[0]}", f"robot {self.model!r} gives no {' or '.join(unknown)} limits; "
+                       f"set them under [robot.limits]")
+            _set(self, "limits", hardware)
+        check_limits(self.limits, hardware, unknown)
+
+    @property
+    def hardware_limits(self) -> Limits:
+        """The named robot's own limits: what ``limits`` may only tighten."""
+        return self._hardware  # type: ignore[attr-defined]
+
+    @property
+    def unknown_limits(self) -> tuple[str, ...]:
+        """Limit fields the model file does not give (a generic URDF: acceleration, jerk): the scene's own."""
+        return self._unknown  # type: ignore[attr-defined]
 
     def mount_transform(self) -> np.ndarray:
         """World-from-base-plate 4x4 transform."""
@@ -115,9 +150,26 @@ class RobotSpec:
         return T
 
 
-def check_limits(limits: Limits) -> None:
-    """Scene limits may only tighten what the hardware model allows (see RobotSpec)."""
-    d = _DEFAULT_LIMITS
+def robot_hardware(model: str, tool_frame: str = "", base_dir: Path | None = None) -> tuple[Limits, tuple[str, ...]]:
+    """The hardware limits of a scene's robot and the limit fields its model does not give (SceneError when the
+    model cannot be found or read). The WAM needs no file; other models are read as XML only."""
+    if model == "wam" and not tool_frame:
+        return _DEFAULT_LIMITS, ()
+    from ..robot.description import RobotModelError, describe
+
+    try:
+        d = describe(model, tool_frame or None, base_dir=base_dir)
+    except RobotModelError as err:
+        text = str(err)
+        key = "tool_frame" if text.startswith("robot.tool_frame") else "model"
+        c.fail(key, text.split(": ", 1)[1] if ": " in text else text)
+    return d.limits, d.unknown_limits
+
+
+def check_limits(limits: Limits, hardware: Limits = _DEFAULT_LIMITS, unknown: tuple[str, ...] = ()) -> None:
+    """Scene limits may only tighten what the hardware model allows (see RobotSpec); fields the model does not
+    give (``unknown``) are the scene's own."""
+    d = hardware
     rules = (
         ("position_lower", d.position_lower, None),
         ("position_upper", None, d.position_upper),
@@ -127,6 +179,8 @@ def check_limits(limits: Limits) -> None:
         ("jerk", None, ACC_JERK_WIDEN * d.jerk),
     )
     for name, lo, hi in rules:
+        if name in unknown:
+            continue
         values = getattr(limits, name)
         for i, v in enumerate(values):
             f = f"limits.{name}[{i}]"
@@ -136,8 +190,9 @@ def check_limits(limits: Limits) -> None:
                 c.fail(f, f"{c.show(float(v))} is above the {'hardware' if name in ('position_upper', 'velocity', 'torque') else 'allowed'} limit {hi[i]:g}")
 
 
-def limits_from_overrides(overrides: Mapping[str, Any]) -> Limits:
-    """Build scene limits from a ``[robot.limits]`` table with field-level errors."""
+def limits_from_overrides(overrides: Mapping[str, Any], base: Limits = _DEFAULT_LIMITS) -> Limits:
+    """Build scene limits from a ``[robot.limits]`` table over ``base`` (the robot's hardware limits) with
+    field-level errors."""
     values: dict[str, tuple[float, ...]] = {}
     for key, value in overrides.items():
         if key not in FIELD_NAMES:
@@ -145,23 +200,25 @@ def limits_from_overrides(overrides: Mapping[str, Any]) -> Limits:
         positive = key not in ("position_lower", "position_upper")
         values[key] = c.vector(value, f"limits.{key}", NDOF, lo=0.0 if positive else -c.JOINT_ABS_MAX_RAD,
                                hi=1e9 if positive else c.JOINT_ABS_MAX_RAD, lo_open=positive)
-    lower = values.get("position_lower", tuple(_DEFAULT_LIMITS.position_lower))
-    upper = values.get("position_upper", tuple(_DEFAULT_LIMITS.position_upper))
+    lower = values.get("position_lower", tuple(base.position_lower))
+    upper = values.get("position_upper", tuple(base.position_upper))
     for i, (lo, hi) in enumerate(zip(lower, upper)):
         if lo >= hi:
             key = "position_lower" if "position_lower" in values else "position_upper"
             c.fail(f"limits.{key}[{i}]", f"lower bound {lo:g} is not below upper bound {hi:g}")
     try:
-        return _DEFAULT_LIMITS.with_overrides(values)
+        return base.with_overrides(values)
     except ValueError as err:  # every rule Limits enforces is checked above; keep one line if it grows
         c.fail("limits", str(err))
 
 
-def limit_overrides(limits: Limits) -> dict[str, list[float]]:
-    """The fields of ``limits`` that differ from ``Limits()``: what ``[robot.limits]`` must say."""
+def limit_overrides(limits: Limits, base: Limits = _DEFAULT_LIMITS,
+                    unknown: tuple[str, ...] = ()) -> dict[str, list[float]]:
+    """The fields of ``limits`` that differ from ``base`` (the robot's hardware limits; ``unknown`` fields
+    always): what ``[robot.limits]`` must say."""
     out = {}
     for key, values in limits.as_dict().items():
-        if not np.array_equal(getattr(limits, key), getattr(_DEFAULT_LIMITS, key)):
+        if key in unknown or not np.array_equal(getattr(limits, key), getattr(base, key)):
             out[key] = values
     return out
 

@@ -143,7 +143,11 @@ def scene_document(scene: Scene) -> dict[str, Any]:
     """
     r = scene.robot
     robot: dict[str, Any] = {"mount_position": _plain(r.mount_position), "mount_yaw": r.mount_yaw}
-    overrides = limit_overrides(r.limits)
+    if r.model != "wam":  # the default robot stays unwritten, so WAM saves are as before
+        robot = {"model": r.model, **({"tool_frame": r.tool_frame} if r.tool_frame else {}), **robot}
+    elif r.tool_frame:
+        robot["tool_frame"] = r.tool_frame
+    overrides = limit_overrides(r.limits, r.hardware_limits, r.unknown_limits)
     if overrides:
         robot["limits"] = _plain(overrides)
     doc: dict[str, Any] = {"scene": {"name": scene.name, "description": scene.description}, "robot": robot}

@@ -29,7 +29,6 @@ import numba
 import numpy as np
 
 from ..robot.limits import NDOF, finite_vector
-from ..robot.model import HAND_BODY, LINK_BODIES, MOUNT_WRAPPER
 from .world import FLOOR_NAME, MOVABLE_RGBA, build_world_spec, mocap_body_name
 
 SPARE_SLOTS = 8
@@ -230,16 +229,17 @@ class Plant:
 
         self._qadr = np.array([m.joint(j).qposadr[0] for j in robot.joint_names])
         self._vadr = np.array([m.joint(j).dofadr[0] for j in robot.joint_names])
-        self._act = np.array([m.actuator(f"act_{j}").id for j in robot.joint_names])
+        self._act = np.array([m.actuator(a).id for a in robot.actuator_names])
         if not (np.array_equal(self._qadr, np.arange(NDOF)) and np.array_equal(self._vadr, np.arange(NDOF))
                 and np.array_equal(self._act, np.arange(NDOF))):
-            raise ValueError("robot: the world must start with the arm's 7 joints and motors act_j1..act_j7")
+            raise ValueError(f"robot: the world must start with the arm's {NDOF} joints and motors {', '.join(robot.actuator_names)}")
         self._brakes = np.array([m.equality(f"brake_{j}").id for j in robot.joint_names])
         self._torque = np.array(self.limits.torque, dtype=float)
 
         # ---- geometry roles
-        root = m.body(MOUNT_WRAPPER).id
-        self._robot_bodies = {name: m.body(name).id for name in (*LINK_BODIES[1:], HAND_BODY)}
+        root = m.body(robot.mount_body).id
+        self._link_bodies = robot.link_bodies
+        self._robot_bodies = {name: m.body(name).id for name in (*robot.link_bodies[1:], *robot.hand_bodies)}
         self._slots: list[_Slot] = []
         for box in movable:
             b = m.body(mocap_body_name(box.name)).id
@@ -312,7 +312,7 @@ class Plant:
             items = list(model_error.items())
         else:
             scales = finite_vector(model_error, "model_error", NDOF, "link mass scales")
-            items = list(zip(LINK_BODIES[1:], scales))
+            items = list(zip(self._link_bodies[1:], scales))
         for name, scale in items:
             if name not in self._robot_bodies:
                 raise ValueError(f"model_error: unknown body {name!r}; expected one of {sorted(self._robot_bodies)}")
@@ -479,7 +479,7 @@ class Plant:
         if isinstance(body, (int, np.integer)) and not isinstance(body, bool):
             if not 1 <= int(body) <= NDOF:
                 raise ValueError(f"body: link number must be 1..{NDOF}, got {body}")
-            body = LINK_BODIES[int(body)]
+            body = self._link_bodies[int(body)]
         if body not in self._robot_bodies:
             raise ValueError(f"body: unknown arm body {body!r}; expected one of {sorted(self._robot_bodies)} or 1..7")
         wrench = np.concatenate([finite_vector(force_xyz, "force_xyz", 3), finite_vector(torque_xyz, "torque_xyz", 3)])

@@ -35,3 +35,40 @@ def rng():
 def random_q(rng: np.random.Generator, n: int, limits: Limits | None = None) -> np.ndarray:
     lim = limits or Limits()
     return rng.uniform(lim.position_lower, lim.position_upper, size=(n, 7))
+
+
+def _has_robots_extra() -> bool:
+    import importlib.metadata as md
+
+    try:
+        md.distribution("example-robot-data")
+    except md.PackageNotFoundError:
+        return False
+    return True
+
+
+HAS_ROBOTS_EXTRA = _has_robots_extra()
+#: Tests of the Panda need example-robot-data, the optional ``robots`` extra (~131 MB): they skip without it.
+requires_robots = pytest.mark.skipif(
+    not HAS_ROBOTS_EXTRA, reason="needs the optional 'robots' extra (example-robot-data): pip install -e '.[robots]'")
+
+
+@pytest.fixture(scope="session")
+def capsule_cache(tmp_path_factory):
+    """A capsule-fit cache of this test session only (never the user's ~/.cache)."""
+    return tmp_path_factory.mktemp("capsules")
+
+
+@pytest.fixture(scope="session")
+def panda(capsule_cache):
+    if not HAS_ROBOTS_EXTRA:
+        pytest.skip("needs the optional 'robots' extra (example-robot-data): pip install -e '.[robots]'")
+    return load_robot(scene_with(model="panda"), capsule_cache=capsule_cache)
+
+
+@pytest.fixture(scope="session")
+def mounted_panda(capsule_cache):
+    if not HAS_ROBOTS_EXTRA:
+        pytest.skip("needs the optional 'robots' extra (example-robot-data): pip install -e '.[robots]'")
+    return load_robot(scene_with(model="panda", mount_position=MOUNT_POSITION, mount_yaw=MOUNT_YAW),
+                      capsule_cache=capsule_cache)

@@ -1,0 +1,109 @@
+"""Capsule fitting: conservative on any mesh, tight on shapes with a known answer, and a cache that cannot lie."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from chekhov_app.robot.capsules import (PAD_M, Capsule, containment_slack, fit_capsule, fit_mesh_file,
+                                        segment_distances)
+
+
+def _rotation(rng) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return Q * np.sign(np.linalg.det(Q))
+
+
+def test_recovers_a_capsule_mesh(rng):
+    R, t = _rotation(rng), np.array([0.3, -0.1, 0.7])
+    mesh = trimesh.creation.capsule(height=0.3, radius=0.05, count=[32, 32])
+    V = np.asarray(mesh.vertices) @ R.T + t
+    cap = fit_capsule(V)
+    assert containment_slack(V, cap.a, cap.b, cap.radius) <= -PAD_M * 0.999
+    assert cap.radius == pytest.approx(0.05, abs=1e-3)
+    assert np.linalg.norm(np.subtract(cap.b, cap.a)) == pytest.approx(0.3, abs=5e-3)
+    assert cap.tightness > 0.95
+
+
+@pytest.mark.parametrize("shape", ["box", "cylinder", "icosphere", "random"])
+def test_contains_every_vertex(shape, rng):
+    if shape == "box":
+        mesh = trimesh.creation.box(extents=(0.3, 0.1, 0.05))
+    elif shape == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=0.04, height=0.25)
+    elif shape == "icosphere":
+        mesh = trimesh.creation.icosphere(radius=0.1)
+    else:
+        mesh = trimesh.convex.convex_hull(rng.normal(size=(200, 3)) * (0.2, 0.05, 0.08))
+    V = np.asarray(mesh.vertices) @ _rotation(rng).T + rng.normal(size=3)
+    cap = fit_capsule(V)
+    assert cap.max_slack_m <= 0 and containment_slack(V, cap.a, cap.b, cap.radius) <= 0
+    assert 0 < cap.tightness <= 1
+    # a sphere stays a sphere: the axis collapses instead of growing
+    if shape == "icosphere":
+        assert cap.radius == pytest.approx(0.1, rel=1e-3)
+
+
+def test_segment_distances_is_exact():
+    P = np.array([[0.0, 1.0, 0.0], [-2.0, 0.0, 0.0], [3.0, 0.0, 4.0], [0.5, 0.0, 0.0]])
+    np.testing.assert_allclose(segment_distances(P, (0, 0, 0), (1, 0, 0)), [1.0, 2.0, np.hypot(2, 4), 0.0])
+
+
+def test_too_few_vertices_is_one_line():
+    with pytest.raises(ValueError, match="at least 4 finite vertices"):
+        fit_capsule(np.zeros((3, 3)))
+
+
+def _stl(tmp_path, rng):
+    mesh = trimesh.convex.convex_hull(rng.normal(size=(100, 3)) * (0.1, 0.03, 0.04))
+    path = tmp_path / "part.stl"
+    mesh.export(path)
+    return path
+
+
+def test_cache_round_trip_and_tampering(tmp_path, rng):
+    path = _stl(tmp_path, rng)
+    cache = tmp_path / "cache"
+    first = fit_mesh_file(path, cache_dir=cache)
+    (record,) = cache.glob("*.json")
+    assert fit_mesh_file(path, cache_dir=cache) == first  # read back, same numbers
+    data = json.loads(record.read_text())
+    # a smaller radius without a matching digest: rejected, refitted
+    data["capsule"]["radius"] = first.radius / 2
+    record.write_text(json.dumps(data))
+    assert fit_mesh_file(path, cache_dir=cache) == first
+    # a smaller radius with a recomputed digest: the containment check still rejects it
+    from chekhov_app.robot.capsules import _record_digest
+
+    data = json.loads(record.read_text())
+    data["capsule"]["radius"] = first.radius / 2
+    data["digest"] = _record_digest(data)
+    record.write_text(json.dumps(data))
+    assert fit_mesh_file(path, cache_dir=cache) == first
+    record.write_text("{not json")
+    assert fit_mesh_file(path, cache_dir=cache) == first
+
+
+def test_cache_key_follows_the_mesh_bytes(tmp_path, rng):
+    path = _stl(tmp_path, rng)
+    cache = tmp_path / "cache"
+    a = fit_mesh_file(path, cache_dir=cache)
+    trimesh.creation.box(extents=(0.5, 0.1, 0.1)).export(path)
+    b = fit_mesh_file(path, cache_dir=cache)
+    assert a != b and len(list(cache.glob("*.json"))) == 2
+    assert b.radius == pytest.approx(np.hypot(0.05, 0.05) + PAD_M, rel=1e-6)
+
+
+def test_unreadable_cache_folder_still_fits(tmp_path, rng):
+    path = _stl(tmp_path, rng)
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert isinstance(fit_mesh_file(path, cache_dir=blocker / "sub"), Capsule)
+
+
+def test_missing_mesh_is_one_line(tmp_path):
+    with pytest.raises(ValueError, match="cannot read"):
+        fit_mesh_file(tmp_path / "nope.stl", cache_dir=tmp_path)
