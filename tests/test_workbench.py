@@ -266,21 +266,29 @@ def test_background_restore_under_events_and_plans_from_two_threads(compiled):
             for _ in range(60):
                 box = _random_box(r, "mover", size=0.3)
                 wb.move_obstacle("mover", box.position, box.wxyz)
+        except Exception as err:
+            errors.append(f"events thread: {type(err).__name__}: {err}")
         finally:
             done.set()
 
+    checked = [0]
+
     def plans():
         r = np.random.default_rng(6)
-        while not done.is_set():
-            a, b = (str(x) for x in r.choice(names, 2, replace=False))
-            with wb._lock:  # the weights the plan saw
-                try:
-                    cost = wb.plan(b, start=a, fallback_s=0).cost
-                except PlanningError:
-                    cost = np.inf
-                ref = _scipy_cost(wb, wb.node_names[a], wb.node_names[b])
-            if not (cost == pytest.approx(ref, abs=1e-5) if np.isfinite(ref) else not np.isfinite(cost)):
-                errors.append(f"{a}->{b}: plan {cost} vs scipy {ref}")
+        try:
+            while not done.is_set():
+                a, b = (str(x) for x in r.choice(names, 2, replace=False))
+                with wb.lock:  # the weights the plan saw
+                    try:
+                        cost = wb.plan(b, start=a, fallback_s=0).cost
+                    except PlanningError:
+                        cost = np.inf
+                    ref = _scipy_cost(wb, wb.node_names[a], wb.node_names[b])
+                if not (cost == pytest.approx(ref, abs=1e-5) if np.isfinite(ref) else not np.isfinite(cost)):
+                    errors.append(f"{a}->{b}: plan {cost} vs scipy {ref}")
+                checked[0] += 1
+        except Exception as err:  # a crash in the thread must fail the test, not only warn
+            errors.append(f"plans thread: {type(err).__name__}: {err}")
 
     threads = [threading.Thread(target=events), threading.Thread(target=plans)]
     for t in threads:
@@ -288,6 +296,7 @@ def test_background_restore_under_events_and_plans_from_two_threads(compiled):
     for t in threads:
         t.join(120)
     assert not errors, errors[:3]
+    assert checked[0] > 0  # plans did interleave with the events
     deadline = time.monotonic() + 60  # once the events stop, the worker catches up by itself
     while wb.graph.pending and time.monotonic() < deadline:
         time.sleep(0.01)

@@ -599,9 +599,11 @@ def _apsp_entries() -> list[Entry]:
         Entry("DynamicAPSP(zombie_limit)", "zombie_limit", lambda v: _apsp(zombie_limit=v),
               valid=lambda v: within(num(v), 0), why="zombies kept per pair, a finite number >= 0 (0: purge after every update)"),
         Entry("DynamicAPSP.update(edge_ids)", "edge_ids", lambda v: _apsp().update(v, 1.0), junk(3),
-              valid=lambda v: empty(v) or (
-                  (xs := vec(v)) is not None and all(integer(x, 0, 2) for x in v) and len(set(xs)) == len(xs)),
-              why="distinct edge ids of the graph; an empty batch changes nothing"),
+              valid=lambda v: not (isinstance(v, np.ndarray) and v.dtype.kind == "c") and empty(v) or (
+                  (xs := vec(v)) is not None and len(xs) > 0 and all(integer(x, 0, 2) for x in v)
+                  and len(set(xs)) == len(xs)),
+              why="distinct edge ids of the graph; an empty batch (not of a complex dtype: that is no id) changes "
+                  "nothing"),
         Entry("DynamicAPSP.update(new_weights)", "new_weights", lambda v: _apsp().update([0, 2], v), junk(2),
               valid=lambda v: weight(num(v, zero_d=True)) or (xs := vec(v, 2)) is not None and all(weight(x) for x in xs),
               why=f"one weight per edge, or one number (0-d array too) for the whole batch: {w_why}"),
@@ -744,7 +746,7 @@ def _recent_entries() -> list[Entry]:
 
     def rebuilt(restore: Any):
         wb = workbench()[0]
-        return Workbench(wb._base_scene, robot=wb.robot, roadmap=wb.roadmap, restore=restore)
+        return Workbench(wb.authoring.base_scene, robot=wb.robot, roadmap=wb.roadmap, restore=restore)
 
     return [
         Entry("LearnedStore(cap)", "cap", lambda v: LearnedStore(n_compiled=3, cap=v),

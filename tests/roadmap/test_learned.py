@@ -63,7 +63,7 @@ def test_learned_nodes_survive_a_restart_and_answer_from_the_graph(scene):
 
 def test_detection_on_learned_edges_equals_coal_and_the_vertex_invariant_holds(scene):
     wb, _ = _taught(scene, keep_learned=False)
-    extra = np.array(sorted(wb._extra.samples), np.int64)
+    extra = np.array(sorted(wb._live.extra.samples), np.int64)
     assert extra.size >= 2
     rng = np.random.default_rng(0)
     lo, hi = np.array(scene.roadmap.workspace_lo), np.array(scene.roadmap.workspace_hi)
@@ -72,9 +72,9 @@ def test_detection_on_learned_edges_equals_coal_and_the_vertex_invariant_holds(s
         s = rng.uniform(0.05, 0.3, 3)
         w = rng.normal(size=4)
         box = Box(f"p{k}", tuple(s), tuple(rng.uniform(lo, hi)), tuple(w / np.linalg.norm(w)))
-        got = set(wb._detect(box).tolist()) & set(extra.tolist())
+        got = set(wb.world.detect(box).tolist()) & set(extra.tolist())
         probe = ObstacleProbe(wb.robot, box, wb.margin_m)
-        want = {int(e) for e in extra if probe.collides(wb._extra.samples[int(e)]).any()}
+        want = {int(e) for e in extra if probe.collides(wb._live.extra.samples[int(e)]).any()}
         assert got == want, f"box {k}: detection differs from coal on learned edges"
         checked += bool(want)
     assert checked >= 3  # some boxes did touch learned edges
@@ -91,17 +91,17 @@ def test_detection_on_learned_edges_equals_coal_and_the_vertex_invariant_holds(s
 def test_the_cap_evicts_the_least_recently_used(scene):
     wb, _ = _taught(scene, keep_learned=False)
     n = wb.learned_nodes
-    order = sorted(wb._learned.nodes, key=lambda v: wb._learned.nodes[v].last_used)
-    wb._learned.cap = max(n - 1, 0)
-    for v in wb._learned.over_cap():
-        wb._forget_vertex(v)
+    order = sorted(wb.planner.learned.nodes, key=lambda v: wb.planner.learned.nodes[v].last_used)
+    wb.planner.learned.cap = max(n - 1, 0)
+    for v in wb.planner.learned.over_cap():
+        wb.planner.forget_vertex(v)
     assert wb.learned_nodes == n - 1 and not wb.graph.alive[order[0]]
     gone = np.flatnonzero((wb.edges[:, 0] == order[0]) | (wb.edges[:, 1] == order[0]))
-    assert gone.size and not set(gone.tolist()) & set(wb._extra.samples)  # events no longer check its edges
+    assert gone.size and not set(gone.tolist()) & set(wb._live.extra.samples)  # events no longer check its edges
     assert not np.isfinite(wb.edge_weights()[gone]).any()
     with pytest.raises(ValueError, match="cap: expected an integer"):
         learned.LearnedStore(n_compiled=3, cap=-1)
-    arrays = wb._learned.to_arrays()
+    arrays = wb.planner.learned.to_arrays()
     assert all(a.dtype != object for a in arrays.values())  # plain arrays: nothing to unpickle
 
 

@@ -111,7 +111,7 @@ def measure(scene: Path, moves: int, screenshot: Path | None, settle_s: float = 
 def _app(wb, driver: str):
     from chekhov_app.ui import ExecutiveDriver, KinematicPreviewDriver, WorkbenchApp
 
-    arm = ExecutiveDriver(wb) if driver == "executive" else KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
+    arm = ExecutiveDriver(wb) if driver == "executive" else KinematicPreviewDriver(wb.mujoco_model(), wb.home_q)
     return WorkbenchApp(wb, port=0, driver=arm).start()
 
 
