@@ -29,10 +29,14 @@ import json
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
 from ._common import DEFAULT_OUT
+
+if TYPE_CHECKING:
+    from ..scene import Box
 
 PAPER = {"Chekhov graph (paper protocol)": (0.0425, 0.0213, 0.0191, 0.138), "RRT": (0.188, 0.12, 0.01, 5.0),
          "RRTConnect + simplify": (0.042, 0.04, 0.014, 0.45), "PRM": (0.12, 0.08, 0.07, 0.2)}
@@ -66,7 +70,7 @@ def _problems(wb, rng, count, size_lo, size_hi, lo, hi):
     from ..scene import Box
 
     n = len(wb.nodes)
-    out = []
+    out: list[tuple[str, int, int, Box]] = []
     while len(out) < count:
         a, b = (int(x) for x in rng.choice(n, 2, replace=False))
         s = float(rng.uniform(size_lo, size_hi))
@@ -152,6 +156,14 @@ FACADE_TARGETS = (("facade move + plan p50 [ms]", "p50_ms", 1.5, "<="),
                   ("first move + plan after construction [ms]", "first_ms", 50.0, "<="))
 
 
+class _FacadeRow(TypedDict):
+    facade_s: float
+    facade_ok: bool
+    source: str
+    rrtc_s: float
+    rrtc_ok: bool
+
+
 def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
     """The call a user makes, timed as made: a default ``Workbench`` (README), one 0.3 m box dragged to random
     places (``move_obstacle``), then ``plan_route(..., shortcut=30)`` between random roadmap nodes, the plan the
@@ -164,6 +176,8 @@ def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
     from ..scene import Box
     from ..workbench import Workbench
 
+    if problems < 1:
+        raise ValueError(f"problems: the facade timing needs at least 1 problem (got {problems})")
     rng = np.random.default_rng(seed + 1)
     lo = np.asarray(scene.roadmap.workspace_lo, float)
     hi = np.asarray(scene.roadmap.workspace_hi, float)
@@ -177,7 +191,8 @@ def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
     checker.add_obstacle(wb.obstacles["dragged"])
     rrtc = OmplPlanner(checker, wb.robot.limits, "RRTConnect", resolution_rad=wb.resolution_rad)
     n = len(wb.nodes)
-    rows, first_s = [], None
+    rows: list[_FacadeRow] = []
+    first_s: float | None = None
     while len(rows) < problems:
         p = tuple(rng.uniform(lo, hi))
         a, b = (int(x) for x in rng.choice(n, 2, replace=False))
@@ -198,9 +213,11 @@ def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
         res = rrtc.solve(wb.nodes[a], wb.nodes[b], time_limit_s=time_limit_s, seed=len(rows))
         rows.append({"facade_s": dt, "facade_ok": ok, "source": src, "rrtc_s": res.solve_s + res.simplify_s,
                      "rrtc_ok": bool(res.success)})
+    if first_s is None:  # problems >= 1: the loop's first pass set it
+        raise AssertionError("facade: no first call timed")
     f = np.array([r["facade_s"] for r in rows])
     o = np.array([r["rrtc_s"] for r in rows])
-    out = {"problems": len(rows), "build_s": build_s, "first_ms": first_s * 1e3,
+    out: dict[str, Any] = {"problems": len(rows), "build_s": build_s, "first_ms": first_s * 1e3,
            "p50_ms": float(np.percentile(f, 50)) * 1e3, "p99_ms": float(np.percentile(f, 99)) * 1e3,
            "rrtc_p50_ms": float(np.percentile(o, 50)) * 1e3, "rrtc_p99_ms": float(np.percentile(o, 99)) * 1e3,
            "facade_solved": sum(r["facade_ok"] for r in rows), "rrtc_solved": sum(r["rrtc_ok"] for r in rows),
@@ -510,6 +527,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--pose-pairs", type=int, default=None, help="only the first N ordered pose pairs (default: all)")
     ap.add_argument("--facade", type=int, default=200, help="problems of the facade timing (0: skip it)")
     a = ap.parse_args(argv)
+    if a.facade < 0:
+        ap.error(f"--facade: expected a number of problems >= 0, or 0 to skip it (got {a.facade})")
     scene = load_scene(a.scene)
     samples, problems, repeats = (80, 8, 3) if a.quick else (a.samples, a.problems, a.repeats)
     scene = replace(scene, roadmap=replace(scene.roadmap, samples=samples))

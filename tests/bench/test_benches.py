@@ -44,6 +44,15 @@ def test_table2_smoke(tmp_path, cache):
         table2.main([SCENE, "--planners", "RRT", "--out", str(tmp_path)])  # RRTConnect is the baseline: required
 
 
+def test_table2_refuses_a_negative_facade_count(tmp_path, capsys):
+    # found by mypy: --facade -1 ran the facade timing with no problem and failed on None * 1e3 with a traceback
+    with pytest.raises(SystemExit) as exit_:
+        table2.main([SCENE, "--facade", "-1", "--out", str(tmp_path)])
+    assert exit_.value.code == 2 and "--facade: expected a number of problems >= 0" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"^problems: the facade timing needs at least 1 problem \(got 0\)$"):
+        table2.facade(None, problems=0, seed=0, cache_dir=None, time_limit_s=1.0)
+
+
 def test_compile_smoke(tmp_path):
     argv = [SCENE, "--samples", "40", "--boxes", "2", "--out", str(tmp_path)]
     assert compile_bench.main(argv) == 0
