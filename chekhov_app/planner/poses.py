@@ -93,7 +93,8 @@ class PoseAuthoring:
                 i = int(np.argmin(same))
                 there = next((f"pose {n!r}" for n, v in live.names.items() if v == i), f"roadmap node {i}")
                 raise PlanningError(f"{name}: {there} is already at this configuration", reason="duplicate")
-            outs, ins, samples, tubes, neigh = [], [], [], [], []
+            outs, ins, samples, tubes = [], [], [], []
+            neigh: list[int] = []
             for v in np.argsort(d)[: 2 * k]:
                 if len(neigh) >= k or not np.isfinite(d[v]):
                     break

@@ -15,11 +15,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .live import LiveRoadmap
+
+if TYPE_CHECKING:
+    from ..collision import BoxProbe
 
 #: A start may penetrate an obstacle this deep [m] and still be planned from, backing out (a shove left the arm
 #: resting on the table: refusing it would strand the arm there; MuJoCo's resting contacts are < 1 mm deep).
@@ -119,7 +122,7 @@ class World:
         self._restoring = False  # a restore thread is running (read and written under the lock)
         self._last_event_t = 0.0
         self.last_restore_s: float | None = None  # seconds of the last background restore
-        self._box_probe = None
+        self._box_probe: BoxProbe | None = None  # built on the first collides()
         self._subscribers: list[Subscriber] = []
 
     # ------------------------------------------------------------------ read access

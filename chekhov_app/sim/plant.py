@@ -637,7 +637,7 @@ class Plant:
         """Arm-obstacle contacts of the last step, as MuJoCo's collision pass found them at the state that step
         started from (``mj_step`` runs it before integrating): no recomputation, so checking every cycle is free."""
         d = self._d
-        out = []
+        out: list[Contact] = []
         n = d.ncon
         if n == 0:
             return out
