@@ -460,12 +460,13 @@ class Scene:
         _set(self, "poses", _items(self.poses, "pose", Pose, MAX_POSES, "poses"))
         _set(self, "tasks", _items(self.tasks, "task", Task, MAX_TASKS, "tasks"))
         _set(self, "scenarios", _items(self.scenarios, "scenario", Scenario, MAX_SCENARIOS, "scenarios"))
-        if self.path is not None and not isinstance(self.path, Path):
-            if not isinstance(self.path, (str, os.PathLike)):
-                c.fail("path", f"expected a file path, got {c.kind_of(self.path)}")
-            if not os.fspath(self.path):
+        path: object = self.path  # as given: a str or os.PathLike is accepted and stored as a Path
+        if path is not None and not isinstance(path, Path):
+            if not isinstance(path, (str, os.PathLike)):
+                c.fail("path", f"expected a file path, got {c.kind_of(path)}")
+            if not os.fspath(path):
                 c.fail("path", "is empty (Path('') would be the working folder, not a scene file)")
-            _set(self, "path", Path(self.path))
+            _set(self, "path", Path(path))
         self._check_references()
         current = {(p, self.robot) for p in self.poses if p.is_tool_pose}
         solved = {}
