@@ -552,7 +552,7 @@ class Executive:
         rem_min = float(lo[j]) if remaining_min is None else float(remaining_min)
         try:
             sched = reschedule(SegmentBounds(lo, hi), executed, now, rem_min, windows=windows, total_s=total,
-                               remaining_max_s=max(rem_min, float(hi[j])))
+                               remaining_max_s=max(rem_min, float(hi[j])), speed=plan.schedule.speed)
         except PlanningError as err:
             self.log.events.append({"t_s": now, "event": "reschedule_failed", "reason": str(err)})
             return False

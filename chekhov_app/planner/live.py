@@ -8,6 +8,7 @@ lock guards all of it: the three parts take it, so a plan never sees half an obs
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,6 +16,11 @@ import numpy as np
 
 from ..errors import PlanningError
 from .reactive import ReactiveGraph
+
+#: Local tubes between two live nodes kept across plans. A tube depends on its two ends alone (collision is checked
+#: apart, against the world of the moment), and replans while a box is dragged shortcut between the same nodes
+#: again and again; 4096 tubes are ~20 MB at most.
+PAIR_TUBES = 4096
 
 
 @dataclass
@@ -68,6 +74,7 @@ class LiveRoadmap:
         self.m_compiled = len(roadmap.edges)
         self.extra = ExtraEdges()
         self._tubes: dict[int, Any] = {}
+        self._pair_tubes: OrderedDict[tuple[int, int], Any] = OrderedDict()
         self._spec = None
 
     def tube(self, e: int):
@@ -93,6 +100,20 @@ class LiveRoadmap:
         from ..tubes import build_tube
 
         return build_tube(qa, qb, self.robot.limits, self.tube_spec())
+
+    def pair_tube(self, u: int, v: int, qa: np.ndarray, qb: np.ndarray):
+        """``build_tube(qa, qb)`` for live nodes u -> v at qa, qb, kept (bounded, least recently used out). A hit is
+        checked against both configurations, so a node id given to another configuration (after a rollback) never
+        returns a stale tube. Call under the lock."""
+        key = (int(u), int(v))
+        hit = self._pair_tubes.get(key)
+        if hit is not None and np.array_equal(hit.q_a, qa) and np.array_equal(hit.q_b, qb):
+            self._pair_tubes.move_to_end(key)
+            return hit
+        tube = self._pair_tubes[key] = self.build_tube(qa, qb)
+        if len(self._pair_tubes) > PAIR_TUBES:
+            self._pair_tubes.popitem(last=False)
+        return tube
 
     def samples(self, qa, qb) -> np.ndarray:
         """The check configurations of the straight motion qa -> qb at the roadmap's resolution."""

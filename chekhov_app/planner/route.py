@@ -104,7 +104,7 @@ class RoutePlanner:
             goal_name = last if isinstance(last, str) else (names[-1] or "")
             return make_plan(nodes, np.array(wps), tubes, eids, cost, objective=live.objective, goal=goal_name,
                              names=names, duration=duration, windows=windows, start_s=start_s, source=source,
-                             goal_events=goal_events)
+                             goal_events=goal_events, speed=float(getattr(live.scene.roadmap, "speed", 1.0)))
 
     def _endpoint(self, ref, field_name: str, is_start: bool = False, *, seed_q: np.ndarray) -> tuple[int, np.ndarray]:
         """(node id, configuration); node id -1 for an off-graph configuration.
@@ -218,7 +218,8 @@ class RoutePlanner:
                 tries -= 1
                 if not self._world.segment_ok(live.samples(wps[i], wps[j]), relax_start=i == 0 and nodes[0] < 0):
                     continue
-                tube = live.build_tube(wps[i], wps[j])
+                tube = (live.pair_tube(nodes[i], nodes[j], wps[i], wps[j]) if nodes[i] >= 0 and nodes[j] >= 0
+                        else live.build_tube(wps[i], wps[j]))
                 if tube.valid and tube.weight(objective) < sum(weights[i:j]) - 1e-9:
                     jump = (j, tube)
                     break

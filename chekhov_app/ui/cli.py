@@ -29,11 +29,13 @@ DRIVERS = ("executive", "preview")
 
 
 def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, driver: str = "executive",
-          stop: threading.Event | None = None, progress: bool = True, shortcut: bool = True):
+          stop: threading.Event | None = None, progress: bool = True, shortcut: bool = True,
+          speed: float | None = None):
     """Run the workbench until ``stop`` is set (or Ctrl-C); raises ChekhovError on bad input.
 
     ``driver``: "executive" (the MuJoCo plant under the motion executive) or "preview" (kinematic replay of the
     UI's plans, no dynamics). ``shortcut=False``: the executive flies roadmap paths (Executive(shortcut=0)).
+    ``speed``: velocity scaling of every scheduled motion (None: the scene's ``[roadmap] speed``).
     """
     from ..workbench import Workbench
     from .app import WorkbenchApp, host_warning
@@ -52,7 +54,10 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
     except OSError as err:
         raise ChekhovError(f"--host: cannot listen on {host!r} ({err.strerror or err})") from None
     t0 = time.perf_counter()
-    wb = Workbench.from_scene(scene, progress=progress, defer_restore=True)
+    from ..headless.cli import with_speed
+    from ..scene import load_scene
+
+    wb = Workbench(with_speed(load_scene(scene), speed), progress=progress, defer_restore=True)
     print(f"chekhov serve: {scene}: roadmap {wb.roadmap_source}, {len(wb.nodes)} nodes, {len(wb.edges)} edges "
           f"({time.perf_counter() - t0:.1f} s)")
     arm = (ExecutiveDriver(wb, shortcut=None if shortcut else 0) if driver == "executive"
@@ -79,5 +84,5 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
 def main(args: argparse.Namespace) -> int:
     _check_args(args)
     serve(args.scene, host=str(args.host).strip(), port=args.port, driver=getattr(args, "driver", None) or "executive",
-          shortcut=not getattr(args, "no_shortcut", False))
+          shortcut=not getattr(args, "no_shortcut", False), speed=getattr(args, "speed", None))
     return 0
