@@ -105,8 +105,9 @@ class CollisionChecker:
             scene = cast("Scene", static)
             static, movable = scene.static, tuple(movable) or scene.movable
             margin_m = scene.roadmap.margin_m if margin_m is None else margin_m
-            if base_dir is None and getattr(scene, "path", None) is not None:
-                base_dir = scene.path.parent
+            scene_path: Path | None = getattr(scene, "path", None)
+            if base_dir is None and scene_path is not None:
+                base_dir = scene_path.parent
         margin_m = DEFAULT_MARGIN_M if margin_m is None else margin_m
         if not (np.isfinite(margin_m) and margin_m >= 0):
             raise ValueError(f"margin_m: must be a finite value >= 0 (got {margin_m!r})")
@@ -232,7 +233,7 @@ class CollisionChecker:
 
     @property
     def allowed_self_pairs(self) -> list[tuple[str, str]]:
-        return sorted(tuple(sorted(p)) for p in (self._allowed or ()))
+        return sorted(cast("tuple[str, str]", tuple(sorted(p))) for p in (self._allowed or ()))  # pairs of 2 names
 
     def add_obstacle(self, box) -> None:
         if box.name in self._movable:
