@@ -5,7 +5,8 @@
    CLI's defaults: scene from its file, roadmap from its cache, no traces as without ``--plot``/``--trace``); the
    report's ``real_time_factor`` (simulated seconds per wall second of simulation + control + replans, the first
    plan excluded) and its CPU-time twin. Median and min over the scenarios (each scenario's median of its runs).
-2. Control cycle: the cost of every 1 ms cycle of a nominal flight (``Executive.step`` with the plant step).
+2. Control cycle: the cost of every 1 ms cycle of a nominal flight (``Session.step``: the executive's cycle with
+   the plant step, as every front runs it).
 3. Push sweep: the scene's pick-and-place task with one push on link 4 (sideways, 0.1 s at 0.8 s) of increasing
    force, through ``execute`` in this process; per force the highest ladder rung used (none < absorb <
    reschedule < replan < stop), whether every window was met, MuJoCo contacts and the peak tracking error.
@@ -64,23 +65,19 @@ def _cli_process(scene_path: Path, scenario: str, out_dir: Path):
 
 
 def _cycle_costs(scene, seconds: float):
-    from ..executive.executive import Executive
-    from ..sim import Plant
+    from ..executive.session import Session
     from ..workbench import Workbench
 
     wb = Workbench(scene)
     task = scene.task(TASK)
-    plant = Plant(wb.robot, wb.scene)
-    q0 = wb.nodes[wb.node_names[task.start]]
-    plant.reset(q0)
-    wb.current_q = q0.copy()
-    ex = Executive(wb, plant, trace_every=0)
-    ex.start([g.pose for g in task.goals], start=task.start)
-    n = max(1, int(seconds / plant.dt_s))
+    session = Session.mujoco(wb, wb.nodes[wb.node_names[task.start]], trace_every=0)
+    session.start([g.pose for g in task.goals], start=task.start)
+    n = max(1, int(seconds / session.plant.dt_s))
     costs = np.empty(n)
+    step = session.step
     for k in range(n):
         t = time.perf_counter()
-        ex.step()
+        step()
         costs[k] = time.perf_counter() - t
     return costs, len(wb.nodes)
 

@@ -15,6 +15,8 @@ threshold it escalates, with hysteresis:
    executive retries until one does.
 
 The executive owns no world model of its own: obstacles and plans come from the Workbench, physics from the Plant.
+It never reads or writes the Workbench's arm configuration: every plan call names its start. What it is doing is
+one ``Mode`` (``modes.py``: the allowed transitions in one place); the fallback ladder of a plan is ``ladder.py``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from ..planner import SegmentBounds, Windows, reschedule
 from ..planner.schedule import WindowStatus, remaining_window
 from ..robot.limits import NDOF
 from ..tubes import ReferenceGenerator, reference, sample_reference
+from .ladder import climb
+from .modes import Mode
 
 CONTROL_DT_S = 0.001
 SHORTCUT_TRIES = 30  # per plan: ~3 ms on the default scene, motions 1.5-3.5x faster than rest at every node
@@ -54,6 +58,7 @@ RESEED_CHECK_DT_S = 0.02
 MAX_CONTACTS_KEPT = 1000
 CONTACT_EPISODE_GAP_S = 1.0
 REF_CHUNK = 200  # reference instants sampled per batch (200 ms)
+_CAN_BE_HELD = frozenset({Mode.FLYING, Mode.PARTIAL, Mode.HOLD, Mode.RETREATING})  # torque saturation stops these
 
 
 @nb.njit(cache=True)
@@ -168,6 +173,7 @@ class Executive:
         self._update = upd if upd is not None else (lambda t, z, tau, ff, accel: self.estimator.update(t, z, tau, ff))
         self._command_arrays = getattr(self.controller, "command_arrays", None)
         self._tau_max = np.asarray(self.robot.limits.torque, float)
+        self._follow = getattr(plant, "follow", None)  # sim.KinematicPlant: the arm is where the reference is
         self.trace_every = int(trace_every)
         self.predict = predict
         if isinstance(shortcut, bool) or not isinstance(shortcut, (int, np.integer)) or shortcut < 0:
@@ -188,19 +194,17 @@ class Executive:
         self._ref_q = self._ref_qd = self._ref_qdd = None
         self._executed: list[float] = []
         self._holdoff_until = -math.inf
-        self._stopped = False
+        self._mode = Mode.IDLE
+        self._hold_then = Mode.FLYING  # the mode a HOLD returns to when it ends
         self._retry_at = math.inf
         self._retry_period = RETRY_S
         self._last_retry_s = -math.inf
         self._dispatch_hold_until = -math.inf
         self._pending_delay = 0.0
-        self._done = False
         self._t_start = 0.0
         self._last_cmd = None
         self._held_prev = False
-        self._retreating = False
         self._brake_gen = None
-        self._partial = False  # the plan covers only the reachable head of the goals
         self._recent: deque[float] = deque(maxlen=THRASH_COUNT)  # times of the latest escalations
         self._thrash_wait = RETRY_S  # doubles while the arm stays held; reset when a segment completes
         self._sat_cycles = 0  # consecutive cycles with a saturated joint
@@ -212,20 +216,37 @@ class Executive:
     # ------------------------------------------------------------------------------------ setup
 
     def start(self, goals, *, start=None, duration=None, windows: dict[int, tuple[float, float]] | None = None,
-              goal_names: list[str] | None = None) -> None:
-        """Plan the task (goals in order, windows keyed by goal index, seconds from now) and dispatch it."""
+              goal_names: list[str] | None = None, relax_timing: bool = False, elapsed_s: float = 0.0) -> None:
+        """Plan the task (goals in order, windows keyed by goal index, seconds from the task start) and dispatch it.
+
+        ``start``: a pose name, node or configuration (default: where the plant's arm is). ``relax_timing``: a first
+        plan refused for its timing is flown untimed (the ladder's second rung; the UI wants that, a headless run
+        reports the task infeasible instead). ``elapsed_s``: the task's clock started this long ago (the UI starts
+        the executive a frame after the arm reached the start pose, or later when no plan existed then): the
+        windows are shifted by it like a replan's, and those already closed are reported and left out."""
         self._goals = list(goals)
         self._windows = dict(windows or {})
         self._duration = duration
-        self._t_start = self.plant.t
+        now = self.plant.t
+        self._t_start = now - float(elapsed_s)
         names = goal_names or [g if isinstance(g, str) else f"goal{i}" for i, g in enumerate(self._goals)]
         self.log.goals = [GoalRecord(n, self._windows.get(i)) for i, n in enumerate(names)]
-        self.wb.current_q = self.plant.q.copy()
         self.estimator.reset(self.plant.t - self.plant.dt_s, self.plant.q, self.plant.qd)
         self._last_cmd = None  # commanded from another estimate than the one just reset
+        start = self.plant.q.copy() if start is None else start
         t0 = time.perf_counter()
-        plan = self.wb.plan_route(self._goals, start=start, duration=duration, windows=self._windows,
-                                  start_s=self._t_start, shortcut=self.shortcut, fallback_s=self._fallback_s(duration))
+        windows = self._windows
+        if elapsed_s > 0.0:  # the windows and the deadline as seconds from now (the one shifting rule, as a replan's)
+            windows, duration = self._goal_windows(elapsed_s, now), self._task_total(elapsed_s, now)
+        kw = dict(start=start, duration=duration, windows=windows, start_s=now, shortcut=self.shortcut,
+                  fallback_s=self._fallback_s(duration))
+        if relax_timing:
+            rung = climb(self.wb, self._goals, partial=False, **kw)
+            plan = rung.plan
+            if rung.untimed:
+                self.log.events.append({"t_s": self.plant.t, "event": "windows_dropped", "reason": str(rung.refused)})
+        else:
+            plan = self.wb.plan_route(self._goals, **kw)
         self.log.events.append({"t_s": self.plant.t, "event": "plan", "latency_s": time.perf_counter() - t0})
         self._warm(plan)
         self._adopt(plan, self.plant.t)
@@ -256,12 +277,21 @@ class Executive:
         self._brake_gen.brake(x[:NDOF], x[NDOF:], acceleration=self._tau_max)
         self.log.events.append({"t_s": self.plant.t, "event": "warm_up", "latency_s": time.perf_counter() - t0})
 
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    def _set(self, mode: Mode) -> None:
+        """Change mode through the state machine (``Mode.to`` raises on a transition it does not allow)."""
+        self._mode = self._mode.to(mode)
+
     def _adopt(self, plan, now: float) -> None:
         self.plan = plan
         self._seg = 0
         self._executed = [float(plan.schedule.times_s[0])]
         self.log.plans.append({"t_s": now, "nodes": list(plan.nodes), "times_s": plan.schedule.times_s.tolist(),
                                "goal_events": list(plan.goal_events), "source": str(plan.source)})
+        self._set(Mode.FLYING)
         if plan.n_segments == 0:
             self._arrive_all(now)
             return
@@ -340,19 +370,23 @@ class Executive:
             if not held:
                 self.estimator.reset_disturbance()  # the brake held the arm: its reaction is not a disturbance
             self._held_prev = held
-        if self._stopped or self._done or self.plan is None or now < self._dispatch_hold_until:
+        mode = self._mode
+        if mode is Mode.HOLD and now >= self._dispatch_hold_until:  # the withheld dispatch goes now
+            self._set(self._hold_then)
+            mode = self._mode
+        if not mode.flying:  # idle, held (the arm rests on its waypoint), stopped, done
             ref = (self._ref_at(now) if self._ref_q is not None else (est.q, self._zero, self._zero))
-            if self._stopped and now >= self._holdoff_until and _abs_max_diff(est.q, ref[0]) > STOP_YIELD_RAD:
+            if mode.stopped and now >= self._holdoff_until and _abs_max_diff(est.q, ref[0]) > STOP_YIELD_RAD:
                 # Stopped and forced away from the stop (a push, a collision, a joint stop): yield and
                 # brake again from where the arm is instead of fighting its way back at full torque.
                 self._holdoff_until = now + MONITOR_HOLDOFF_S
                 self._brake(now, est)
                 log.events.append({"t_s": now, "event": "stop_yield"})
                 ref = self._ref_at(now)
-            if self._stopped and now >= self._retry_at and not self._done:  # done: nothing left to plan for
+            if mode is Mode.STOPPED and now >= self._retry_at:  # yielded after the task: nothing left to plan for
                 self._try_resume(now, est)
         else:
-            if self._retreating and now >= self._retry_at:
+            if mode is Mode.RETREATING and now >= self._retry_at:
                 self._try_resume(now, est)
             ref = self._ref_at(now)
             err = _abs_max_diff(est.q, ref[0])
@@ -368,7 +402,7 @@ class Executive:
                 ref = self._ref_at(now)
         # A stopped arm does not cancel disturbances: against a hand or a table holding it, d̂ would wind up
         # until the motors saturate (measured: 1-5 s at full torque per held run); PD + model holds it instead.
-        reject = self._reject and not self._stopped
+        reject = self._reject and not self._mode.stopped
         if reject is not self.controller.reject_disturbance:
             self.controller.reject_disturbance = reject
         if self._command_arrays is not None:
@@ -380,10 +414,12 @@ class Executive:
             log.saturated_cycles += 1
             log.last_saturated_s = now
             self._sat_cycles += 1
-            if self._sat_cycles >= HELD_SATURATED_CYCLES and not (self._stopped or self._done):
+            if self._sat_cycles >= HELD_SATURATED_CYCLES and self._mode in _CAN_BE_HELD:
                 self._held(now, est, f"torque saturated for {self._sat_cycles * CONTROL_DT_S:.2f} s")
         elif self._sat_cycles:
             self._sat_cycles = 0
+        if self._follow is not None:  # a kinematic plant (the UI's preview) takes the reference itself
+            self._follow(ref[0], ref[1])
         p.step(cmd.tau)
         log.cycles += 1
         if p.in_contact:  # every cycle: MuJoCo's contact list of the step just taken (at its start, now), free
@@ -425,12 +461,12 @@ class Executive:
 
     @property
     def done(self) -> bool:
-        return self._done
+        return self._mode.done
 
     @property
     def stopped(self) -> bool:
         """Braked at rest with no plan to the remaining goals (retrying), or yielded after the task."""
-        return self._stopped
+        return self._mode.stopped
 
     # ------------------------------------------------------------------------------------ events
 
@@ -439,12 +475,10 @@ class Executive:
         j = self._seg
         self._executed.append(now)
         self._thrash_wait = RETRY_S
-        self.wb.current_q = self.plan.waypoints[j + 1].copy()
         k = j + 1
-        if self._retreating:
+        if self._mode is Mode.RETREATING:
             if k >= self.plan.n_segments:  # parked at the retreat node: wait there for a plan
-                self._retreating = False
-                self._stopped = True
+                self._set(Mode.STOPPED)
                 self._retry_at = now
                 return
             self._seg = k
@@ -460,7 +494,9 @@ class Executive:
             self.log.events.append({"t_s": now, "event": "dispatch_withheld", "duration_s": self._pending_delay})
             self._pending_delay = 0.0
             start = self._dispatch_hold_until
-            if not self._reschedule_from(start, "dispatch delayed", fixed_now=start, remaining_min=None):
+            if self._reschedule_from(start, "dispatch delayed", fixed_now=start, remaining_min=None):
+                self._hold(self._mode)
+            else:
                 self._replan(now, est, "dispatch delayed; reschedule infeasible", start_s=start)
             return
         self._seed_segment(now)
@@ -470,14 +506,18 @@ class Executive:
         self._reach(now, 0)
         self._plan_finished(now)
 
+    def _hold(self, then: Mode) -> None:
+        """The dispatch is withheld until ``_dispatch_hold_until``; then the arm flies on in mode ``then``."""
+        self._hold_then = Mode.FLYING if then is Mode.HOLD else then
+        self._set(Mode.HOLD)
+
     def _plan_finished(self, now: float) -> None:
-        if not self._partial:
-            self._done = True
+        if self._mode is not Mode.PARTIAL:
+            self._set(Mode.DONE)
             self.log.outcome = "completed"
             return
         # A partial plan ends at the last goal it could reach: wait there, retrying for the rest.
-        self._partial = False
-        self._stopped = True
+        self._set(Mode.STOPPED)
         self._retry_at = now
         nxt = self.log.goals[min(self._next_goal + len(self.plan.goal_events), len(self.log.goals) - 1)].name
         self.log.escalations.append(Escalation(now, "stop", f"waiting for a plan to {nxt}"))
@@ -622,75 +662,49 @@ class Executive:
         t0 = time.perf_counter()
         # a withheld dispatch (delay) stays withheld: the new plan starts when the hold ends
         start_s = max(now, self._dispatch_hold_until) if start_s is None else start_s
-        was_stopped = self._stopped
+        was_stopped = self._mode is Mode.STOPPED
         x = np.concatenate([est.q, est.qd])
-        self.wb.current_q = est.q.copy()
         remaining = self._remaining_goals()
         # windows and the total count from the task start; the new plan's times count from start_s
         el = start_s - self._t_start
         windows = {i - self._next_goal: w for i, w in self._goal_windows(el, now).items() if i >= self._next_goal}
         duration = self._task_total(el, now)
-        partial = False
-        try:
-            plan = self.wb.plan_route(remaining, start=est.q, duration=duration, windows=windows, start_s=start_s,
-                                      shortcut=self.shortcut, fallback_s=self._fallback_s(duration))
+        try:  # the one fallback ladder (ladder.py): timed, untimed, the reachable head of the goals
+            rung = climb(self.wb, remaining, start=est.q, duration=duration, windows=windows, start_s=start_s,
+                         shortcut=self.shortcut, fallback_s=self._fallback_s(duration))
         except PlanningError as err:
-            if err.reason.startswith("deadline") or err.reason.startswith("window"):
-                try:
-                    plan = self.wb.plan_route(remaining, start=est.q, start_s=start_s, shortcut=self.shortcut,
-                                              fallback_s=self._fallback_s(duration))
-                    self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(err)})
-                except PlanningError as err2:
-                    return self._no_plan(now, est, f"{reason}; no plan: {err2}")
-            else:
-                # only a goal can be left out: a start-side failure (limits, collision, no tube out) fails every head
-                goal_side = err.reason in ("blocked", "disconnected", "no_path_found") and "start:" not in str(err)
-                plan = self._prefix_plan(remaining, est.q, windows, start_s) if goal_side else None
-                if plan is None:
-                    return self._no_plan(now, est, f"{reason}; no plan: {err}")
-                partial = True
-                k = len(plan.goal_events)
-                self.log.events.append({"t_s": now, "event": "partial_plan", "goals": k, "reason": str(err)})
-                reason = (f"{reason}; goals after {self.log.goals[self._next_goal + k - 1].name} unreachable "
-                          f"({err.reason}): going that far")
+            return self._no_plan(now, est, f"{reason}; no plan: {err}")
+        plan, err = rung.plan, rung.refused
+        if rung.untimed:
+            self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(err)})
+        elif rung.goals is not None:
+            k = len(plan.goal_events)
+            self.log.events.append({"t_s": now, "event": "partial_plan", "goals": k, "reason": str(err)})
+            reason = (f"{reason}; goals after {self.log.goals[self._next_goal + k - 1].name} unreachable "
+                      f"({err.reason}): going that far")
         self.log.escalations.append(Escalation(now, "replan", reason, time.perf_counter() - t0))
         if was_stopped:  # resumed (a retry, a goal change or an obstacle event found a plan)
             self.log.escalations.append(Escalation(now, "resume", "a plan exists again"))
             self.estimator.reset_disturbance()  # whatever held the arm while it was stopped is not a disturbance
             self._retry_period = RETRY_S
-        self._partial = partial
-        self._stopped = False
-        self._retreating = False
+        flying = Mode.PARTIAL if rung.goals is not None else Mode.FLYING
         self.plan = plan
         self._seg = 0
         self._executed = [start_s]
         self.log.plans.append({"t_s": now, "nodes": list(plan.nodes), "times_s": plan.schedule.times_s.tolist(),
                                "goal_events": list(plan.goal_events), "source": str(plan.source)})
         if plan.n_segments == 0:
+            self._set(flying)
             self._arrive_all(now)
             return True
         self._reach(now, 0)
         if start_s > now:  # dispatch withheld until start_s: the arm waits at rest where it is
+            self._hold(flying)
             self._seed_segment(start_s)
         else:
+            self._set(flying)
             self._seed_segment(now, x)
         return True
-
-    def _prefix_plan(self, goals: list, q, windows: dict, start_s: float):
-        """The longest reachable head of ``goals`` (windows kept where they still hold), or None.
-
-        A later goal being blocked should not keep the arm from the earlier ones: it goes as far as it can and
-        waits there for the rest (paper §4: the executive keeps the task going while it can).
-        """
-        for k in range(len(goals) - 1, 0, -1):
-            head = {i: w for i, w in windows.items() if i < k}
-            for win in (head, {}):
-                try:
-                    return self.wb.plan_route(goals[:k], start=q, windows=win, start_s=start_s,
-                                              shortcut=self.shortcut)
-                except PlanningError:
-                    continue
-        return None
 
     def _remaining_goals(self) -> list:
         done = sum(1 for g in self.log.goals if g.reached)
@@ -699,7 +713,7 @@ class Executive:
 
     def _no_plan(self, now: float, est, reason: str) -> bool:
         """No plan to the goals: back off to a node the arm came through (away from what blocked it), else stop."""
-        if self._stopped or self._retreating:
+        if self._mode in (Mode.STOPPED, Mode.RETREATING, Mode.YIELDED):
             self._retry_at = now + RETRY_S
             return False
         back = [v for v in reversed(self.plan.nodes[: self._seg + 1]) if v >= 0] if self.plan is not None else []
@@ -710,10 +724,9 @@ class Executive:
                 continue
             self.log.escalations.append(Escalation(now, "stop", f"{reason}; retreating to node {v}"))
             self.plan, self._seg, self._executed = plan, 0, [now]
-            self._retreating = True
+            self._set(Mode.RETREATING)
             self._retry_at = now + RETRY_S
             if plan.n_segments == 0:
-                self._retreating = False
                 return self._stop(now, est, reason)
             self._seed_segment(now, np.concatenate([est.q, est.qd]))
             return False
@@ -722,9 +735,10 @@ class Executive:
     def _stop(self, now: float, est, reason: str) -> bool:
         """No plan: brake to rest within the limits where the arm is, and retry periodically."""
         self._brake(now, est)
-        if not self._stopped:
+        if not self._mode.stopped:
             self.log.escalations.append(Escalation(now, "stop", reason))
-        self._stopped = True
+        if self._mode is not Mode.YIELDED:
+            self._set(Mode.YIELDED if self._mode is Mode.DONE else Mode.STOPPED)
         self._retry_at = now + RETRY_S
         return False
 
@@ -766,7 +780,7 @@ class Executive:
         self._goals[index] = pose
         self.log.goals[index].name = pose
         self.log.events.append({"t_s": now, "event": "goal_change", "goal": index, "pose": pose})
-        if not self.log.goals[index].reached and not self._done:
+        if not self.log.goals[index].reached and not self._mode.done:
             est = self.estimator.estimate
             self._replan(now, est, f"goal {index} changed to {pose}")
 
@@ -778,8 +792,8 @@ class Executive:
         yields and brakes where the box leaves it (a stop; there is nothing left to plan for)."""
         if self.plan is None:
             return
-        if self._done:
-            if not self._stopped:
+        if self._mode.done:
+            if self._mode is Mode.DONE:
                 est = self.estimator.estimate
                 if self.wb.clearance(est.q) <= 0.0:
                     self._stop(self.plant.t, est, f"obstacle {moved_box_name} is on the arm after the task")
@@ -792,12 +806,11 @@ class Executive:
         if blocked or local_blocked:
             est = self.estimator.estimate
             what = f"edge {blocked[0]}" if blocked else "a local tube"
-            if self._retreating:  # the retreat itself is blocked: stop where we are
-                self._retreating = False
+            if self._mode is Mode.RETREATING:  # the retreat itself is blocked: stop where we are
                 self._stop(now, est, f"obstacle {moved_box_name} blocks the retreat")
                 return
             self._replan(now, est, f"obstacle {moved_box_name} blocks {what} of the plan")
-        elif self._stopped:
+        elif self._mode is Mode.STOPPED:
             if now >= self._last_retry_s + RETRY_S:
                 self._try_resume(now, self.estimator.estimate)
             else:  # the world changed: do not wait out a long back-off

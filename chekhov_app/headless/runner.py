@@ -1,8 +1,8 @@
 """Headless runs: a scene's task with a scenario's scripted disturbances, faster than real time, as a report.
 
-The runner is the thin front the tests and benchmarks use (the browser UI is the other): it builds the Workbench
-(planning, obstacles), the MuJoCo Plant (physics) and the Executive, feeds the scenario's events at their times,
-and turns the executive's log into the JSON report described in the README.
+The runner is the thin front the tests and benchmarks use (the browser UI is the other): a loop over one
+``executive.Session`` (the MuJoCo plant and the executive), feeding it the scenario's events at their times, and
+turning the executive's log into the JSON report described in the README.
 """
 
 from __future__ import annotations
@@ -22,9 +22,10 @@ import numpy as np
 
 from ..errors import CompileError, PlanningError, SceneError
 from ..executive.executive import Executive
+from ..executive.session import Session
+from ..scene.disturbance import ModelError, Noise, ObstacleAdd
 
 TRACE_EVERY = 10  # control cycles between trace samples (100 Hz) when traces are kept (plots, --trace)
-OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the planner while one moves (50 Hz)
 SETTLE_S = 0.5  # simulated after the last arrival, so a late overshoot would still be seen
 DISTURBED_SETTLE_S = 2.0  # simulated after a disturbance that comes once the task is done
 AT_REST_RAD_S = 0.05  # a run ends once settled at rest (a tube's goal box admits +-0.05 rad/s), or at its limit
@@ -120,36 +121,35 @@ class _RunState:
 
     wb: Any = None
     plant: Any = None
-    ex: Executive | None = None
+    session: Session | None = None
     t_wall: float | None = None
     t_cpu: float | None = None
     cpu_s: float | None = None
     bar: Any = None
 
+    @property
+    def ex(self) -> Executive | None:
+        return None if self.session is None else self.session.ex
+
 
 def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progress):
-    from ..sim import Plant
-    from ..sim.plant import SPARE_SLOTS
     from ..workbench import Workbench
 
     disturbances = sorted(scenario.disturbances if scenario else (), key=lambda d: d.at_s)
     wb = state.wb = workbench or Workbench(scene)
-    model_error = next((d for d in disturbances if d.kind == "model_error" and d.at_s == 0.0), None)
-    noise = next((d for d in disturbances if d.kind == "noise" and d.at_s == 0.0), None)
-    adds = sum(d.kind == "obstacle_add" for d in disturbances)  # every added box needs a slot of its own
-    plant = state.plant = Plant(wb.robot, wb.scene, seed=spec.seed,
-                                model_error=tuple(model_error.mass_scale) if model_error else None,
-                                noise_rad=noise.q_std_rad if noise else 0.0, spare_slots=max(SPARE_SLOTS, adds))
-    q0 = np.asarray(wb.nodes[wb.node_names[task.start]], float)
-    plant.reset(q0)
-    wb.current_q = q0.copy()
-    ex = state.ex = Executive(wb, plant, trace_every=spec.trace_every, **({} if spec.shortcut else {"shortcut": 0}))
-    goals = [g.pose for g in task.goals]
-    windows = {i: g.window for i, g in enumerate(task.goals) if g.window is not None}
+    # what acts from the first instant is built into the plant; every added box needs a slot of its own
+    model_error = next((d for d in disturbances if isinstance(d, ModelError) and d.at_s == 0.0), None)
+    noise = next((d for d in disturbances if isinstance(d, Noise) and d.at_s == 0.0), None)
+    adds = sum(isinstance(d, ObstacleAdd) for d in disturbances)
+    session = state.session = Session.mujoco(
+        wb, wb.nodes[wb.node_names[task.start]], seed=spec.seed, spare_slots=adds,
+        model_error=tuple(model_error.mass_scale) if model_error else None, noise_rad=noise.q_std_rad if noise else 0.0,
+        trace_every=spec.trace_every, shortcut=None if spec.shortcut else 0)
+    plant = state.plant = session.plant
     head["roadmap"] = {"nodes": int(len(wb.nodes)), "edges": int(len(wb.edges))}
     t_plan = time.perf_counter()
     try:
-        ex.start(goals, start=task.start, duration=task.duration, windows=windows, goal_names=goals)
+        ex = session.start_task(task)
     except PlanningError as err:
         report = {**head, "outcome": Outcome.INFEASIBLE, "reason": err.reason, "message": str(err),
                   "goals": [{"name": g.pose, "reached": False, "arrival_s": None, "window": list(g.window) if g.window else None,
@@ -170,7 +170,6 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
     hard_limit = limit + MAX_EXTENSION_S if spec.max_sim_s is None else limit
     seen_plan = ex.plan
     pending = list(disturbances)
-    moving: dict[str, float] = {}
     bar = None
     if progress:
         from tqdm import tqdm
@@ -181,7 +180,7 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
     next_at = pending[0].at_s if pending else math.inf
     quiet_from = 0.0  # when the last scripted disturbance has finished acting
     stopped_from = None  # since when the executive has been stopped
-    step = ex.step
+    step = session.step
     while True:  # one control cycle per pass; kept lean, it runs 1000 times per simulated second
         now = plant.t
         if now >= limit:
@@ -189,14 +188,12 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
         if now + 1e-9 >= next_at:
             while pending and pending[0].at_s <= now + 1e-9:
                 d = pending.pop(0)
-                _apply(d, ex, wb, plant, moving)
+                session.handle(d)
                 quiet_from = max(quiet_from, now + (getattr(d, "duration_s", 0.0) or 0.0))
                 if ex.done:  # disturbed after arriving: the arm holds its last goal; see it back at rest
                     settle_until = max(settle_until if math.isfinite(settle_until) else 0.0,
                                        now + (getattr(d, "duration_s", 0.0) or 0.0) + DISTURBED_SETTLE_S)
             next_at = pending[0].at_s if pending else math.inf
-        if moving and ex.log.cycles % OBSTACLE_EVERY == 0:
-            _sync_moving(ex, wb, plant, moving)
         step()
         if ex.plan is not seen_plan:
             seen_plan = ex.plan
@@ -209,12 +206,12 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
                 # Stopped with the script played out: nothing will change the world any more, so after
                 # STOPPED_WAIT_S of failed retries at rest the run ends (the report says "stopped").
                 stopped_from = t if stopped_from is None else stopped_from
-                if (t >= max(stopped_from, quiet_from) + STOPPED_WAIT_S and not pending and not moving
+                if (t >= max(stopped_from, quiet_from) + STOPPED_WAIT_S and not pending and not session.moving
                         and _at_rest(plant)):
                     break
             else:
                 stopped_from = None
-        elif t >= settle_until and not pending and not moving and _at_rest(plant):
+        elif t >= settle_until and not pending and not session.moving and _at_rest(plant):
             break
         if bar is not None and t - last_bar >= 0.1:
             bar.update(round(min(t, bar.total) - last_bar, 1))
@@ -294,46 +291,6 @@ def _error_report(head: dict[str, Any], task, state: _RunState, err: Exception) 
     report.setdefault("contact_count", 0)
     report.setdefault("real_time_factor", None)
     return report
-
-
-def _apply(d, ex: Executive, wb, plant, moving: dict[str, float]) -> None:
-    kind = d.kind
-    if kind == "push":
-        ex.push(d.link, d.force_n, d.torque_nm, d.duration_s)
-    elif kind == "delay":
-        ex.delay(d.duration_s)
-    elif kind == "freeze":
-        ex.freeze(d.duration_s)
-    elif kind == "goal_change":
-        ex.change_goal(d.goal, d.pose)
-    elif kind == "obstacle_move":
-        wxyz = d.wxyz if d.wxyz is not None else tuple(wb.obstacles[d.name].wxyz)
-        if d.duration_s > 0:
-            plant.move_obstacle(d.name, d.position, wxyz, duration_s=d.duration_s)
-            moving[d.name] = plant.t + d.duration_s
-        else:
-            plant.move_obstacle(d.name, d.position, wxyz)
-            ex.obstacle_event(wb.move_obstacle(d.name, d.position, wxyz), d.name)
-    elif kind == "obstacle_add":
-        plant.add_obstacle(d.box)
-        ex.obstacle_event(wb.add_obstacle(d.box), d.box.name)
-    elif kind == "obstacle_remove":
-        plant.remove_obstacle(d.name)
-        ex.obstacle_event(wb.remove_obstacle(d.name), d.name)
-    elif kind == "model_error":
-        plant.set_model_error(tuple(d.mass_scale))
-    elif kind == "noise":
-        plant.noise_rad = d.q_std_rad
-    ex.log.events.append({"t_s": plant.t, "event": f"scenario:{kind}"})
-
-
-def _sync_moving(ex: Executive, wb, plant, moving: dict[str, float]) -> None:
-    """Obstacles moving in the plant are reported to the planner every OBSTACLE_EVERY cycles (the perception rate)."""
-    for name, until in list(moving.items()):
-        pos, wxyz = plant.obstacle_pose(name)
-        ex.obstacle_event(wb.move_obstacle(name, tuple(pos), tuple(wxyz)), name)
-        if plant.t >= until:
-            del moving[name]
 
 
 def write_report(report: dict[str, Any], path: Path) -> None:

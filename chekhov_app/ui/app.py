@@ -55,7 +55,9 @@ from ..errors import ChekhovError, PlanningError, SceneError
 from ..robot.limits import NDOF
 from ..scene import Box, Delay, Freeze, GoalChange, Pose, Push
 from .bounds import InputBounds, check_bindable, one_line, save_target
-from .driver import Driver, DriverEvent, KinematicPreviewDriver
+from ..executive.modes import Mode
+from .driver import Driver, DriverEvent
+from .executive_driver import KinematicPreviewDriver
 from .sim import SimLoop, SimSnapshot
 from .tasks import TaskRun
 from .views import (ARM, EDGE_CHUNK, GHOST_BAD, GHOST_OK, GHOST_TARGET, ArmView, ObstacleView, PlanDrawing, PlanView,
@@ -69,8 +71,6 @@ NEW_BOX_SIZE_M = (0.12, 0.12, 0.12)
 NEW_BOX_POSITION = (0.45, 0.0, 1.35)
 RESTORE_QUIET_S = 0.3  # obstacle stillness before the deferred all-pairs restore runs
 FIGURES_EVERY_S = 0.25  # the live figures are redrawn at most this often (they are not part of an event's answer)
-#: Planning failures that no relaxation of the timing can fix.
-_STRUCTURAL = ("blocked", "disconnected", "unknown_pose", "collision", "bad_input", "limits")
 #: A new pose whose joints are all within this of a roadmap node's [rad] is that node (a tube needs two configurations).
 SAME_POSE_RAD = 1e-3
 #: Why the tool gizmo's spot cannot be a pose, by IK failure (robot.ik.IKResult.reason) or bounds refusal.
@@ -141,8 +141,9 @@ class WorkbenchApp:
         self.scene_file = Path(path).resolve() if path is not None else None
         self.scene_dir = self.scene_file.parent if self.scene_file is not None else None  # the only folder saves go to
         self.frame_hz = float(frame_hz)
-        self.driver: Driver = driver or KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
-        self._self_planning = bool(getattr(self.driver, "plans_itself", False))  # the executive plans on its own
+        # The driver is one executive.Session (the preview: on a kinematic plant): it plans, flies and replans; the
+        # UI hands it the task and the obstacle changes and draws what it flies (no planner of its own).
+        self.driver: Driver = driver or KinematicPreviewDriver(wb)
         self._exec_offset = 0  # task goals reached before the executive's current task started
         self._exec_t0 = self._exec_clock0 = 0.0  # sim time and task clock at that start
         self._scheduled: dict[int, float] = {}  # executive goal index -> scheduled task-time arrival
@@ -167,8 +168,7 @@ class WorkbenchApp:
         self.plan_seq = 0
         self.task: TaskRun | None = None
         self.loop = False
-        self._rest_node = self._node_at(wb.current_q)
-        self._plan_t0 = 0.0  # task time at which the current plan's clock starts
+        self._rest_node = self._node_at(wb.home_q)
         self._ik_q: np.ndarray | None = None
         self._ik_ok = False
         self._ik_why: str | None = None  # key of _IK_WHY while the gizmo's spot cannot be a pose
@@ -254,8 +254,8 @@ class WorkbenchApp:
         self.roadmap = RoadmapView(s.scene, chunk=self._edge_chunk)
         self._rebuild_roadmap()
         self.plan_view = PlanView(s.scene)
-        self.arm.set_q(wb.current_q, force=True)
-        tool = self._robot.fk(wb.current_q)
+        self.arm.set_q(wb.home_q, force=True)
+        tool = self._robot.fk(wb.home_q)
         self.tool_gizmo = s.scene.add_transform_controls("/author/tool", scale=0.2, position=tool[:3, 3],
                                                          wxyz=_wxyz(tool[:3, :3]), visible=False)
 
@@ -489,7 +489,7 @@ class WorkbenchApp:
         # The new plan is drawn in its own batch (_show_plan); recolour, status and figures go as one batch.
         # Only the delta goes out: the roadmap chunks whose edges flipped, the status line, and a plan if it
         # changed; the figures follow at most every FIGURES_EVERY_S (the frame loop asks for them).
-        changed_plan = self._replan_after(report)
+        changed_plan = self._obstacle_to_driver(report)
         with self.server.atomic():
             self.roadmap.apply_delta(report.blocked, report.freed)
             ui_ms = (time.perf_counter() - t_submit) * 1e3
@@ -530,7 +530,7 @@ class WorkbenchApp:
         """What the arm does now. With the executive in real time: the latest snapshot (no wait for the sim lock,
         which an in-step plan may hold; the executive plans from its own state anyway); else the driver's own
         answer (the preview's state changes with every plan handed to it, between two snapshots)."""
-        if self._self_planning and self.sim.running:
+        if self.sim.running:
             return self.sim.snapshot
         return self.driver.state()
 
@@ -553,89 +553,23 @@ class WorkbenchApp:
         else:
             self.wb.set_active(start, names[goal])
 
-    def _replan_after(self, report) -> bool:
-        """Bring the plan up to date after an obstacle event; True when the drawn plan changed."""
-        if self._self_planning:
-            self.driver.obstacle_event(report)
-            if self.plan is None and self.task is not None and self.task.next_goal is not None:
-                return self._start_executive()  # no plan existed when the task started: try again now
-            return self._sync_executive_plan()
+    def _obstacle_to_driver(self, report) -> bool:
+        """Hand an obstacle event to the driver (its session mirrors the box into the plant and tells the
+        executive, which replans when its plan is blocked); True when the drawn plan changed."""
+        self.driver.obstacle_event(report)
         run = self.task
-        if run is None or run.next_goal is None:
-            return False
-        st = self.driver.state()
-        blocked_now = self._blocked_in_plan(st)
-        if blocked_now == "current":
-            return self._plan_task(from_state=True, why="the segment being flown is blocked")
-        if self.plan is not None and not blocked_now:
-            nxt = self._remaining_to_next_goal(st)
-            if report.active_path is None or not report.active_path or nxt == [int(v) for v in report.active_path]:
-                return False  # nothing blocked and still the exact shortest path
-        return self._plan_task(from_state=self._replan_start() is None, why="obstacle event")
+        if run is not None and run.next_goal is not None and self.driver.mode is Mode.IDLE:
+            return self._start_executive()  # no plan existed when the task started: try again now
+        changed = self._sync_executive_plan()
+        self._take_driver_events()
+        return changed
 
-    def _blocked_in_plan(self, st) -> str:
-        """"current" if the segment being flown is blocked, "ahead" if a later one is, else ""."""
-        if self.plan is None:
-            return ""
-        w = self.wb.edge_weights()
-        first = st.segment if st.running and st.plan_seq == self.plan_seq else 0
-        for j, e in enumerate(self.plan.edge_ids[first:], start=first):
-            if e >= 0 and not math.isfinite(w[e]):
-                return "current" if j == first and st.running and st.plan_seq == self.plan_seq else "ahead"
-        return ""
-
-    def _remaining_to_next_goal(self, st) -> list[int]:
-        p = self.plan
-        k0 = st.segment + 1 if st.running and st.plan_seq == self.plan_seq else 0
-        ends = [k for k in p.goal_events if k >= k0] if p.goal_events else [len(p.nodes) - 1]
-        k1 = ends[0] if ends else len(p.nodes) - 1
-        return [int(v) for v in p.nodes[k0:k1 + 1]]
-
-    def _plan_task(self, *, from_state: bool = False, why: str = "") -> bool:
-        """(Re)plan the rest of the running task as one route (Workbench.plan_route) and fly it. ``from_state``
-        plans from the arm's configuration itself (off the graph), not from the node it heads to."""
-        run = self.task
-        if run is None or run.next_goal is None:
-            return False
-        if self._self_planning:
-            return self._start_executive()
-        st = self.driver.state()
-        start = None if from_state else self._replan_start()
-        ahead = st.segment_left_s if start is not None and st.running else 0.0
-        route = run.route(self._task_time() + ahead)
-        for msg in route.dropped:
-            self._event(f"escalation: {msg}; planning the rest without it")
-        if start is None:  # from where the arm is (the UI never writes wb.current_q: the arm's q is the sim's)
-            start = np.array(st.q, float)
-        try:
-            try:
-                plan = self.wb.plan_route(list(route.goals), start=start, duration=route.duration,
-                                          windows=route.windows, windows_by="goal")
-            except PlanningError as err:
-                if route.windows is None and route.duration is None or err.reason in _STRUCTURAL:
-                    raise
-                self._event(f"escalation: {err}; flying the route untimed")
-                plan = self.wb.plan_route(list(route.goals), start=start)
-        except PlanningError as err:
-            self._hold(str(err))
-            return True
-        if from_state and why:
-            self._event(f"escalation: {why}; replanned from the arm's state")
-        self._fly(plan, ahead_s=ahead if start is not None and st.running else 0.0)
-        return True
-
-    def _fly(self, plan, *, ahead_s: float = 0.0) -> None:
-        self.plan_seq += 1
-        self.driver.set_plan(plan, seq=self.plan_seq)
-        self._plan_t0 = self._task_time() + ahead_s
-        self._rest_node = None
-        self._show_plan(plan)
-        if plan.n_segments == 0:
-            self._rest_node = int(plan.nodes[-1]) if plan.nodes[-1] >= 0 else self._node_at(self.driver.state().q)
-        for _ in range(plan.goal_events.count(0)):  # goals the arm is already at: reached now
-            if self.plan is not plan:
-                break
-            self._reach_goal(plan, 0)
+    def _take_driver_events(self) -> None:
+        """Handle what the driver did in the call just made (a stop, goals reached at once) now, not a frame later
+        (in real time these come with the next snapshot instead; each event reaches the UI once either way)."""
+        events = self.driver.poll_events()
+        if events:
+            self._on_driver_events([(0, self._now(), ev) for ev in events])
 
     def _show_plan(self, plan) -> None:
         self.plan = plan
@@ -649,21 +583,16 @@ class WorkbenchApp:
     # ------------------------------------------------------------------------------ executive driver
 
     def _start_executive(self) -> bool:
-        """Hand the rest of the task to a self-planning driver (the executive): it plans, flies and replans."""
+        """Hand the rest of the task to the driver's session: its executive plans, flies and replans (the fallback
+        ladder, the windows shifted by the task time already gone, is the executive's). False: nothing to fly."""
         run = self.task
-        route = run.route(self._task_time())
-        for msg in route.dropped:
-            self._event(f"escalation: {msg}; planning the rest without it")
+        if run is None or run.next_goal is None:
+            return False
+        route = run.route()
         self.plan_seq += 1
         try:
-            try:
-                self.driver.start_task(route.goals, duration=route.duration, windows=route.windows,
-                                       goal_names=list(route.goals), seq=self.plan_seq)
-            except PlanningError as err:
-                if route.windows is None and route.duration is None or err.reason in _STRUCTURAL:
-                    raise
-                self._event(f"escalation: {err}; flying the route untimed")
-                self.driver.start_task(route.goals, goal_names=list(route.goals), seq=self.plan_seq)
+            self.driver.start_task(route.goals, duration=route.duration, windows=route.windows,
+                                   goal_names=list(route.goals), seq=self.plan_seq, elapsed_s=self._task_time())
         except PlanningError as err:
             self._hold(str(err))
             return True
@@ -672,6 +601,7 @@ class WorkbenchApp:
         self._scheduled = {}
         self._rest_node = None
         self._sync_executive_plan(fresh=True)
+        self._take_driver_events()  # goals the arm is already at were reached in the start itself
         return True
 
     def _sync_executive_plan_job(self) -> None:
@@ -680,7 +610,7 @@ class WorkbenchApp:
 
     def _status_after_replan(self) -> None:
         """The driver's replan finished (with or without a new plan): the status line stops saying replanning."""
-        if self._self_planning and self.wb.last_report is not None:
+        if self.wb.last_report is not None:
             self._sync_executive_plan()
             self._status_plan(changed=False)
 
@@ -688,8 +618,14 @@ class WorkbenchApp:
         """Draw the executive's current plan if it changed (it replans on its own); True when it did. ``fresh``
         asks the driver (waiting for the sim lock) instead of reading the latest snapshot (right after a start)."""
         plan = self.sim.snapshot.plan if self.sim.running and not fresh else self.driver.plan()
-        if plan is None or plan is self.plan:
+        if plan is self.plan:
             return False
+        if plan is None:  # stopped without a plan to the goals (the executive retries): nothing is drawn
+            if self.task is None:
+                return False
+            self.plan = None
+            self._post_drawing(None)
+            return True
         if self.task is not None:
             n = len(self.task.goals) - self._exec_offset if self.task.timed else 1
             first = n - len(plan.goal_events)  # the executive plans the goals it has not reached yet
@@ -735,6 +671,7 @@ class WorkbenchApp:
         self._event(f"task {run.name!r}: done")
         self.task = None
         self.plan = None
+        self._rest_node = self._node_at(self._arm_state().q)  # the node it rests at (a kinematic arm: exactly)
         self.driver.set_plan(None, seq=self.plan_seq)
         self._post_drawing(None)
         with self.server.atomic():
@@ -757,7 +694,7 @@ class WorkbenchApp:
         else:
             text = (f" · plan {len(self.plan.nodes)} nodes, {self.plan.duration_s:.2f} s from {self.plan.source}"
                     f"{' (new)' if changed else ''}")
-        if self._self_planning and self.task is not None:
+        if self.task is not None:
             world = getattr(self.driver, "plan_world", 0)
             text += f" · current at replan {world}" if world else ""
             if getattr(self.driver, "planning", False):
@@ -797,7 +734,7 @@ class WorkbenchApp:
         else:
             self._event(f"task {run.name!r}: " + (f"approaching the start pose {run.start!r}" if run.phase == "approach"
                                                   else f"to {run.next_goal!r}"))
-        self._plan_task(from_state=self._replan_start() is None)
+        self._start_executive()
         self._status_plan()
 
     def _pause(self, paused: bool | None) -> None:
@@ -818,37 +755,13 @@ class WorkbenchApp:
 
     def _on_driver_events(self, events: list[tuple[int, float, DriverEvent]]) -> None:
         for _, at_s, ev in events:
-            if self._self_planning:
-                if ev.kind == "goal":
-                    self._executive_goal(ev, at_s)
-                elif ev.kind == "escalation":
-                    self._event(f"escalation: {ev.message}")
-                    self._sync_executive_plan()
-                continue
-            if ev.kind in ("arrival", "done"):
-                if ev.plan_seq == self.plan_seq and self.plan is not None:
-                    self._arrived(ev, at_s)
-            elif ev.kind in ("escalation", "disturbance", "info"):
+            if ev.kind == "goal":
+                self._executive_goal(ev, at_s)
+            elif ev.kind == "escalation":
+                self._event(f"escalation: {ev.message}")
+                self._sync_executive_plan()
+            elif ev.kind in ("disturbance", "info"):
                 self._event(f"{ev.kind}: {ev.message}")
-
-    def _arrived(self, ev: DriverEvent, at_s: float) -> None:
-        plan = self.plan
-        if ev.kind == "done":
-            self._rest_node = ev.node if ev.node >= 0 else self._node_at(self.driver.state().q)
-        hits = plan.goal_events.count(ev.event) if plan.goal_events else int(ev.kind == "done")
-        for _ in range(hits):
-            if self.plan is not plan:
-                break
-            self._reach_goal(plan, ev.event, at_s)
-
-    def _reach_goal(self, plan, event: int, at_s: float | None = None) -> None:
-        """The arm reached the task's next goal at ``plan`` event ``event`` (at sim time ``at_s``, default now):
-        log it, advance, plan what follows."""
-        run = self.task
-        if run is None or run.next_goal is None:
-            return
-        self._goal_reached(run, lambda: self._plan_t0 + float(plan.schedule.times_s[event] - plan.schedule.times_s[0]),
-                           self._plan_task, self._now() if at_s is None else at_s)
 
     def _disturb(self, d) -> None:
         ev = self.driver.apply(d)  # returned, not queued: listed once, here
@@ -865,11 +778,9 @@ class WorkbenchApp:
         old = run.goals[run.reached]
         run.goals[run.reached] = pose
         self._event(f"goal change: goal {run.reached} {old!r} → {pose!r}")
-        if self._self_planning:
-            self.driver.change_goal(run.reached - self._exec_offset, pose)
-            self._sync_executive_plan()
-        else:
-            self._plan_task(why="goal change")
+        self.driver.change_goal(run.reached - self._exec_offset, pose)
+        self._sync_executive_plan()
+        self._take_driver_events()
         self._status_plan()
 
     # ------------------------------------------------------------------------------ poses
@@ -1212,7 +1123,7 @@ class WorkbenchApp:
         self.frame_count += 1
         if snap.event_count > self._events_seen:
             self.worker.submit(self._consume_events, key="driver-events")
-        if snap.plan_id != self._plan_id_seen and self._self_planning:
+        if snap.plan_id != self._plan_id_seen:
             self._plan_id_seen = snap.plan_id
             self.worker.submit(self._sync_executive_plan_job, key="sync-plan")  # the executive replanned
         if snap.planning != self._planning_seen:

@@ -40,8 +40,7 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
     from ..workbench import Workbench
     from .app import WorkbenchApp, host_warning
     from .bounds import check_bindable
-    from .driver import KinematicPreviewDriver
-    from .executive_driver import ExecutiveDriver
+    from .executive_driver import ExecutiveDriver, KinematicPreviewDriver
 
     if driver not in DRIVERS:
         raise ChekhovError(f"driver: {driver!r} is not one of {', '.join(DRIVERS)}")
@@ -61,7 +60,7 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
     print(f"chekhov serve: {scene}: roadmap {wb.roadmap_source}, {len(wb.nodes)} nodes, {len(wb.edges)} edges "
           f"({time.perf_counter() - t0:.1f} s)")
     arm = (ExecutiveDriver(wb, shortcut=None if shortcut else 0) if driver == "executive"
-           else KinematicPreviewDriver(wb.mujoco_model(), wb.current_q))
+           else KinematicPreviewDriver(wb, shortcut=None if shortcut else 0))
     try:
         app = WorkbenchApp(wb, host=host, port=port, driver=arm)
     except OSError as err:

@@ -1,6 +1,9 @@
-"""The workbench's real driver: the MuJoCo WAM (``sim.Plant``) flown by the motion executive.
+"""The workbench's driver: one ``executive.Session`` (a plant flown by the motion executive) behind the UI's
+driver protocol. The plant is the MuJoCo WAM (``sim.Plant``), or for the preview (``KinematicPreviewDriver``) the
+kinematic one (``sim.KinematicPlant``: no dynamics, the arm is where the reference puts it) under the same
+executive: there is no second planner in the UI.
 
-Unlike the kinematic preview, this driver *plans itself*: the UI hands it the task's remaining goals
+The driver *plans itself*: the UI hands it the task's remaining goals
 (``start_task``) and every obstacle change (``obstacle_event``), and the executive plans, tracks, absorbs,
 reschedules and replans on its own (paper §4). The UI draws whatever plan the executive currently flies
 (``plan()``) and lists its escalations. ``step(dt)`` runs the executive's 1 ms control cycles for ``dt`` of
@@ -56,6 +59,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import PlanningError
+from ..scene.disturbance import GoalChange
 from .driver import DriverEvent, DriverState
 
 START_TOL_RAD = 0.02  # the arm may be this far (max over joints) from a precomputed plan's start to fly it
@@ -136,7 +140,7 @@ class _PlanDesk:
     def __getattr__(self, name):
         return getattr(self._wb, name)
 
-    def __setattr__(self, name, value):  # e.g. the executive's ``wb.current_q = ...``
+    def __setattr__(self, name, value):  # nothing the executive sets on its planner is the desk's own
         if name in _PlanDesk._OWN:
             object.__setattr__(self, name, value)
         else:
@@ -162,8 +166,8 @@ class _PlanDesk:
                 self.stats["in_step_plans"] += 1
                 self.stats["in_step_s"] += time.perf_counter() - t0
         start = kwargs.get("start")
-        if start is None:
-            start_q = np.array(self._wb.current_q, float)
+        if start is None:  # the executive always names its start; a bare call starts where the plant's arm is
+            start_q = np.array(self._plant.q, float)
         elif isinstance(start, (str, int, np.integer)):
             start_q = None
         else:
@@ -284,24 +288,28 @@ class _Swap:
 
 
 class ExecutiveDriver:
-    """MuJoCo plant + Executive behind the UI's driver protocol (plus the task-level calls it needs)."""
+    """One Session (plant + executive) behind the UI's driver protocol (plus the task-level calls it needs).
+
+    ``q0``: where the arm starts (default: the Workbench's home pose); ``kinematic``: the preview's plant."""
 
     name = "executive (MuJoCo)"
     plans_itself = True
 
-    def __init__(self, wb, *, seed: int = 0, shortcut: int | None = None):
-        from ..sim.plant import Plant
+    def __init__(self, wb, *, seed: int = 0, shortcut: int | None = None, q0=None, kinematic: bool = False):
+        from ..executive.session import Session
 
         self.wb = wb
         self.shortcut = shortcut  # Executive(shortcut=...); None keeps the executive's default
-        self.plant = Plant(wb.robot, wb.scene, seed=seed)
-        self.plant.reset(np.asarray(wb.current_q, float))
-        self.ex = None
+        q0 = np.asarray(wb.home_q if q0 is None else q0, float)
+        self.session = (Session.kinematic(wb, q0, shortcut=shortcut) if kinematic
+                        else Session.mujoco(wb, q0, seed=seed, shortcut=shortcut))
+        self.plant = self.session.plant
         self._desk = _PlanDesk(wb, self.plant)
+        self.session.planner = self._desk  # the executive plans through the desk (off the sim lock in real time)
+        self._seen_events = 0
         self._lock = threading.RLock()  # the sim lock: stepping, and every read or change of plant / executive
-        # The Workbench's own lock, only ever try-acquired here (see _with_world). A public Workbench.try_lock()
-        # would be better than reading the attribute; without it the waits are plain blocking ones.
-        self._world_lock = getattr(wb, "_lock", None)
+        # The Workbench's own lock (``Workbench.lock``), only ever try-acquired here (see _with_world).
+        self._world_lock = wb.lock
         self._events: list[DriverEvent] = []
         self._seen_goals = 0
         self._seen_esc = 0
@@ -390,28 +398,39 @@ class ExecutiveDriver:
         return {**self.stats, **self._desk.stats, "horizon_s": round(self._horizon(), 3)}
 
     # ------------------------------------------------------------------ task level
-    def start_task(self, goals, *, duration=None, windows=None, goal_names=None, seq: int = 0) -> None:
-        """Plan and dispatch ``goals`` from the arm's state; PlanningError if no plan exists."""
-        from ..executive.executive import Executive
+    @property
+    def ex(self):
+        """The executive of the session's task (None: no task)."""
+        return self.session.ex
 
-        kw = {} if self.shortcut is None else {"shortcut": self.shortcut}
+    @property
+    def mode(self):
+        return self.session.mode
+
+    def start_task(self, goals, *, duration=None, windows=None, goal_names=None, seq: int = 0,
+                   elapsed_s: float = 0.0) -> None:
+        """Plan and dispatch ``goals`` from the arm's state, the task clock started ``elapsed_s`` ago; PlanningError
+        if no plan exists. A first plan refused for its timing is flown untimed (the executive's ladder; the events
+        list says so)."""
         goals = list(goals)
 
         def act() -> None:
-            ex = Executive(self._desk, self.plant, **kw)
-            ex.start(goals, duration=duration, windows=windows, goal_names=goal_names)
-            self.ex, self._seq = ex, seq
-            self._seen_goals = self._seen_esc = 0
+            self.session.start(goals, duration=duration, windows=windows, goal_names=goal_names, relax_timing=True,
+                               elapsed_s=elapsed_s)
+            self._seq = seq
+            self._seen_goals = self._seen_esc = self._seen_events = 0
+            self._collect()  # goals the arm is already at are reached by the start itself
 
         self._run(_Request("start", act, shift_windows=False), wait=True)
 
     def stop_task(self) -> None:
         with self._lock:
-            self.ex = None
+            self.session.stop()
 
     def plan(self):
+        """The plan the executive flies (None: no task, or stopped without a plan to the goals)."""
         with self._lock:
-            return None if self.ex is None else self.ex.plan
+            return self.session.plan
 
     def obstacle_event(self, report) -> None:
         """Mirror a Workbench obstacle change into the physics and let the executive react to it.
@@ -429,21 +448,13 @@ class ExecutiveDriver:
                 self._cv.notify_all()
             return
         with self._lock:
-            self._mirror(report.name)
+            self.session.world_changed(report)
             if self.ex is not None:
-                self.ex.obstacle_event(report, report.name)
+                self._collect()  # what it did (a replan, a stop) is listed now, not at the next step
 
     def _mirror(self, name: str) -> None:
         """Put box ``name`` in the plant where the Workbench has it (or take it out), under the lock."""
-        box = self.wb.obstacles.get(name)
-        have = name in self.plant.obstacle_names
-        if box is None:
-            if have:
-                self.plant.remove_obstacle(name)
-        elif have:
-            self.plant.move_obstacle(name, box.position, box.wxyz)
-        else:
-            self.plant.add_obstacle(box)
+        self.session.mirror(name)
 
     def _obstacle_request(self, report) -> _Request:
         with self._lock:
@@ -452,7 +463,7 @@ class ExecutiveDriver:
 
         def act() -> None:
             if ex is not None and self.ex is ex:  # a task started since: the new executive saw the world then
-                ex.obstacle_event(report, name)
+                self.session.react(report)
 
         return _Request("obstacle", act, shift_windows=True)
 
@@ -462,9 +473,12 @@ class ExecutiveDriver:
         if ex is None:
             return
 
+        change = GoalChange(at_s=0.0, goal=int(index), pose=pose)
+
         def act() -> None:
             if self.ex is ex:
-                ex.change_goal(int(index), pose)
+                self.session.handle(change, origin="ui")
+                self._collect()
 
         self._run(_Request("goal", act, shift_windows=True), wait=True)
 
@@ -494,7 +508,7 @@ class ExecutiveDriver:
                     sw = self._swap
                     if sw is not None and self.plant.t >= sw.t_at - 0.5 * dt:
                         self._try_serve(sw)
-                    self.ex.step()
+                    self.session.step()
                 self._collect()
             return self.plant.q.copy()
 
@@ -515,22 +529,11 @@ class ExecutiveDriver:
             sw.served.set()
 
     def apply(self, disturbance) -> DriverEvent:
-        kind = getattr(disturbance, "kind", type(disturbance).__name__)
+        """The session acts on it (typed dispatch, ``Session.handle``); the event says what it did or why not."""
         with self._lock:
             t = self.plant.t
-            if kind == "push":
-                self.plant.push(int(disturbance.link), disturbance.force_n, disturbance.torque_nm, disturbance.duration_s)
-                ev = DriverEvent(t, "disturbance", f"push link {disturbance.link}: {list(disturbance.force_n)} N "
-                                 f"for {disturbance.duration_s:g} s")
-            elif kind in ("delay", "freeze") and self.ex is not None:
-                getattr(self.ex, kind)(float(disturbance.duration_s))
-                ev = DriverEvent(t, "disturbance", f"{kind} {disturbance.duration_s:g} s")
-            elif kind == "freeze":
-                self.plant.freeze(float(disturbance.duration_s))
-                ev = DriverEvent(t, "disturbance", f"freeze {disturbance.duration_s:g} s")
-            else:
-                ev = DriverEvent(t, "info", f"{kind}: needs a running task")
-            return ev
+            done = self.session.handle(disturbance, origin="ui")
+            return DriverEvent(t, "disturbance" if done.acted else "info", done.message)
 
     def poll_events(self) -> list[DriverEvent]:
         with self._lock:
@@ -804,6 +807,13 @@ class ExecutiveDriver:
             e = log.escalations[self._seen_esc]
             self._events.append(DriverEvent(e.t_s, "escalation", f"{e.level}: {e.reason}"))
             self._seen_esc += 1
+        while self._seen_events < len(log.events):  # what the ladder gave up on the way (timing, windows)
+            e = log.events[self._seen_events]
+            self._seen_events += 1
+            if e["event"] == "windows_dropped":
+                self._events.append(DriverEvent(e["t_s"], "escalation", f"{e['reason']}; flying the route untimed"))
+            elif e["event"] in ("window_missed", "deadline_missed"):
+                self._events.append(DriverEvent(e["t_s"], "escalation", e["reason"]))
         for i in range(self._seen_goals, len(log.goals)):
             g = log.goals[i]
             if not g.reached:
@@ -817,3 +827,17 @@ class ExecutiveDriver:
                                                 self._seq))
         if len(log.trace_q) > 1000:  # the UI only needs the latest sample; keep the log from growing for hours
             del log.trace_t[:-10], log.trace_q[:-10], log.trace_ref[:-10]
+
+
+class KinematicPreviewDriver(ExecutiveDriver):
+    """The preview: the same session and executive on a plant without dynamics (``sim.KinematicPlant``).
+
+    The arm follows the executive's reference exactly (zero tracking error by construction) and cannot be pushed;
+    a delay withholds the next dispatch and a freeze holds the arm, and the executive handles both as on the real
+    plant. Deterministic and cheap: what most UI tests run on, and ``chekhov serve --driver preview``.
+    """
+
+    name = "kinematic preview"
+
+    def __init__(self, wb, *, q0=None, shortcut: int | None = None):
+        super().__init__(wb, q0=q0, shortcut=shortcut, kinematic=True)

@@ -1,9 +1,8 @@
-"""A running task as the UI sees it: which goals are left and what their windows mean *now*.
+"""A running task as the UI sees it: an approach to its start pose, then its goals, and the task clock.
 
-Scene windows and the task duration are seconds from the task start. Whenever the UI (re)plans the rest of the
-task at task time ``now_s``, the remaining goals keep their absolute windows, shifted into the new plan's
-clock; a window that has already closed is dropped and reported, so the arm still finishes the task and the
-escalation is visible instead of the plan silently failing.
+Scene windows and the task duration are seconds from the task start. The UI hands the goals left to the driver's
+session together with how long ago the task clock started (``elapsed_s``); shifting the windows into a plan's
+clock, and reporting those already closed, is the executive's (one rule for every front, not a copy here).
 
 The task clock is the sim's (``SimSnapshot.sim_s``, which stops while paused): a run keeps only the sim time
 at which its clock started, so the sim thread never writes to it and the worker reads one consistent value.
@@ -16,12 +15,12 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class Route:
-    """What to hand ``Workbench.plan_route``: goals, windows by goal index, duration; plus what was dropped."""
+    """What to hand the session: goals left, their windows by index into ``goals`` and the task duration, both as
+    seconds from the task start (None: untimed)."""
 
     goals: tuple[str, ...]
     windows: dict[int, tuple[float, float]] | None
     duration: tuple[float, float] | None
-    dropped: tuple[str, ...] = ()
 
 
 @dataclass
@@ -66,30 +65,13 @@ class TaskRun:
             return self.start
         return self.goals[self.reached] if self.reached < len(self.goals) else None
 
-    def route(self, now_s: float) -> Route:
-        """The rest of the task planned at task time ``now_s`` (s from the task start)."""
+    def route(self) -> Route:
+        """The rest of the task: the untimed approach, or the goals not reached yet with their windows."""
         if self.phase == "approach":
             return Route((self.start,), None, None)
         left = tuple(self.goals[self.reached:])
-        windows: dict[int, tuple[float, float]] = {}
-        dropped = []
-        for i, pose in enumerate(left):
-            win = self.windows.get(self.reached + i)
-            if win is None:
-                continue
-            lo, hi = win[0] - now_s, win[1] - now_s
-            if hi < 0.0:
-                dropped.append(f"the window of goal {self.reached + i} ({pose!r}) closed {-hi:.2f} s ago")
-                continue
-            windows[i] = (max(lo, 0.0), hi)
-        duration = None
-        if self.duration is not None:
-            lo, hi = self.duration[0] - now_s, self.duration[1] - now_s
-            if hi < 0.0:
-                dropped.append(f"the task deadline passed {-hi:.2f} s ago")
-            else:
-                duration = (max(lo, 0.0), hi)
-        return Route(left, windows or None, duration, tuple(dropped))
+        windows = {i: self.windows[self.reached + i] for i in range(len(left)) if self.reached + i in self.windows}
+        return Route(left, windows or None, self.duration)
 
     def goal_reached(self, sim_s: float = 0.0) -> None:
         """Advance past the goal just reached at sim time ``sim_s`` (the start pose ends the approach and starts

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from chekhov_app.executive.modes import Mode
 from chekhov_app.headless.runner import RunSpec, run
 from chekhov_app.scene import Box, Freeze, Goal, ObstacleAdd, ObstacleMove, Push, Scenario, Task, load_scene
 from chekhov_app.workbench import Workbench
@@ -77,8 +78,7 @@ def _flying(world, start="ready"):
     wb.rollback(clean)
     plant = Plant(wb.robot, wb.scene, seed=0)
     q0 = np.asarray(wb.nodes[wb.node_names[start]], float)
-    plant.reset(q0)
-    wb.current_q = q0.copy()
+    plant.reset(q0)  # the executive plans from the plant's arm (it never reads the Workbench's current_q)
     return wb, plant, Executive(wb, plant, trace_every=0)
 
 
@@ -92,7 +92,7 @@ def test_a_shove_after_arrival_is_held_off_and_the_arm_returns_to_its_goal(world
     while plant.t < t_end:
         ex.step()
     goal = wb.nodes[wb.node_names["above_fixture"]]
-    assert ex.log.outcome == "completed" and not ex._stopped  # a finished task is not "held": it holds its goal
+    assert ex.log.outcome == "completed" and ex.mode is Mode.DONE  # a finished task is not "held": it holds its goal
     # back at the goal (it was left 2.2 rad away before the fix); dry wrist friction holds J7 ~0.02 rad off at rest
     assert np.abs(plant.q - goal).max() < 0.05 and np.abs(plant.qd).max() < 0.05
 
@@ -146,7 +146,6 @@ def test_a_start_inside_the_margin_is_not_replanned_by_every_far_obstacle_event(
             break
     assert q is not None
     plant.reset(q)
-    wb.current_q = q.copy()
     ex.start(["above_bin"], goal_names=["above_bin"])
     assert ex.plan.edge_ids[0] == -1
     parcel = np.asarray(wb.obstacles["parcel"].position)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from chekhov_app.scene import load_scene
-from chekhov_app.ui import WorkbenchApp
+from chekhov_app.ui import KinematicPreviewDriver, WorkbenchApp
 from chekhov_app.ui.views import BLOCKED_EDGE, GHOST_BAD, GHOST_OK
 
 
@@ -63,8 +63,8 @@ def test_page_draws_scene_roadmap_and_arm(ui, wb):
     assert ui.status_text.startswith("ready: ")
     # the live arm is posed at the current configuration: its hand body sits at pinocchio's hand frame
     names = ui.arm.body_names
-    pos, _ = ui.arm.body_poses(wb.current_q)
-    np.testing.assert_allclose(pos[names.index("hand")], wb.robot.fk(wb.current_q, "hand")[:3, 3], atol=1e-9)
+    pos, _ = ui.arm.body_poses(wb.home_q)
+    np.testing.assert_allclose(pos[names.index("hand")], wb.robot.fk(wb.home_q, "hand")[:3, 3], atol=1e-9)
 
 
 def test_run_task_flies_every_goal_on_schedule(ui, wb):
@@ -80,7 +80,16 @@ def test_run_task_flies_every_goal_on_schedule(ui, wb):
     assert any("done" in e for e in ui.events)
 
 
-def test_dragging_a_box_onto_the_plan_replans_and_recolours(ui, wb):
+def test_dragging_a_box_onto_the_plan_replans_and_recolours(wb):
+    # Roadmap paths, not shortcuts: a straight goto would have no segment 1 to block (as in test_executive_driver).
+    ui = WorkbenchApp(wb, port=0, driver=KinematicPreviewDriver(wb, shortcut=0), frame_loop=False).start()
+    try:
+        _drag_onto_plan(ui, wb)
+    finally:
+        ui.stop()
+
+
+def _drag_onto_plan(ui, wb):
     ui.request_pause(True)
     ui.request_goto("above_bin")
     settle(ui)
@@ -96,7 +105,8 @@ def test_dragging_a_box_onto_the_plan_replans_and_recolours(ui, wb):
     assert ui.plan is not plan0
     if ui.plan is not None:
         assert plan_edges_free(ui)
-        assert ui.plan.nodes[0] == plan0.nodes[1]  # spliced at the node the arm is heading to
+        # the preview's executive replans from where the arm is (paused: still at the start)
+        np.testing.assert_allclose(ui.plan.waypoints[0], ui.driver.plant.q, atol=1e-9)
         assert ui.plan_view.tool_path.shape != before_path.shape or not np.allclose(ui.plan_view.tool_path, before_path)
     else:
         assert any("escalation" in e for e in ui.events)
@@ -290,16 +300,23 @@ def test_an_internal_error_reaches_the_log_not_the_page(ui, capfd):
     assert err.count("q_b: equals q_a") >= 2 and "Traceback" in err
 
 
-def test_delay_makes_the_next_arrival_late_by_the_delay(ui, wb):
+def test_delay_withholds_the_next_dispatch_and_the_executive_reschedules(ui, wb):
+    # The preview is the executive on a kinematic plant: a delay withholds the next dispatch by 0.5 s, and the
+    # executive moves the remaining targets (the schedule the page shows is the rescheduled one, met on time).
     ui.request_run("pick_and_place")
     settle(ui)
     fly_until(ui, lambda: ui.task.phase == "task")
+    first = dict(ui._scheduled)  # arrivals as first planned (task time, by goal)
     ui.request_delay(0.5)
     settle(ui)
-    fly_until(ui, lambda: len(ui.metrics.arrivals) >= 1)
-    _, scheduled, actual = ui.metrics.arrivals[0]
-    assert actual - scheduled == pytest.approx(0.5, abs=0.06)
+    fly_until(ui, lambda: len(ui.metrics.arrivals) >= 2)
+    # the dispatch after the segment being flown is withheld: the goal after that hold arrives late
+    late = [a - first[i] for i, (_, _, a) in enumerate(ui.metrics.arrivals)]
+    assert max(late) > 0.1 and max(late) <= 0.5 + 0.06  # later than first planned; slack may win some back
+    _, scheduled, actual = ui.metrics.arrivals[late.index(max(late))]
+    assert actual == pytest.approx(scheduled, abs=0.06)  # on the new schedule
     assert any("delay 0.5 s" in e for e in ui.events)
+    assert any(e["event"] == "dispatch_withheld" for e in ui.driver.ex.log.events)
 
 
 def test_push_is_forwarded_to_the_driver_and_listed(ui):

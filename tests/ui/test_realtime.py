@@ -68,7 +68,7 @@ def test_a_replan_waiting_for_the_workbench_does_not_freeze_the_sim(rt, wb):
     rep = wb.move_obstacle("crate", spot_on(plan0, wb.robot, plan0.n_segments - 1))  # blocks a later segment
     assert rep.blocked.size > 0
     t0 = rt.sim.snapshot.t_s
-    with wb._lock:  # the Workbench busy (as a long plan or restore keeps it): the replan cannot even start
+    with wb.lock:  # the Workbench busy (as a long plan or restore keeps it): the replan cannot even start
         poster = threading.Thread(target=rt.driver.obstacle_event, args=(rep,))  # as the UI worker hands it over
         poster.start()
         time.sleep(1.0)
@@ -121,9 +121,9 @@ def test_dragging_onto_the_plan_in_real_time_replans_without_contact(rt, wb):
 def test_snapshots_are_immutable_values_and_keep_every_event(wb):
     from chekhov_app.ui import KinematicPreviewDriver
 
-    driver = KinematicPreviewDriver(wb.mujoco_model(), wb.current_q)
+    driver = KinematicPreviewDriver(wb)
     sim = SimLoop(driver)
-    driver.set_plan(wb.plan("above_bin", start="home"))
+    driver.start_task(["above_bin"], goal_names=["above_bin"])
     snaps = [sim.advance(0.05) for _ in range(200)]
     last = snaps[-1]
     with pytest.raises(dataclasses.FrozenInstanceError):

@@ -1,0 +1,241 @@
+"""One task run on one plant, the same for every front: headless runs, the browser UI and the benchmarks.
+
+A ``Session`` owns the plant it is given (MuJoCo, or the UI preview's kinematic one) and the executive of the
+task being flown. The fronts are loops over it:
+
+* ``start(goals, ...)`` plans the task from where the arm is and dispatches it (the executive's clock starts);
+* ``step(n)`` runs ``n`` 1 ms control cycles (obstacles moving in the plant are reported to the planner at the
+  perception rate, every ``OBSTACLE_EVERY`` cycles);
+* ``handle(event)`` acts on one disturbance value object (``scene.disturbance``): a ``match`` on its type, so a
+  new kind is one new case here, not a string compared in three fronts;
+* ``world_changed(report)`` after the Workbench applied an obstacle change: the box goes into the plant and the
+  executive hears of it, once, here (the real-time UI driver calls the two halves, ``mirror`` and ``react``, from
+  its two threads).
+
+What the executive does is its ``mode`` (``modes.Mode``, the state machine); the fallback ladder of its plans is
+``ladder.climb``; the task's clock, its windows and their shifting after a replan live in the executive (one copy).
+The session never reads or writes the Workbench's ``current_q``: the arm's configuration is the plant's, and every
+plan call names its start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..scene.disturbance import (Delay, Disturbance, Freeze, GoalChange, ModelError, Noise, ObstacleAdd,
+                                 ObstacleMove, ObstacleRemove, Push)
+from .executive import Executive, RunLog
+from .modes import Mode
+
+OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the planner while one moves (50 Hz)
+
+
+@dataclass(frozen=True)
+class Handled:
+    """What ``Session.handle`` did with an event, in one line for a user. ``acted``: False when it was refused
+    (e.g. a push on the kinematic preview) or needs a running task."""
+
+    acted: bool
+    message: str
+
+
+class Session:
+    """A plant, the Workbench that plans for it, and the executive of the current task.
+
+    ``planner``: what the executive plans through (default: ``wb``; the UI's real-time driver passes its plan desk,
+    which answers the same calls). ``executive`` keyword arguments (``trace_every``, ``shortcut``, ``predict``) are
+    passed to every ``Executive`` the session starts.
+    """
+
+    def __init__(self, wb, plant, *, planner=None, **executive: Any):
+        self.wb = wb
+        self.plant = plant
+        self.planner = wb if planner is None else planner
+        self._ex_kw = {k: v for k, v in executive.items() if v is not None}
+        self.ex: Executive | None = None
+        self._moving: dict[str, float] = {}  # box name -> plant time its scripted motion ends
+
+    @classmethod
+    def mujoco(cls, wb, q0, *, seed: int = 0, model_error=None, noise_rad: float = 0.0, spare_slots: int | None = None,
+               **executive: Any) -> "Session":
+        """A session on the MuJoCo WAM of ``wb``'s scene, at rest at ``q0``."""
+        from ..sim import Plant
+        from ..sim.plant import SPARE_SLOTS
+
+        plant = Plant(wb.robot, wb.scene, seed=seed, model_error=model_error, noise_rad=noise_rad,
+                      spare_slots=SPARE_SLOTS if spare_slots is None else max(SPARE_SLOTS, spare_slots))
+        plant.reset(np.asarray(q0, float))
+        return cls(wb, plant, **executive)
+
+    @classmethod
+    def kinematic(cls, wb, q0, **executive: Any) -> "Session":
+        """A session on a plant without dynamics (``sim.KinematicPlant``: the UI's preview), at ``q0``."""
+        from ..sim.kinematic import KinematicPlant
+
+        plant = KinematicPlant(wb.robot, wb.scene)
+        plant.reset(np.asarray(q0, float))
+        for box in wb.obstacles.values():
+            plant.add_obstacle(box)
+        return cls(wb, plant, **executive)
+
+    # ------------------------------------------------------------------ the task
+    def start(self, goals, *, start=None, duration=None, windows: dict[int, tuple[float, float]] | None = None,
+              goal_names: list[str] | None = None, relax_timing: bool = False, elapsed_s: float = 0.0) -> Executive:
+        """Plan ``goals`` from ``start`` (default: where the plant's arm is) and dispatch them: a new executive and
+        log, the task clock started ``elapsed_s`` ago (windows count from then). PlanningError (nothing changes)
+        when no first plan exists; ``relax_timing``: one refused for its timing is flown untimed instead."""
+        ex = Executive(self.planner, self.plant, **self._ex_kw)
+        ex.start(list(goals), start=start, duration=duration, windows=windows, goal_names=goal_names,
+                 relax_timing=relax_timing, elapsed_s=elapsed_s)
+        self.ex = ex
+        return ex
+
+    def start_task(self, task, *, relax_timing: bool = False) -> Executive:
+        """``start`` for a scene ``Task`` (its goals, windows and duration, from its start pose)."""
+        goals = [g.pose for g in task.goals]
+        windows = {i: g.window for i, g in enumerate(task.goals) if g.window is not None}
+        return self.start(goals, start=task.start, duration=task.duration, windows=windows, goal_names=goals,
+                          relax_timing=relax_timing)
+
+    def stop(self) -> None:
+        """Forget the task: the arm stands where it is (nothing is stepped until the next ``start``)."""
+        self.ex = None
+
+    # ------------------------------------------------------------------ the loop
+    def step(self, n: int = 1) -> None:
+        """``n`` control cycles of the executive (nothing without a task)."""
+        ex = self.ex
+        if ex is None:
+            return
+        step = ex.step
+        log = ex.log
+        for _ in range(n):
+            if self._moving and log.cycles % OBSTACLE_EVERY == 0:
+                self._sync_moving()
+            step()
+
+    def handle(self, event: Disturbance, *, origin: str = "scenario") -> Handled:
+        """Act on one disturbance now (its ``at_s`` is the caller's business); logged as ``origin:kind``."""
+        ex, plant, wb = self.ex, self.plant, self.wb
+        match event:
+            case Push(link=link, force_n=force, torque_nm=torque, duration_s=d):
+                if not getattr(plant, "pushable", True):
+                    return Handled(False, "push: ignored by the kinematic preview (no dynamics); "
+                                          "the executive driver acts on it")
+                if ex is not None:
+                    ex.push(link, force, torque, d)
+                else:
+                    plant.push(int(link), force, torque, d)
+                text = f"push link {link}: {list(force)} N for {d:g} s"
+            case Delay(duration_s=d):
+                if ex is None:
+                    return Handled(False, "delay: needs a running task")
+                ex.delay(d)
+                text = f"delay {d:g} s"
+            case Freeze(duration_s=d):
+                if ex is not None:
+                    ex.freeze(d)
+                else:
+                    plant.freeze(d)
+                text = f"freeze {d:g} s"
+            case GoalChange(goal=i, pose=pose):
+                if ex is None:
+                    return Handled(False, "goal_change: needs a running task")
+                ex.change_goal(i, pose)
+                text = f"goal {i} -> {pose}"
+            case ObstacleMove(name=name, position=pos, wxyz=wxyz, duration_s=d):
+                wxyz = wxyz if wxyz is not None else tuple(wb.obstacles[name].wxyz)
+                if d > 0:  # the plant moves it; the planner hears where it is at the perception rate
+                    plant.move_obstacle(name, pos, wxyz, duration_s=d)
+                    self._moving[name] = plant.t + d
+                else:
+                    self.world_changed(wb.move_obstacle(name, pos, wxyz))
+                text = f"move {name}"
+            case ObstacleAdd(box=box):
+                self.world_changed(wb.add_obstacle(box))
+                text = f"add {box.name}"
+            case ObstacleRemove(name=name):
+                self.world_changed(wb.remove_obstacle(name))
+                text = f"remove {name}"
+            case ModelError(mass_scale=scale):
+                plant.set_model_error(tuple(scale))
+                text = "model error"
+            case Noise(q_std_rad=std):
+                plant.noise_rad = std
+                text = f"noise {std:g} rad"
+            case _:
+                raise TypeError(f"handle: not a disturbance: {type(event).__name__}")
+        if ex is not None:
+            ex.log.events.append({"t_s": plant.t, "event": f"{origin}:{event.kind}"})
+        return Handled(True, text)
+
+    # ------------------------------------------------------------------ the world
+    def world_changed(self, report) -> None:
+        """After the Workbench applied an obstacle change (``report``): the plant and the executive follow it."""
+        self.mirror(report.name)
+        self.react(report)
+
+    def mirror(self, name: str) -> None:
+        """Put box ``name`` into the plant where the Workbench has it now (or take it out)."""
+        box = self.wb.obstacles.get(name)
+        have = name in self.plant.obstacle_names
+        if box is None:
+            if have:
+                self.plant.remove_obstacle(name)
+        elif have:
+            self.plant.move_obstacle(name, box.position, box.wxyz)
+        else:
+            self.plant.add_obstacle(box)
+
+    def react(self, report) -> None:
+        """The executive hears of an obstacle change the plant already has (replans when its plan is blocked)."""
+        if self.ex is not None:
+            self.ex.obstacle_event(report, report.name)
+
+    def _sync_moving(self) -> None:
+        plant = self.plant
+        for name, until in list(self._moving.items()):
+            pos, wxyz = plant.obstacle_pose(name)
+            self.react(self.wb.move_obstacle(name, tuple(pos), tuple(wxyz)))
+            if plant.t >= until:
+                del self._moving[name]
+
+    # ------------------------------------------------------------------ what it is doing
+    @property
+    def moving(self) -> bool:
+        """A scripted obstacle motion is still under way."""
+        return bool(self._moving)
+
+    @property
+    def mode(self) -> Mode:
+        return Mode.IDLE if self.ex is None else self.ex.mode
+
+    @property
+    def plan(self):
+        """The plan being flown (None: no task, or stopped with none to fly)."""
+        ex = self.ex
+        return None if ex is None or ex.mode.stopped else ex.plan
+
+    @property
+    def log(self) -> RunLog | None:
+        return None if self.ex is None else self.ex.log
+
+    @property
+    def done(self) -> bool:
+        return self.ex is not None and self.ex.done
+
+    @property
+    def stopped(self) -> bool:
+        return self.ex is not None and self.ex.stopped
+
+    @property
+    def q(self) -> np.ndarray:
+        """The arm's configuration (the plant's: the one source of where the arm is)."""
+        return self.plant.q
+
+    @property
+    def t_s(self) -> float:
+        return float(self.plant.t)
