@@ -31,7 +31,7 @@ import numbers
 import operator
 import time
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable, Sequence, SupportsFloat, SupportsIndex
 
 import numpy as np
 
@@ -348,8 +348,9 @@ class DynamicAPSP:
         if bad.size:
             raise ValueError(f"edge_ids: edge id {ids[bad[0]]} out of range [0, {self._m})")
         # one number for the whole batch (checked first: the ndim of a ragged nest raises)
-        if (_is_real(new_weights) or _is_real_array(new_weights)) and np.ndim(new_weights) == 0:
-            new_weights = np.full(len(ids), float(new_weights))  # type: ignore[arg-type]
+        if ((_is_real(new_weights) or _is_real_array(new_weights)) and np.ndim(new_weights) == 0
+                and isinstance(new_weights, SupportsFloat)):  # (every real number and 0-d real array is)
+            new_weights = np.full(len(ids), float(new_weights))
         w, fixed = self._weights_checked("new_weights", new_weights, len(ids))
         if len(np.unique(ids)) != len(ids):
             u, c = np.unique(ids, return_counts=True)
@@ -622,9 +623,11 @@ class DynamicAPSP:
 def _pairs(name: str, value: object) -> list:
     if isinstance(value, (str, bytes)):  # iterable, but of characters, not pairs ("" would be no edges)
         raise ValueError(f"{name}: expected an iterable of (vertex, weight) pairs, got {brief(value)}")
+    if not isinstance(value, Iterable):
+        raise ValueError(f"{name}: expected an iterable of (vertex, weight) pairs, got {brief(value)}")
     try:
-        return list(value)  # type: ignore[call-overload]
-    except TypeError:  # not iterable, or a 0-d array
+        return list(value)
+    except TypeError:  # a 0-d array
         raise ValueError(f"{name}: expected an iterable of (vertex, weight) pairs, got {brief(value)}") from None
 
 
@@ -649,7 +652,9 @@ def _integer(x: object) -> int:
     """``operator.index`` without bools (True is not vertex 1); TypeError otherwise."""
     if isinstance(x, (bool, np.bool_)):
         raise TypeError("a bool is not an integer")
-    return operator.index(x)  # type: ignore[arg-type]
+    if not isinstance(x, SupportsIndex):
+        raise TypeError(f"{type(x).__name__!r} object cannot be interpreted as an integer")
+    return operator.index(x)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
