@@ -119,11 +119,13 @@ def total_window(duration: Duration) -> tuple[float, float] | None:
     """``duration``: None, d_max (seconds), or (d_min, d_max)."""
     if duration is None:
         return None
-    if isinstance(duration, (int, float)) and not isinstance(duration, bool):
+    if isinstance(duration, bool):  # an int to Python, not a duration
+        raise ValueError(f"duration: expected seconds or (d_min, d_max), got {duration!r}")
+    if isinstance(duration, (int, float)):
         lo, hi = 0.0, float(duration)
     else:
         try:
-            lo, hi = (float(x) for x in duration)  # type: ignore[union-attr]
+            lo, hi = (float(x) for x in duration)
         except (TypeError, ValueError):
             raise ValueError(f"duration: expected seconds or (d_min, d_max), got {duration!r}") from None
     if not (math.isfinite(lo) and lo >= 0 and hi >= lo):
