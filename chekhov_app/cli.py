@@ -108,6 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="keep joint traces (100 Hz) and put them in the report; --plot keeps them as well")
     rp.add_argument("--no-shortcut", action="store_true",
                     help="fly the roadmap's own paths (rest at every node) instead of shortcut plans")
+    rp.add_argument("--speed", type=float, default=None, metavar="S",
+                    help="velocity scaling of every motion, 0.05..1 (default: the scene's [roadmap] speed, else 1)")
     rp.set_defaults(func=_cmd_run)
 
     sp = sub.add_parser("serve", help="open the browser workbench")
@@ -118,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="what moves the arm: the MuJoCo plant under the executive, or a kinematic plan preview")
     sp.add_argument("--no-shortcut", action="store_true",
                     help="the executive flies the roadmap's own paths (rest at every node) instead of shortcut plans")
+    sp.add_argument("--speed", type=float, default=None, metavar="S",
+                    help="velocity scaling of every motion, 0.05..1 (default: the scene's [roadmap] speed, else 1)")
     sp.set_defaults(func=_cmd_serve)
 
     bp = sub.add_parser("bench", help="benchmarks (results under docs/benchmarks/)", add_help=False)

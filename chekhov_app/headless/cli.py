@@ -1,4 +1,4 @@
-"""``chekhov run SCENE [--scenario NAME] --headless --report out.json [--plot DIR] [--trace] [--no-shortcut]``.
+"""``chekhov run SCENE [--scenario NAME] --headless --report out.json [--plot DIR] [--trace] [--no-shortcut] [--speed S]``.
 
 Whatever goes wrong, ``--report`` is written: a failed run's report has ``outcome = "error"`` and a one-line
 ``error`` naming what failed (also printed on stderr), and the exit code is non-zero (``RunExit``).
@@ -31,6 +31,19 @@ def trace_every(args: argparse.Namespace) -> int:
     return TRACE_EVERY if (getattr(args, "plot", None) or getattr(args, "trace", False)) else 0
 
 
+def with_speed(scene, speed: float | None):
+    """The scene with ``--speed`` as its ``[roadmap] speed`` (None: the scene's own); ChekhovError when out of range."""
+    if speed is None:
+        return scene
+    from dataclasses import replace
+
+    from ..scene.model import MIN_SPEED
+
+    if not (isinstance(speed, (int, float)) and not isinstance(speed, bool) and MIN_SPEED <= speed <= 1.0):
+        raise ChekhovError(f"--speed: {speed!r} is not a velocity scaling in [{MIN_SPEED:g}, 1]")
+    return replace(scene, roadmap=replace(scene.roadmap, speed=float(speed)))
+
+
 def execute(args: argparse.Namespace, scene=None) -> tuple[dict[str, Any], Any, RunExit]:
     """Load the scene and run it as ``chekhov run`` does: (report, executive or None, exit code).
 
@@ -43,7 +56,8 @@ def execute(args: argparse.Namespace, scene=None) -> tuple[dict[str, Any], Any, 
 
     head = {"scene": str(args.scene), "task": None, "scenario": getattr(args, "scenario", None)}
     try:
-        scene = load_scene(args.scene) if scene is None else scene
+        speed = getattr(args, "speed", None)
+        scene = with_speed(load_scene(args.scene) if scene is None else scene, speed)
         spec = RunSpec(scenario=args.scenario, shortcut=not getattr(args, "no_shortcut", False),
                        trace_every=trace_every(args))
         cache_dir = getattr(args, "cache_dir", None)

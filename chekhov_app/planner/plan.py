@@ -160,14 +160,15 @@ def make_plan(nodes: Sequence[int], waypoints: np.ndarray, tubes: Sequence[FlowT
               cost: float, *, objective: str = "duration", goal: str = "", names: Sequence[str] = (),
               duration: Duration = None, windows: Mapping | None = None, start_s: float = 0.0,
               preferred_s: Sequence[float] | None = None, source: PlanSource = PlanSource.GRAPH,
-              goal_events: Sequence[int] = ()) -> Plan:
-    """Schedule the segments' duration sets against the task constraints (PlanningError when infeasible)."""
+              goal_events: Sequence[int] = (), speed: float = 1.0) -> Plan:
+    """Schedule the segments' duration sets against the task constraints (PlanningError when infeasible);
+    ``speed`` scales the default preferences (``schedule.preferred_durations``) as a velocity scaling."""
     lo = np.array([t.duration_bounds[0] for t in tubes], float)
     hi = np.array([t.duration_bounds[1] for t in tubes], float)
     bounds = SegmentBounds(lo, hi)
     names = list(names) or [""] * len(waypoints)
     total = total_window(duration)
     sched = schedule(bounds, start_s=start_s, windows=event_windows(len(waypoints), windows, names, start_s),
-                     total_s=total, preferred_s=preferred_s)
+                     total_s=total, preferred_s=preferred_s, speed=speed)
     return Plan(tuple(int(v) for v in nodes), np.asarray(waypoints, float), tuple(tubes), tuple(int(e) for e in edge_ids),
                 bounds, sched, float(cost), objective, goal, tuple(int(k) for k in goal_events), PlanSource(source))

@@ -28,10 +28,16 @@ import numpy as np
 
 from chekhov_app.errors import PlanningError, brief, real_floats
 
-#: Preferred duration = ALPHA * T_min. A segment run at T_min is the bang-bang extreme of its tube:
-#: the controller is saturated, has no authority left, and any disturbance makes the goal time
-#: unreachable. Running 30-50 % slower leaves time and torque to absorb pushes without rescheduling.
-DEFAULT_ALPHA = 1.5
+#: Default preference of segment j: (T_min,j + RESERVE_S) / speed, inside D_j. T_min,j (the tube's T_lo) already
+#: covers the worst start in R_i with 2 % + 4 ms; the reserve is the time the ladder's first rung needs to absorb the
+#: envelope's pushes (40 N for 0.1 s on link 4, ``chekhov bench executive``) by re-seeding to the *same* target
+#: time. A re-seed runs the segment's line under the shared limits F - R while its residual decays (<= 0.754 s,
+#: docs/tubes.md), so what a push costs is a fixed amount of time, not a share of the segment: an absolute
+#: reserve, not a factor on T_min (the former blanket 1.5 x T_min gave a 3 s segment 1.5 s it never needed).
+#: How it was sized, and what a push late in a segment costs instead: docs/planner.md, "Schedules near T_min".
+RESERVE_S = 0.25
+#: ``speed`` (velocity scaling, as MoveIt's): preferred durations are divided by it; 1 is the fastest default.
+MIN_SPEED = 0.05
 #: Windows narrower than this (from float rounding) count as a single point, not as empty.
 TOL_S = 1e-9
 #: Most events ``minimal_network`` takes: its n x n table is 8 MiB there and Floyd-Warshall about a second. It is
@@ -267,12 +273,14 @@ class Schedule:
     of ``start``, ``executed``, ``preferred``, or ``earliest:<c>`` / ``latest:<c>`` when the
     preference was clamped by constraint <c> in ``window@k``, ``d_min``, ``d_max``,
     ``segment_min@j``, ``segment_max@j``, ``state_min``, ``state_max``, ``start``, ``executed@k``.
+    ``speed``: the velocity scaling the preferences were divided by.
     """
 
     times_s: np.ndarray
     minimal: Windows
     slack_s: np.ndarray
     binding: tuple[str, ...]
+    speed: float = 1.0  # the velocity scaling it was dispatched at (``schedule(speed=...)``): reschedules keep it
 
     @property
     def durations_s(self) -> np.ndarray:
@@ -463,8 +471,37 @@ def _dispatch(ch: _Chain, n_fixed: int, target_of: Callable[[int, list[float]], 
     return times, binding
 
 
-def _preferences(durations: SegmentBounds, preferred_s: object, alpha: float) -> list[float]:
+class _Policy(StrEnum):
+    """The default preference (``RESERVE_S`` and ``speed``), as opposed to an explicit ``alpha``."""
+
+    RESERVE = "reserve"
+
+
+def check_speed(speed: object, name: str = "speed") -> float:
+    """A velocity scaling in [MIN_SPEED, 1] as a float, or a ValueError naming ``name``."""
+    v = _real(speed, name)
+    if not (MIN_SPEED <= v <= 1.0):  # NaN fails too
+        raise ValueError(f"{name}: must be in [{MIN_SPEED:g}, 1] (a fraction of full speed), got {brief(speed)}")
+    return v
+
+
+def preferred_durations(durations: SegmentBounds, speed: float = 1.0) -> np.ndarray:
+    """The default preferred duration of every segment: (T_min,j + RESERVE_S) / speed, clamped into D_j.
+
+    Non-increasing in ``speed`` for every segment (the speed setting can only slow a motion down as it falls), and
+    never below T_min,j: the reserve is kept at any speed.
+    """
     _check_durations(durations)
+    v = check_speed(speed)
+    return np.minimum(np.maximum((durations.lower_s + RESERVE_S) / v, durations.lower_s), durations.upper_s)
+
+
+def _preferences(durations: SegmentBounds, preferred_s: object, alpha: object, speed: object = 1.0) -> list[float]:
+    _check_durations(durations)
+    if alpha is _Policy.RESERVE:
+        if preferred_s is None:
+            return preferred_durations(durations, speed).tolist()  # type: ignore[arg-type]
+        alpha = 1.0  # unused: explicit preferences
     alpha = _real(alpha, "alpha")
     if not (math.isfinite(alpha) and alpha >= 1.0):
         raise ValueError(f"alpha: must be finite and >= 1 (a preference below T_min is unreachable), got {alpha}")
@@ -500,19 +537,23 @@ def schedule(
     windows: Windows | None = None,
     total_s: tuple[float, float] | None = None,
     preferred_s: Sequence[float] | np.ndarray | None = None,
-    alpha: float = DEFAULT_ALPHA,
+    alpha: float | _Policy = _Policy.RESERVE,
+    speed: float = 1.0,
 ) -> Schedule:
     """Propagate, then dispatch t_j = t_{j-1} + preferred_j clamped to the remaining window.
 
-    ``preferred_s`` defaults to ``alpha * durations.lower_s`` (alpha * T_min,j): the time above
-    T_min is the controller's authority to absorb disturbances at the scheduled goal time, so the
-    executive can keep a schedule instead of rescheduling or replanning (see ``DEFAULT_ALPHA``).
+    ``preferred_s`` defaults to ``preferred_durations(durations, speed)``: (T_min,j + RESERVE_S) / speed. The time
+    above T_min is the controller's authority to absorb disturbances at the scheduled goal time, so the executive
+    can keep a schedule instead of rescheduling or replanning; the reserve is what the push envelope needs (see
+    ``RESERVE_S``). An explicit ``alpha`` >= 1 prefers alpha * T_min,j instead. ``Schedule.speed`` records
+    ``speed`` so that a reschedule keeps it.
     """
-    pref = _preferences(durations, preferred_s, alpha)
+    speed = check_speed(speed)
+    pref = _preferences(durations, preferred_s, alpha, speed)
     ch = _propagate(_build(durations, start_s, windows, total_s))
     times, binding = _dispatch(ch, 1, lambda j, t: t[j - 1] + pref[j - 1], "start")
     slack = np.diff(times) - durations.lower_s
-    return _result(times, _minimal(ch), slack, binding)
+    return _result(times, _minimal(ch), slack, binding, speed)
 
 
 def reschedule(
@@ -525,8 +566,9 @@ def reschedule(
     windows: Windows | None = None,
     total_s: tuple[float, float] | None = None,
     preferred_s: Sequence[float] | np.ndarray | None = None,
-    alpha: float = DEFAULT_ALPHA,
+    alpha: float | _Policy = _Policy.RESERVE,
     current_target_s: float | None = None,
+    speed: float = 1.0,
 ) -> Schedule:
     """Re-solve the rest of the chain while executing; raises ``PlanningError`` -> replan.
 
@@ -536,8 +578,9 @@ def reschedule(
     now + remaining_min_s <= t_k <= now + remaining_max_s (T_min(x_now), T_hi(x_now) from Ruckig
     or a rollout); without ``remaining_max_s`` the tube's t_{k-1} + u_k stays the upper bound.
     ``current_target_s`` is the preferred absolute t_k (e.g. the old target, to keep downstream
-    events where they were); default ``now + alpha * remaining_min_s``. Later segments use
-    ``preferred_s`` / ``alpha`` as in ``schedule``; ``total_s`` stays relative to t_0.
+    events where they were); default ``now + (remaining_min_s + RESERVE_S) / speed`` (``now + alpha *
+    remaining_min_s`` with an explicit ``alpha``). Later segments use ``preferred_s`` / ``alpha`` / ``speed``
+    as in ``schedule`` (pass the plan's ``Schedule.speed``); ``total_s`` stays relative to t_0.
     """
     _check_durations(durations)
     n = durations.n_segments
@@ -551,16 +594,17 @@ def reschedule(
     remaining_min_s = _time(remaining_min_s, "remaining_min_s")
     if remaining_max_s is not None:
         remaining_max_s = _time(remaining_max_s, "remaining_max_s")
-    alpha = _real(alpha, "alpha")
     if not (math.isfinite(now_s) and now_s >= done[-1]):
         raise ValueError(f"now_s: must be finite and >= the last executed event {done[-1]} s (got {now_s})")
     if not (math.isfinite(remaining_min_s) and remaining_min_s >= 0):
         raise ValueError(f"remaining_min_s: must be finite and >= 0 (got {remaining_min_s})")
     if remaining_max_s is not None and not remaining_max_s >= remaining_min_s:
         raise ValueError(f"remaining_max_s: must be >= remaining_min_s {remaining_min_s} s (got {remaining_max_s})")
-    pref = _preferences(durations, preferred_s, alpha)
+    speed = check_speed(speed)
+    pref = _preferences(durations, preferred_s, alpha, speed)
     if current_target_s is None:
-        current_target_s = now_s + alpha * remaining_min_s
+        current_target_s = now_s + (max((remaining_min_s + RESERVE_S) / speed, remaining_min_s)
+                                    if alpha is _Policy.RESERVE else _real(alpha, "alpha") * remaining_min_s)
     elif not math.isfinite(current_target_s := _time(current_target_s, "current_target_s")):
         raise ValueError(f"current_target_s: must be finite (got {current_target_s})")
 
@@ -585,7 +629,7 @@ def reschedule(
     slack = np.diff(times) - durations.lower_s
     slack[: k - 1] = np.nan
     slack[k - 1] = times[k] - lo_k
-    return _result(times, minimal, slack, binding)
+    return _result(times, minimal, slack, binding, speed)
 
 
 def minimal_network(n_events: int, constraints: Iterable[tuple[int, int, float, float]]) -> np.ndarray:
@@ -631,9 +675,10 @@ def minimal_network(n_events: int, constraints: Iterable[tuple[int, int, float, 
     return d
 
 
-def _result(times: Sequence[float], minimal: Windows, slack: np.ndarray, binding: Sequence[str]) -> Schedule:
+def _result(times: Sequence[float], minimal: Windows, slack: np.ndarray, binding: Sequence[str],
+            speed: float = 1.0) -> Schedule:
     t = np.array(times, dtype=float)
     s = np.array(slack, dtype=float)
     t.setflags(write=False)
     s.setflags(write=False)
-    return Schedule(t, minimal, s, tuple(binding))
+    return Schedule(t, minimal, s, tuple(binding), speed)

@@ -54,6 +54,7 @@ A scene is a TOML file (``scenes/wam_table.toml`` is the default). Every section
     bridge_budget_s = 20.0              # total compile seconds for bridging [20], 0..3600 (0 = none);
                                         # a pose still unconnected after it fails the compile
     fallback_budget_s = 1.0             # default cap of one run-time fallback query [1.0], (0, 3600]
+    speed = 1.0                         # velocity scaling of scheduled motions [1.0], 0.05..1 (run/serve --speed)
 
     [[task]]
     name = "pick_and_place"

@@ -281,6 +281,10 @@ class Pose:
 # ------------------------------------------------------------------------------------------- roadmap
 
 
+#: Slowest ``[roadmap] speed`` (the scheduler's ``MIN_SPEED``; kept here so that loading a scene imports no planner).
+MIN_SPEED = 0.05
+
+
 @dataclass(frozen=True)
 class RoadmapParams:
     """How the tube roadmap is sampled and weighted.
@@ -294,6 +298,9 @@ class RoadmapParams:
     ``planner``: the OMPL planner that bridges unconnected poses at compile time and plans the run-time
     fallback; ``bridge_budget_s``: total compile seconds for bridging (0 = no bridging);
     ``fallback_budget_s``: default cap of one run-time fallback query (not part of the roadmap cache key).
+    ``speed``: velocity scaling of every scheduled motion, in [0.05, 1] (1 = the fastest schedule that keeps the
+    push reserve, ``planner.schedule.RESERVE_S``; 0.5 takes about twice as long); like ``chekhov run/serve
+    --speed``. A run-time setting, not part of the cache key.
     """
 
     samples: int = 300
@@ -307,8 +314,9 @@ class RoadmapParams:
     planner: str = "RRTConnect"
     bridge_budget_s: float = 20.0
     fallback_budget_s: float = 1.0
+    speed: float = 1.0
 
-    RUNTIME_FIELDS: ClassVar[tuple[str, ...]] = ("fallback_budget_s",)
+    RUNTIME_FIELDS: ClassVar[tuple[str, ...]] = ("fallback_budget_s", "speed")
     """Fields the compiled roadmap does not depend on (left out of its cache key)."""
 
     def __post_init__(self) -> None:
@@ -333,6 +341,7 @@ class RoadmapParams:
         _set(self, "bridge_budget_s", c.number(self.bridge_budget_s, "bridge_budget_s", lo=0.0, hi=MAX_BUDGET_S))
         _set(self, "fallback_budget_s", c.number(self.fallback_budget_s, "fallback_budget_s", lo=0.0, hi=MAX_BUDGET_S,
                                                  lo_open=True))
+        _set(self, "speed", c.number(self.speed, "speed", lo=MIN_SPEED, hi=1.0))
 
 
 # ------------------------------------------------------------------------------------------- tasks

@@ -158,6 +158,8 @@ def scene_document(scene: Scene) -> dict[str, Any]:
     }
     doc.update({k: v for k, v in arrays.items() if v})
     doc["roadmap"] = _fields(scene.roadmap)
+    if scene.roadmap.speed == 1.0:  # the default stays unwritten, so saves of scenes without it are as before
+        del doc["roadmap"]["speed"]
     tasks = []
     for t in scene.tasks:
         task: dict[str, Any] = {"name": t.name, "start": t.start}

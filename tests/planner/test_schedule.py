@@ -17,13 +17,16 @@ from scipy.sparse.csgraph import NegativeCycleError, csgraph_from_dense, floyd_w
 
 from chekhov_app.errors import PlanningError
 from chekhov_app.planner.schedule import (
-    DEFAULT_ALPHA,
+    MIN_SPEED,
+    RESERVE_S,
     Remaining,
     Schedule,
     SegmentBounds,
     Windows,
     WindowStatus,
+    check_speed,
     minimal_network,
+    preferred_durations,
     propagate,
     remaining_window,
     reschedule,
@@ -89,8 +92,7 @@ def test_worked_example_minimal_windows():
 
 
 def test_worked_example_nominal_schedule():
-    s = schedule(EXAMPLE, windows=PREGRASP, total_s=TOTAL)
-    assert DEFAULT_ALPHA == 1.5
+    s = schedule(EXAMPLE, windows=PREGRASP, total_s=TOTAL, alpha=1.5)
     np.testing.assert_allclose(s.times_s, [0.0, 2.25, 3.45, 6.45], atol=TOL)
     np.testing.assert_allclose(s.slack_s, 0.5 * T_MIN, atol=TOL)
     np.testing.assert_allclose(s.durations_s, 1.5 * T_MIN, atol=TOL)
@@ -98,8 +100,55 @@ def test_worked_example_nominal_schedule():
     np.testing.assert_allclose(s.minimal.upper_s, [0.0, 4.0, 6.0, 8.0], atol=TOL)
 
 
+def test_default_schedule_keeps_the_reserve_above_t_min_not_a_factor():
+    s = schedule(EXAMPLE, windows=PREGRASP, total_s=TOTAL)
+    pref = T_MIN + RESERVE_S
+    # event 1 would come at 1.75 s: the pre-grasp window starts at 2 s; the others sit at their preference
+    np.testing.assert_allclose(s.times_s, [0.0, 2.0, 2.0 + pref[1], 2.0 + pref[1] + pref[2]], atol=TOL)
+    assert s.binding == ("start", "earliest:window@1", "preferred", "preferred")
+    np.testing.assert_allclose(s.slack_s[1:], RESERVE_S, atol=TOL)
+    assert s.speed == 1.0
+    free = schedule(EXAMPLE)
+    np.testing.assert_allclose(free.durations_s, pref, atol=TOL)
+    np.testing.assert_allclose(preferred_durations(EXAMPLE), pref, atol=TOL)
+
+
+def test_speed_scales_durations_monotonically_and_never_below_t_min():
+    bounds = SegmentBounds(np.array([0.0, 0.4, 1.5, 3.0]), np.array([0.5, 1.4, 4.5, math.inf]))
+    speeds = [1.0, 0.9, 0.75, 0.5, 0.3, 0.1, MIN_SPEED]
+    durs = [schedule(bounds, speed=v).durations_s for v in speeds]
+    for slower, faster in zip(durs[1:], durs[:-1]):
+        assert np.all(slower >= faster - TOL)
+    assert durs[-1].sum() > durs[0].sum()
+    for v, d in zip(speeds, durs):
+        np.testing.assert_allclose(d, np.clip((bounds.lower_s + RESERVE_S) / v, bounds.lower_s, bounds.upper_s))
+        assert np.all(d >= bounds.lower_s - TOL)
+    np.testing.assert_allclose(durs[3][2:], (bounds.lower_s[2:] + RESERVE_S) / 0.5)  # inside D: exactly scaled
+    assert durs[-1][0] == 0.5 and durs[-1][1] == 1.4  # capped by T_hi
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.01, -1.0, MIN_SPEED / 2, math.nan, math.inf, "1", True, None])
+def test_speed_out_of_range_is_refused_naming_it(bad):
+    with pytest.raises(ValueError, match=r"^speed: "):
+        schedule(EXAMPLE, speed=bad)
+    with pytest.raises(ValueError, match=r"^speed: "):
+        reschedule(EXAMPLE, [0.0], now_s=0.5, remaining_min_s=1.0, speed=bad)
+    with pytest.raises(ValueError, match=r"^speed: "):
+        check_speed(bad)
+
+
+def test_reschedule_keeps_the_speed_for_the_current_and_later_segments():
+    slow = schedule(EXAMPLE, speed=0.5)
+    r = reschedule(EXAMPLE, [0.0], now_s=1.0, remaining_min_s=1.0, speed=slow.speed)
+    assert r.speed == 0.5
+    assert r.times_s[1] == pytest.approx(1.0 + (1.0 + RESERVE_S) / 0.5)
+    np.testing.assert_allclose(r.durations_s[1:], (T_MIN[1:] + RESERVE_S) / 0.5, atol=TOL)
+    fast = reschedule(EXAMPLE, [0.0], now_s=1.0, remaining_min_s=1.0)
+    assert fast.times_s[1] == pytest.approx(1.0 + 1.0 + RESERVE_S) and np.all(fast.times_s[1:] < r.times_s[1:])
+
+
 def test_worked_example_with_start_offset_shifts_everything():
-    s = schedule(EXAMPLE, start_s=10.0, windows=Windows.from_mapping(4, {1: (12.0, 14.0)}), total_s=TOTAL)
+    s = schedule(EXAMPLE, start_s=10.0, windows=Windows.from_mapping(4, {1: (12.0, 14.0)}), total_s=TOTAL, alpha=1.5)
     np.testing.assert_allclose(s.times_s, [10.0, 12.25, 13.45, 16.45], atol=TOL)
     np.testing.assert_allclose(s.minimal.lower_s, [10.0, 12.0, 12.8, 15.0], atol=TOL)
 
@@ -115,7 +164,7 @@ def test_binding_reports_the_clamping_constraint():
 
 
 def test_reschedule_push_compresses_later_segments():
-    r = reschedule(EXAMPLE, [0.0], now_s=1.0, remaining_min_s=2.6, windows=PREGRASP, total_s=TOTAL)
+    r = reschedule(EXAMPLE, [0.0], now_s=1.0, remaining_min_s=2.6, windows=PREGRASP, total_s=TOTAL, alpha=1.5)
     np.testing.assert_allclose(r.minimal.lower_s, [0.0, 3.6, 4.4, 6.4], atol=TOL)
     np.testing.assert_allclose(r.minimal.upper_s, [0.0, 4.0, 6.0, 8.0], atol=TOL)
     assert r.times_s[0] == 0.0 and r.binding[0] == "start"
@@ -135,7 +184,7 @@ def test_reschedule_push_too_long_is_window_infeasible():
 
 
 def test_reschedule_later_segment_keeps_executed_and_old_target():
-    nominal = schedule(EXAMPLE, windows=PREGRASP, total_s=TOTAL)
+    nominal = schedule(EXAMPLE, windows=PREGRASP, total_s=TOTAL, alpha=1.5)
     done = nominal.times_s[:2]
     r = reschedule(EXAMPLE, done, now_s=2.6, remaining_min_s=0.5, windows=PREGRASP, total_s=TOTAL,
                    current_target_s=float(nominal.times_s[2]))
@@ -380,18 +429,20 @@ def _check_reason(err, durations, start, windows, total):
 
 
 @FAST
-@given(chains(), st.lists(st.integers(0, 40), min_size=6, max_size=6), st.integers(4, 12))
-def test_every_dispatched_schedule_satisfies_all_constraints(problem, pref_q, alpha_q):
+@given(chains(), st.lists(st.integers(0, 40), min_size=6, max_size=6), st.integers(4, 12), st.integers(1, 20))
+def test_every_dispatched_schedule_satisfies_all_constraints(problem, pref_q, alpha_q, speed_q):
     durations, start, windows, total = problem
     assume(_oracle_for(durations, start, windows, total) is not None)
     n = durations.n_segments
-    for kwargs in ({"alpha": alpha_q / 4}, {"preferred_s": [q / 4 for q in pref_q[:n]]}):
+    speed = speed_q / 20
+    for kwargs in ({"alpha": alpha_q / 4}, {"preferred_s": [q / 4 for q in pref_q[:n]]}, {}, {"speed": speed}):
         s = schedule(durations, start_s=start, windows=windows, total_s=total, **kwargs)
         assert s.times_s[0] == start and len(s.binding) == n + 1
         assert_satisfies(s.times_s, durations, windows, total)
         assert np.all(s.minimal.lower_s - TOL <= s.times_s) and np.all(s.times_s <= s.minimal.upper_s + TOL)
         assert np.all(s.slack_s >= -TOL)
-        pref = kwargs.get("preferred_s", (alpha_q / 4) * durations.lower_s)
+        pref = kwargs.get("preferred_s", (alpha_q / 4) * durations.lower_s if "alpha" in kwargs
+                          else preferred_durations(durations, kwargs.get("speed", 1.0)))
         for j in range(1, n + 1):  # unclamped events sit exactly at their preference
             if s.binding[j] == "preferred":
                 assert s.times_s[j] == pytest.approx(s.times_s[j - 1] + pref[j - 1], abs=TOL)
