@@ -25,6 +25,7 @@ class SceneError(ChekhovError, ValueError):
     def __init__(self, message: str, *, file: str | None = None, field: str | None = None):
         self.file = file
         self.field = field
+        self.problem: str | None = None  # the bare problem, when scene._check.error made it (re-prefixable)
         parts = [p for p in (file, field) if p]
         super().__init__(": ".join(parts + [message]) if parts else message)
 

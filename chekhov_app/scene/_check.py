@@ -99,7 +99,7 @@ def error(problem: str, field: str | None = None, file: str | None = None) -> Sc
     """A SceneError that remembers its bare problem, so :func:`within` can re-prefix its field."""
     problem = one_line(problem)
     err = SceneError(problem, file=one_line(file) if file else None, field=one_line(field) if field else None)
-    err.problem = problem  # type: ignore[attr-defined]
+    err.problem = problem
     return err
 
 
@@ -248,11 +248,13 @@ def quaternion(value: Any, field: str | None) -> tuple[float, float, float, floa
         fail(field, f"{show(list(q))} has zero length; a rotation needs a unit quaternion (w, x, y, z)")
     if abs(norm - 1.0) > 1e-12:
         q = tuple(c / norm + 0.0 for c in q)
-    return q  # type: ignore[return-value]
+    w, x, y, z = q  # vector() gave exactly 4
+    return w, x, y, z
 
 
 def position(value: Any, field: str | None) -> tuple[float, float, float]:
-    return vector(value, field, 3, lo=-MAX_COORD_M, hi=MAX_COORD_M)  # type: ignore[return-value]
+    x, y, z = vector(value, field, 3, lo=-MAX_COORD_M, hi=MAX_COORD_M)
+    return x, y, z
 
 
 def unique(names: Sequence[str], field_of: Any, what: str) -> None:
