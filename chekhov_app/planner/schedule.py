@@ -22,7 +22,7 @@ import numbers
 import operator
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Callable, Iterable, Mapping, NamedTuple, Sequence
+from typing import Callable, Iterable, Mapping, NamedTuple, Sequence, SupportsIndex
 
 import numpy as np
 
@@ -104,8 +104,10 @@ def _pair(value: object, name: str) -> tuple[float, float]:
 def _index(value: object, name: str) -> int:
     if isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name}: expected an integer, got {value}")
+    if not isinstance(value, SupportsIndex):
+        raise ValueError(f"{name}: expected an integer, got {brief(value)}")
     try:
-        return operator.index(value)  # type: ignore[arg-type]
+        return operator.index(value)
     except TypeError:
         raise ValueError(f"{name}: expected an integer, got {brief(value)}") from None
 
@@ -250,16 +252,16 @@ def _names(value: object) -> tuple[str, ...]:
     if isinstance(value, (str, bytes, Mapping)):  # iterable, but of characters or keys ({} would be no names)
         raise ValueError(f"windows.names: expected a sequence of names (Windows.from_mapping takes a mapping), "
                          f"got {brief(value)}")
+    if not isinstance(value, Iterable):
+        raise ValueError(f"windows.names: expected a sequence of names, got {brief(value)}")
     try:
-        names = tuple(value)  # type: ignore[arg-type]
-    except TypeError:  # not iterable, or a 0-d array
+        items = tuple(value)
+    except TypeError:  # a 0-d array
         raise ValueError(f"windows.names: expected a sequence of names, got {brief(value)}") from None
-    if not all(type(s) is str for s in names):
-        for k, s in enumerate(names):
-            if not isinstance(s, str):
-                raise ValueError(f"windows.names[{k}]: expected a str, got {brief(s)}")
-        names = tuple(str(s) for s in names)  # np.str_ and other str subclasses: plain str
-    return names
+    for k, s in enumerate(items):
+        if not isinstance(s, str):
+            raise ValueError(f"windows.names[{k}]: expected a str, got {brief(s)}")
+    return tuple(s if type(s) is str else str(s) for s in items)  # np.str_ and other str subclasses: plain str
 
 
 @dataclass(frozen=True, eq=False)
@@ -500,7 +502,7 @@ def _preferences(durations: SegmentBounds, preferred_s: object, alpha: object, s
     _check_durations(durations)
     if alpha is _Policy.RESERVE:
         if preferred_s is None:
-            return preferred_durations(durations, speed).tolist()  # type: ignore[arg-type]
+            return preferred_durations(durations, check_speed(speed)).tolist()
         alpha = 1.0  # unused: explicit preferences
     alpha = _real(alpha, "alpha")
     if not (math.isfinite(alpha) and alpha >= 1.0):
@@ -644,12 +646,15 @@ def minimal_network(n_events: int, constraints: Iterable[tuple[int, int, float, 
     n = _index(n_events, "n_events")
     if not 1 <= n <= MAX_EVENTS:
         raise ValueError(f"n_events: must be in [1, {MAX_EVENTS}] (an n x n table), got {brief(n)}")
-    if isinstance(constraints, (str, bytes)):
-        raise ValueError(f"constraints: expected (i, j, lo, hi) tuples, got {brief(constraints)}")
+    raw: object = constraints  # as given: checked item by item below
+    if isinstance(raw, (str, bytes)):
+        raise ValueError(f"constraints: expected (i, j, lo, hi) tuples, got {brief(raw)}")
+    if not isinstance(raw, Iterable):
+        raise ValueError(f"constraints: expected an iterable of (i, j, lo, hi), got {brief(raw)}")
     try:
-        items = iter(constraints)
-    except TypeError:
-        raise ValueError(f"constraints: expected an iterable of (i, j, lo, hi), got {brief(constraints)}") from None
+        items = iter(raw)
+    except TypeError:  # a 0-d array
+        raise ValueError(f"constraints: expected an iterable of (i, j, lo, hi), got {brief(raw)}") from None
     d = np.full((n, n), np.inf)
     np.fill_diagonal(d, 0.0)
     for c, item in enumerate(items):
