@@ -43,26 +43,35 @@ BAND_M = 1e-6
 """Half-width [m] of the undecided band around radius + margin; covers float32 storage and coal's tolerance."""
 
 def geom_capsules(robot, Q: np.ndarray) -> np.ndarray:
-    """(S, G, 9) world [a xyz, b xyz, axis2 xyz] of the robot's G bounding capsules per configuration."""
-    gm = robot.geometry_model()
-    model = robot.model
-    data = model.createData()
-    gd = pin.GeometryData(gm)
+    """(S, G, 9) world [a xyz, b xyz, axis2 xyz] of the robot's G bounding capsules per configuration.
+
+    The geom frames come from the collision kernel's compiled forward kinematics (``CollisionKernel.geom_frames``,
+    equal to pinocchio's to rounding, ~1 us a configuration where pinocchio's per-configuration calls cost ~40 us;
+    the index stores float32 and keeps a 1 um band)."""
+    from ..collision.kernel import CollisionKernel
+
     table = GeomTable.of(robot)
-    Q = np.asarray(Q, float).reshape(-1, model.nq)
-    G = len(table.names)
-    H = np.empty((len(Q), G, 4, 4))
-    for s, q in enumerate(Q):
-        pin.forwardKinematics(model, data, q)
-        pin.updateGeometryPlacements(model, data, gm, gd)
-        for g, M in enumerate(gd.oMg):
-            H[s, g] = M.homogeneous
-    R, t = H[:, :, :3, :3], H[:, :, :3, 3]
-    out = np.empty((len(Q), G, 9))
+    Q = np.asarray(Q, float).reshape(-1, robot.model.nq)
+    F = CollisionKernel(robot, margin_m=0.0, self_margin_m=0.0).geom_frames(Q)
+    R, t = F[:, :, 3:12].reshape(len(Q), -1, 3, 3), F[:, :, 0:3]
+    out = np.empty((len(Q), len(table.names), 9))
     out[:, :, 0:3] = np.einsum("sgij,gj->sgi", R, table.local_a) + t
     out[:, :, 3:6] = np.einsum("sgij,gj->sgi", R, table.local_b) + t
     out[:, :, 6:9] = np.einsum("sgij,gj->sgi", R, table.local_axis2)
     return out
+
+
+#: Below this many check configurations the index is voxelized on the calling thread (threads cost more).
+_PAR_MIN = 4096
+
+
+def _workers() -> int:
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
 
 
 # ------------------------------------------------------------------------------------------ query
@@ -324,7 +333,7 @@ def _outer_capsules(inner, groups):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
     """Unique (voxel id, chunk id, geom mask, distance) entries: the voxels any capsule of the chunk reaches.
 
@@ -424,6 +433,29 @@ def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
                 oct_[n] = octs
                 n += 1
     return vox[:n], chk[:n], msk[:n], dst[:n], oct_[:n]
+
+
+def _voxelize_threads(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
+    """``_voxelize`` over runs of chunks on one thread per core (it releases the GIL); chunks are independent and
+    the runs are joined in chunk order, so the entries are exactly the serial ones."""
+    C = len(chunk_offsets) - 1
+    k = _workers() if C and chunk_offsets[-1] - chunk_offsets[0] > _PAR_MIN else 1
+    cuts = [C * i // k for i in range(k + 1)]
+    runs = [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+    def run(ab):
+        a, b = ab
+        out = _voxelize(caps32, radius, exact, np.ascontiguousarray(chunk_offsets[a:b + 1]), origin, voxel, dims, pad)
+        out[1][:] += a  # chunk ids relative to the run
+        return out
+
+    if len(runs) <= 1:
+        return _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(len(runs)) as pool:
+        parts = list(pool.map(run, runs))
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
 
 
 def _segment_table(chunk_pair: np.ndarray, n_pairs: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -553,8 +585,8 @@ class SweptIndex:
             # distance to a segment is convex: capsules whose endpoints lie within R - r of [A, B] lie in (A, B, R)
             chunk_caps = _outer_capsules(own, chunk_offsets)
             del own
-            vox, chk, msk, dst, octs = _voxelize(caps32, radius, table.kind[moving] == CAPSULE, chunk_offsets, lo,
-                                                 float(voxel_m), dims, float(margin_m) + BAND_M)
+            vox, chk, msk, dst, octs = _voxelize_threads(caps32, radius, table.kind[moving] == CAPSULE, chunk_offsets,
+                                                         lo, float(voxel_m), dims, float(margin_m) + BAND_M)
         else:
             chunk_caps = np.zeros((0, len(moving), 7), np.float32)
             vox, chk, msk = np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.uint32)

@@ -26,9 +26,9 @@ from .cache import _p
 from .bridge import BridgeParams, bridge_components
 from .edges import edge_sample_table, knn_pairs, select_pairs
 from .executor import Executor, SerialExecutor, local_pool, run_all
-from .index import HIT, UNDECIDED, GeomTable, SweptIndex, fixed_geoms_collide
+from .index import HIT, UNDECIDED, GeomTable, SweptIndex, fixed_geoms_collide, geom_capsules
 from .sampling import sample_nodes
-from .worker import capsule_chunk, check_chunk, make_recipe, obstacle_to_dict, world
+from .worker import check_chunk, make_recipe, obstacle_to_dict, world
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -312,10 +312,10 @@ class Roadmap:
             stats.edges = len(directed)
 
             t = time.perf_counter()
-            chunks = [{"recipe": recipe, "Q": samples[s:s + CHUNK_CONFIGS]} for s in range(0, len(samples), CHUNK_CONFIGS)]
+            # the kernel's compiled FK places every check configuration's capsules in ~1 us each: here, not in
+            # workers, whose pickling of the (S, G, 9) result would cost more than the work
             table = GeomTable.of(robot)
-            with _progress(progress, len(chunks), "swept index") as bar:
-                caps = np.concatenate(run_all(executor, capsule_chunk, chunks, bar)) if chunks else np.zeros((0, len(table.names), 9))
+            caps = geom_capsules(robot, samples) if len(samples) else np.zeros((0, len(table.names), 9))
             index = SweptIndex.build(caps, offsets, table, rp.margin_m)
             stats.check_configs = len(samples)
             stats.index_entries = len(index.voxel_segs)

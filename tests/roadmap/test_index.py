@@ -201,3 +201,44 @@ def test_chunks_segments_and_chunk_capsules(roadmap, robot):
                 for p in (caps[s, g, 0:3], caps[s, g, 3:6]):
                     inside = _dist_to_segment(p, cc[ch, gi, 0:3], cc[ch, gi, 3:6]) + table.radius[g]
                     assert inside <= cc[ch, gi, 6] + 1e-6
+
+
+def test_capsules_by_the_kernel_fk_equal_pinocchio(robot):
+    """``geom_capsules`` places capsules by the collision kernel's compiled FK; pinocchio is the reference."""
+    from chekhov_app.roadmap.index import geom_capsules
+
+    rng = np.random.default_rng(3)
+    lim = robot.limits
+    Q = rng.uniform(lim.position_lower, lim.position_upper, (200, robot.model.nq))
+    table = GeomTable.of(robot)
+    gm, model = robot.geometry_model(), robot.model
+    data, gd = model.createData(), pin.GeometryData(gm)
+    got = geom_capsules(robot, Q)
+    for s, q in enumerate(Q):
+        pin.forwardKinematics(model, data, q)
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        for g, M in enumerate(gd.oMg):
+            R, t = M.rotation, M.translation
+            want = np.concatenate([R @ table.local_a[g] + t, R @ table.local_b[g] + t, R @ table.local_axis2[g]])
+            np.testing.assert_allclose(got[s, g], want, atol=1e-12)
+
+
+def test_threaded_voxelization_equals_the_serial_one(roadmap, robot):
+    """The index is voxelized over runs of chunks on several threads; the entries are exactly the serial ones."""
+    import chekhov_app.roadmap.index as index
+    from chekhov_app.roadmap.index import geom_capsules
+
+    n = min(len(roadmap.sample_offsets) - 1, 400)
+    off = roadmap.sample_offsets[: n + 1]
+    caps = geom_capsules(robot, roadmap.sample_q[: off[-1]])
+    assert off[-1] > index._PAR_MIN  # enough configurations that the threads do split it
+    old = index._workers
+    try:
+        index._workers = lambda: 3  # three runs of chunks, whatever this machine has
+        threaded = SweptIndex.build(caps, off, GeomTable.of(robot), roadmap.margin_m)
+        index._workers = lambda: 1
+        serial = SweptIndex.build(caps, off, GeomTable.of(robot), roadmap.margin_m)
+    finally:
+        index._workers = old
+    for (k, a), b in zip(threaded.arrays().items(), serial.arrays().values()):
+        assert np.array_equal(a, b), k
