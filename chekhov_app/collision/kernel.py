@@ -796,6 +796,15 @@ class CollisionKernel:
         first = int(_scan(Q, self._chain, self._geo, self._obs, self._topo, self._prm, und))
         return first, und[: int(np.argmax(und < 0))]
 
+    def geom_frames(self, Q) -> np.ndarray:
+        """(N, G, 12) world [translation, row-major rotation] of every robot geom for the rows of Q, by the kernel's
+        forward kinematics in one compiled loop (the swept-volume index needs them for every check configuration:
+        pinocchio's per-configuration calls cost ~40 us, this ~1 us). Releases the GIL."""
+        Q = self._Q(Q)
+        out = np.empty((len(Q), len(self._geo), 12))
+        _fk_batch(Q, self._chain, self._geo, self._topo, out)
+        return out
+
     def geom_poses(self, q) -> np.ndarray:
         """(G, 4, 4) world poses of the robot geoms by the kernel's own forward kinematics (for tests)."""
         W = _fk_py(np.ascontiguousarray(q, np.float64), self._chain, self._geo, self._topo)
@@ -810,6 +819,16 @@ def _fk_py(q, chain, geo, topo):
     W, J, V = _scratch(chain, geo, topo)
     _fk(q, chain, geo, W, J, V, True)
     return W
+
+
+@nb.njit(cache=True, nogil=True)
+def _fk_batch(Q, chain, geo, topo, out):
+    W, J, V = _scratch(chain, geo, topo)
+    for s in range(Q.shape[0]):
+        _fk(Q[s], chain, geo, W, J, V, True)
+        for g in range(W.shape[0]):
+            for c in range(12):
+                out[s, g, c] = W[g, 1 + c]
 
 
 # ------------------------------------------------------------------------------------------ benchmark
