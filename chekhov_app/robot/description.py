@@ -134,11 +134,21 @@ class RobotDescription:
     def actuator_names(self) -> tuple[str, ...]:
         return tuple(f"act_{j}" for j in self.joint_names)
 
-    def key(self) -> dict:
-        """What the built model depends on besides the file text (for hashes)."""
-        return {"name": self.name, "format": self.format, "tool_frame": self.tool_frame,
-                "flange_frame": self.flange_frame, "locked": dict(sorted(self.locked.items())),
-                "armature": None if self.armature is None else list(self.armature)}
+    def recipe(self) -> dict:
+        """Plain data that ``from_recipe`` turns back into this description (written into a URDF arm's MJCF
+        text, so ``Robot(mjcf_xml, limits)`` in a worker process rebuilds the same arm)."""
+        model = self.name if self.name in KNOWN else str(Path(self.model_path).resolve())
+        return {"model": model, "tool_frame": self.tool_frame, "flange_frame": self.flange_frame,
+                "locked": {k: float(v) for k, v in sorted(self.locked.items())}}
+
+
+def from_recipe(recipe: Mapping) -> RobotDescription:
+    """The description ``RobotDescription.recipe`` wrote."""
+    model, tool = str(recipe["model"]), str(recipe["tool_frame"])
+    if model in KNOWN:
+        return describe(model, tool)
+    return from_urdf(Path(model), tool_frame=tool, flange_frame=str(recipe["flange_frame"]),
+                     locked={str(k): float(v) for k, v in dict(recipe["locked"]).items()})
 
 
 # ------------------------------------------------------------------------------------------ lookup

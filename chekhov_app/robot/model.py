@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import SceneError, brief, real_floats
+from ..errors import is_real as _is_real
 from ._checks import MAX_ABS, NDOF, joint_matrix, joint_vector, pose_matrix
 from .dynamics import TorqueAccelerationBound, torque_acceleration_bound
 from .ik import (MAX_POSITION_TOLERANCE_M, MAX_RESTARTS, MAX_ROTATION_TOLERANCE_RAD, POSITION_TOLERANCE_M,
@@ -54,7 +55,7 @@ class Robot:
         if not isinstance(limits, Limits):
             raise ValueError(f"limits: expected a Limits, got {type(limits).__name__}")
         if description is None:
-            description = describe(WAM)
+            description = _described_by(mjcf_xml)
         elif not isinstance(description, RobotDescription):
             raise ValueError(f"description: expected a RobotDescription, got {type(description).__name__}")
         self.description = description
@@ -417,9 +418,19 @@ def load_robot(scene: Any = None, *, mjcf_path: str | Path | None = None, capsul
     return Robot(xml, limits)
 
 
-def _is_real(x: object) -> bool:
-    """A real number (Python, numpy, Fraction), not a bool."""
-    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
+def _described_by(mjcf_xml: str) -> RobotDescription:
+    """The arm a URDF arm's generated text names in its custom text (see ``urdf.py``); else the WAM."""
+    if 'name="chekhov_robot"' not in mjcf_xml:
+        return describe(WAM)
+    import json
+    import xml.etree.ElementTree as ET
+
+    from .description import from_recipe
+
+    node = ET.fromstring(mjcf_xml).find("custom/text[@name='chekhov_robot']")
+    if node is None:
+        return describe(WAM)
+    return from_recipe(json.loads(node.get("data") or "{}"))
 
 
 def _is_integer(x: object) -> bool:

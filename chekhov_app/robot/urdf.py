@@ -12,6 +12,7 @@ full ``repr`` precision, so both parsers see the same values.
 
 from __future__ import annotations
 
+import json
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -22,6 +23,8 @@ from .capsules import Capsule, fit_mesh_file
 from .description import RobotDescription, RobotModelError, Urdf, UrdfJoint, rpy_matrix
 from .limits import Limits
 
+DESCRIPTION_TEXT = "chekhov_robot"
+"""Name of the MJCF custom text that holds the description's recipe (``RobotDescription.recipe``)."""
 GEOM_DEFAULTS = {"contype": "1", "conaffinity": "2", "condim": "3", "rgba": "0.78 0.80 0.83 1"}
 """As the WAM's: the arm touches obstacles (contype 2 / conaffinity 1) and never itself in MuJoCo."""
 
@@ -150,6 +153,8 @@ def urdf_xml(desc: RobotDescription, limits: Limits, mount_position: np.ndarray 
     for name in sites:
         if root.find(f".//site[@name='{name}']") is None:
             raise RobotModelError(f"robot.{name}_frame: {sites[name]!r} is not on the arm's last link")
+    custom = ET.SubElement(root, "custom")  # which arm this text is: Robot(mjcf_xml, limits) reads it back
+    ET.SubElement(custom, "text", name=DESCRIPTION_TEXT, data=json.dumps(desc.recipe(), sort_keys=True))
     act = ET.SubElement(root, "actuator")
     for i, (jname, aname) in enumerate(zip(desc.joint_names, desc.actuator_names)):
         ET.SubElement(act, "motor", name=aname, joint=jname, gear="1",

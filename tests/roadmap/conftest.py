@@ -41,7 +41,8 @@ def roadmap(scene, robot):
 
 
 REPO = Path(__file__).resolve().parents[2]
-SHIPPED = sorted((REPO / "scenes").glob("*.toml"))
+# the WAM's scenes; scenes/panda_*.toml need the robots extra and are compiled in tests/robot/test_panda_scene.py
+SHIPPED = sorted((REPO / "scenes").glob("wam_*.toml"))
 
 WALL_TOML = """\
 [scene]

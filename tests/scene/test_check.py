@@ -9,7 +9,8 @@ from pathlib import Path
 from chekhov_app.scene import check_scene
 
 REPO = Path(__file__).resolve().parents[2]
-SCENES = sorted(str(p) for p in (REPO / "scenes").glob("*.toml"))
+# the WAM's scenes; scenes/panda_*.toml need the robots extra and are checked in tests/robot/test_panda_scene.py
+SCENES = sorted(str(p) for p in (REPO / "scenes").glob("wam_*.toml"))
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:

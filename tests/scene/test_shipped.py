@@ -20,7 +20,8 @@ from chekhov_app.robot import POSITION_TOLERANCE_M, ROTATION_TOLERANCE_RAD, load
 from chekhov_app.scene import Box, Cylinder, ObstacleAdd, ObstacleMove, Sphere, load_scene, save_scene, scene_to_toml
 
 REPO = Path(__file__).resolve().parents[2]
-SHIPPED = sorted((REPO / "scenes").glob("*.toml"))
+# the WAM's scenes; scenes/panda_*.toml need the robots extra and are checked in tests/robot/test_panda_scene.py
+SHIPPED = sorted((REPO / "scenes").glob("wam_*.toml"))
 LINK_OF_BODY = {"wam_base": 0, **{f"link{i}": i for i in range(1, 8)}, "hand": 7}
 
 
