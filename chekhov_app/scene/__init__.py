@@ -10,12 +10,15 @@ A scene is a TOML file (``scenes/wam_table.toml`` is the default). Every section
     description = ""                    # [""]
 
     [robot]
+    model = "wam"                       # "wam", "panda" (the robots extra) or a URDF path (docs/robots.md) ["wam"]
+    tool_frame = ""                     # frame of the tool poses, rigid on the last link ["" = the robot's own]
     mount_position = [0.0, 0.0, 0.75]   # world position of the base plate [(0, 0, 0.75)]
     mount_yaw = 0.0                     # about world z, rad [0]
 
-    [robot.limits]                      # optional 7-vectors overriding chekhov_app.robot.limits.Limits:
+    [robot.limits]                      # optional 7-vectors overriding the robot's hardware limits:
     velocity = [1.0, 1.0, 1.5, 1.5, 3.0, 3.0, 1.0]   # position_lower/upper, velocity, torque may only
                                         # tighten the hardware values; acceleration, jerk up to 10x
+                                        # (a plain URDF has none: its scene must set both)
 
     [[static]]                          # fixed obstacles; type = box | sphere | cylinder | mesh
     name = "table"
