@@ -111,6 +111,9 @@ class RobotSpec:
     model: str = "wam"
     tool_frame: str = ""
     base_dir: Path | None = field(default=None, compare=False, repr=False)
+    # set in __post_init__ from the model: its hardware limits and the limit fields it does not give
+    _hardware: Limits = field(init=False, compare=False, repr=False)
+    _unknown: tuple[str, ...] = field(init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         _set(self, "mount_position", c.position(self.mount_position, "mount_position"))
@@ -134,12 +137,12 @@ class RobotSpec:
     @property
     def hardware_limits(self) -> Limits:
         """The named robot's own limits: what ``limits`` may only tighten."""
-        return self._hardware  # type: ignore[attr-defined]
+        return self._hardware
 
     @property
     def unknown_limits(self) -> tuple[str, ...]:
         """Limit fields the model file does not give (a generic URDF: acceleration, jerk): the scene's own."""
-        return self._unknown  # type: ignore[attr-defined]
+        return self._unknown
 
     def mount_transform(self) -> np.ndarray:
         """World-from-base-plate 4x4 transform."""
