@@ -26,12 +26,12 @@ Per obstacle event the page gets only what changed: the roadmap chunks whose edg
 ``blocked`` / ``freed``), the status line, and a new plan when there is one. Every update is a whole property
 value, which viser coalesces per client: a slow client gets the newest state, not a queue.
 
-Replanning follows the paper's anytime order: an obstacle event updates the blocked edges and the exact
-shortest path of the *active* pair (the node the arm is heading to -> the next goal). When that path or a
-blocked edge says the plan must change, the rest of the task is replanned from that node
-(``Workbench.plan_route``; node-to-node legs use the exact single-pair search while the all-pairs structure
-lags) and spliced in there; the all-pairs restore runs once the obstacles have been still for a moment. Only
-when the segment being flown is itself blocked does it replan from the arm's current state.
+The UI plans nothing itself: the driver is one ``executive.Session`` (the preview: the same executive on a
+kinematic plant). The UI hands it the task's goals (with the task time already gone) and every obstacle event;
+the executive replans when its plan is blocked (its one fallback ladder: untimed when the timing is refused, the
+reachable head of the goals when a later one has no route) and the UI draws the plan it flies and lists its
+escalations. An obstacle event also keeps the Workbench's *active* pair exact (the node the arm is heading to ->
+the next goal); the all-pairs restore runs once the obstacles have been still for a moment.
 """
 
 from __future__ import annotations
