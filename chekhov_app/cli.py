@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--host", default="127.0.0.1")
     sp.add_argument("--port", type=int, default=8080)
     sp.add_argument("--driver", choices=("executive", "preview"), default="executive",
-                    help="what moves the arm: the MuJoCo plant under the executive, or a kinematic plan preview")
+                    help="what moves the arm: the executive on the MuJoCo plant, or on a kinematic plant (preview)")
     sp.add_argument("--no-shortcut", action="store_true",
                     help="the executive flies the roadmap's own paths (rest at every node) instead of shortcut plans")
     sp.add_argument("--speed", type=float, default=None, metavar="S",

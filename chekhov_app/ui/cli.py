@@ -33,8 +33,8 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
           speed: float | None = None):
     """Run the workbench until ``stop`` is set (or Ctrl-C); raises ChekhovError on bad input.
 
-    ``driver``: "executive" (the MuJoCo plant under the motion executive) or "preview" (kinematic replay of the
-    UI's plans, no dynamics). ``shortcut=False``: the executive flies roadmap paths (Executive(shortcut=0)).
+    ``driver``: "executive" (the MuJoCo plant under the motion executive) or "preview" (the same executive on a
+    kinematic plant: no dynamics). ``shortcut=False``: the executive flies roadmap paths (Executive(shortcut=0)).
     ``speed``: velocity scaling of every scheduled motion (None: the scene's ``[roadmap] speed``).
     """
     from ..workbench import Workbench
