@@ -77,9 +77,9 @@ A scene is a TOML file (``scenes/wam_table.toml`` is the default). Every section
     kind = "push"                       # see chekhov_app/scene/disturbance.py for all kinds and fields
     at_s = 1.5
     link = 4                            # 1..7
-    force_n = [20.0, 0.0, 0.0]          # world frame, at the link COM
-    duration_s = 0.1                    # [0.1]
-    torque_nm = [0.0, 0.0, 0.0]         # [(0, 0, 0)]
+    force_n = [20.0, 0.0, 0.0]          # world frame, at the link COM; |force| <= 1000 N
+    duration_s = 0.1                    # [0.1]; <= 2 s
+    torque_nm = [0.0, 0.0, 0.0]         # [(0, 0, 0)]; |torque| <= twice the link's motor torque
 
 Public API: :func:`load_scene` (validates; with ``resolve`` IK-solves tool poses), :func:`save_scene`
 (atomic; ``load_scene(save_scene(s, p)) == s``), :func:`check_scene`, the value objects, and

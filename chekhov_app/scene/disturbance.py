@@ -6,8 +6,10 @@ kind (plant, estimator, world, task) is fixed here so the simulator, the executi
 =================  ==========  ===================================================================
 kind               acts on     meaning
 =================  ==========  ===================================================================
-push               plant       wrench on link ``link`` (1..7) for ``duration_s``: ``force_n`` (world
-                               frame, at the link COM) and ``torque_nm`` (world frame)
+push               plant       wrench on link ``link`` (1..7) for ``duration_s`` (<= 2 s): ``force_n``
+                               (world frame, at the link COM; |force| <= 1000 N) and ``torque_nm``
+                               (world frame; |torque| <= twice joint ``link``'s motor torque:
+                               300, 250, 80, 120, 10, 10, 4 N m for links 1..7)
 delay              executive   the next dispatch (segment start) is withheld for ``duration_s``:
                                a temporal disturbance, the clock keeps running
 freeze             plant       the arm is held in place (joints locked) for ``duration_s``
@@ -33,9 +35,16 @@ import numpy as np
 from . import _check as c
 from .obstacle import Box
 
-MAX_FORCE_N = 2000.0
-MAX_TORQUE_NM = 500.0
-MAX_PUSH_S = 10.0
+# Push bounds, from the WAM's motor torques (assets/wam/wam.xml ctrlrange = robot.limits torque defaults, N m):
+# a torque on link k may be up to twice what joint k's own motor can oppose (more only spins the light links: 500
+# N m on the wrist spun it at ~2000 rad/s until the controller's torque went non-finite; 150 N m for 2 s threw J7
+# past its stop); a force up to 1000 N (8x what the shoulder motor, J2's 125 N m, holds at the WAM's 1 m reach),
+# for up to 2 s (a shove; a longer hold is a freeze). Measured at those bounds on every link: the run ends at rest
+# inside the joint limits (docs/reliability.md).
+MOTOR_TORQUE_NM = (150.0, 125.0, 40.0, 60.0, 5.0, 5.0, 2.0)  # J1..J7
+TORQUE_MOTOR_FACTOR = 2.0
+MAX_FORCE_N = 1000.0
+MAX_PUSH_S = 2.0
 MAX_HOLD_S = 60.0
 MAX_SEED = 2**63 - 1
 NUM_LINKS = 7
@@ -65,7 +74,16 @@ class Push:
         _set(self, "link", c.integer(self.link, "link", lo=1, hi=NUM_LINKS))
         _set(self, "force_n", c.vector(self.force_n, "force_n", 3, lo=-MAX_FORCE_N, hi=MAX_FORCE_N))
         _set(self, "duration_s", c.number(self.duration_s, "duration_s", lo=0.0, hi=MAX_PUSH_S, lo_open=True))
-        _set(self, "torque_nm", c.vector(self.torque_nm, "torque_nm", 3, lo=-MAX_TORQUE_NM, hi=MAX_TORQUE_NM))
+        motor = MOTOR_TORQUE_NM[self.link - 1]
+        bound = TORQUE_MOTOR_FACTOR * motor
+        _set(self, "torque_nm", c.vector(self.torque_nm, "torque_nm", 3, lo=-bound, hi=bound))
+        force, torque = float(np.linalg.norm(self.force_n)), float(np.linalg.norm(self.torque_nm))
+        if force > MAX_FORCE_N:
+            c.fail("force_n", f"|force| {force:.6g} N exceeds {MAX_FORCE_N:g} N (8x what the WAM's shoulder motor "
+                              f"holds at its 1 m reach) ({c.show(self.force_n)})")
+        if torque > bound:
+            c.fail("torque_nm", f"|torque| {torque:.6g} N m on link {self.link} exceeds {bound:g} N m (twice the "
+                                f"J{self.link} motor's {motor:g} N m) ({c.show(self.torque_nm)})")
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ from typing import Any, Callable
 from hypothesis import strategies as st
 
 from chekhov_app.robot.limits import Limits
+from chekhov_app.scene.disturbance import MOTOR_TORQUE_NM
 
 HW = Limits()
 HW_LO = [float(x) for x in HW.position_lower]
@@ -292,11 +293,13 @@ def _disturbance(g: _Gen, at: float, present: list[str], task: dict, pose_names:
     kind = r.choice(kinds)
     d: dict[str, Any] = {"kind": kind, "at_s": at}
     if kind == "push":
-        d.update(link=r.randint(1, 7), force_n=g.vec(3, -2000.0, 2000.0))
+        # components inside the push bounds' magnitudes (1000 N, twice the link's motor torque, 2 s: disturbance.py)
+        d.update(link=r.randint(1, 7), force_n=g.vec(3, -577.0, 577.0))
         if r.random() < 0.5:
-            d["duration_s"] = g.num(0.0, 10.0, lo_open=True)
+            d["duration_s"] = g.num(0.0, 2.0, lo_open=True)
         if r.random() < 0.3:
-            d["torque_nm"] = g.vec(3, -500.0, 500.0)
+            t = 2 * MOTOR_TORQUE_NM[d["link"] - 1] / math.sqrt(3) * 0.999
+            d["torque_nm"] = g.vec(3, -t, t)
     elif kind in ("delay", "freeze"):
         d["duration_s"] = g.num(0.0, 60.0, lo_open=True)
     elif kind == "goal_change":

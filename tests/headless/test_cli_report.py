@@ -4,16 +4,18 @@ The scene is a copy of the shipped one with test scenarios appended, next to a c
 cache key leaves scenarios out), so each run starts from the cache as a user's second run would.
 """
 
+import argparse
 import json
 import shutil
+from dataclasses import replace
 
 import pytest
 
 from chekhov_app.cli import main
-from chekhov_app.headless.cli import RunExit
+from chekhov_app.headless.cli import RunExit, execute
 from chekhov_app.headless.runner import Outcome, RunSpec, run
 from chekhov_app.roadmap.roadmap import cache_stem
-from chekhov_app.scene import load_scene
+from chekhov_app.scene import Push, Scenario, load_scene
 from chekhov_app.workbench import Workbench
 
 SCENE = "scenes/wam_table.toml"
@@ -30,8 +32,9 @@ name = "cube"
 size = [0.146, 0.146, 0.146]
 position = [0.499, -0.180, 1.094]
 """
-# Inside the scene's limits (2000 N, 500 N m), far outside anything the arm survives: the wrist spins at ~2000 rad/s
-# and the controller's torque stops being finite. The run fails inside; its report must still be written.
+# Far outside anything the arm survives: the wrist spins at ~2000 rad/s and the controller's torque stops being
+# finite. The scene format accepted it until its push bounds (chekhov_app/scene/disturbance.py); now it is refused
+# as bad input, and the run that fails inside is given this push past the format's check (a fault injected).
 WRENCH = """
 [[scenario]]
 name = "wrench"
@@ -57,7 +60,7 @@ def scene_file(tmp_path_factory):
     for suffix in (".npz", ".json"):
         shutil.copy(stem.parent / (stem.name + suffix), d / ".cache" / (stem.name + suffix))
     path = d / "wam_table.toml"
-    path.write_text(open(SCENE).read() + REPRO + WRENCH)
+    path.write_text(open(SCENE).read() + REPRO)
     return path
 
 
@@ -79,16 +82,35 @@ def test_the_issue_repro_through_the_cli_completes_with_its_report(scene_file, t
     assert "Traceback" not in capsys.readouterr().err
 
 
-def test_a_failure_inside_a_run_still_writes_the_report_and_exits_non_zero(scene_file, tmp_path, capsys):
-    code, r = _run(scene_file, tmp_path, "wrench")
+def test_a_wrench_past_the_push_bounds_is_refused_as_bad_input(tmp_path, capsys):
+    path = tmp_path / "wrench.toml"
+    path.write_text(open(SCENE).read() + WRENCH)
+    code, r = _run(path, tmp_path, "wrench")
+    assert code == RunExit.BAD_INPUT and r["outcome"] == "error"
+    assert r["error"] == (f'{path}: scenario[{len(load_scene(SCENE).scenarios)}] "wrench".disturbance[0]'
+                          ".force_n[0]: 2000.0 is outside [-1000, 1000]")
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def _injected_wrench():
+    """The shipped scene plus a scenario with WRENCH's push, which the format refuses, set past its check."""
+    push = Push(at_s=0.5, link=7, force_n=(0.0, 0.0, 0.0))
+    for name, value in (("force_n", (2000.0,) * 3), ("torque_nm", (500.0,) * 3), ("duration_s", 10.0)):
+        object.__setattr__(push, name, value)
+    scene = load_scene(SCENE)
+    return replace(scene, scenarios=(*scene.scenarios, Scenario("wrench", "pick_and_place", "", (push,))))
+
+
+def test_a_failure_inside_a_run_still_writes_the_report_and_exits_non_zero():
+    """Through the CLI's run path (``execute``, given the scene: no scene file can hold this push any more)."""
+    args = argparse.Namespace(scene=SCENE, scenario="wrench", headless=True, trace=False, plot=None, report=None)
+    r, _, code = execute(args, scene=_injected_wrench())
     assert code == RunExit.ERROR
     assert r["outcome"] == "error" and r["scenario"] == "wrench"
     # one line: the exception, the innermost frame of the package (function, file:line), the message
     assert r["error"].startswith("ValueError in ") and "(chekhov_app/" in r["error"] and "not finite" in r["error"]
     assert "\n" not in r["error"] and r["error_trace"]
     assert r["sim_s"] > 0.5 and r["goals"] and r["escalations"]["events"] is not None  # what was collected so far
-    err = capsys.readouterr().err
-    assert err.strip() == f"chekhov run: {r['error']}" and "Traceback" not in err
 
 
 def test_an_unknown_scenario_writes_an_error_report(scene_file, tmp_path, capsys):

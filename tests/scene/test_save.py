@@ -44,6 +44,7 @@ from chekhov_app.scene import (
     scene_to_toml,
 )
 from chekhov_app.scene import save as save_module
+from chekhov_app.scene.disturbance import MOTOR_TORQUE_NM
 
 HW = Limits()
 names = st.from_regex(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,15}", fullmatch=True)
@@ -118,7 +119,9 @@ def scenes(draw) -> Scene:
             for k, a in enumerate(at):
                 kind = draw(st.sampled_from(["push", "delay", "freeze", "goal", "move", "add", "remove", "model", "noise"]))
                 if kind == "push":
-                    ds.append(Push(a, draw(st.integers(1, 7)), draw(vec(3, -2000, 2000)), draw(fl(1e-3, 10)), draw(vec(3, -500, 500))))
+                    link = draw(st.integers(1, 7))  # components inside the push bounds' magnitudes (disturbance.py)
+                    t = 2 * MOTOR_TORQUE_NM[link - 1] / 3**0.5 * 0.999
+                    ds.append(Push(a, link, draw(vec(3, -577, 577)), draw(fl(1e-3, 2)), draw(vec(3, -t, t))))
                 elif kind == "delay":
                     ds.append(Delay(a, draw(fl(1e-3, 60))))
                 elif kind == "freeze":
