@@ -30,7 +30,11 @@ def _extent(value: Any, field: str) -> float:
 
 class _Posed:
     position: tuple[float, float, float]
-    wxyz: tuple[float, float, float, float]
+
+    @property
+    def wxyz(self) -> tuple[float, float, float, float]:
+        """Orientation (w, x, y, z): a field of each shape that has one; a sphere is unrotated."""
+        return IDENTITY_WXYZ
 
     def transform(self) -> np.ndarray:
         """World-from-shape 4x4 homogeneous transform."""
@@ -60,10 +64,6 @@ class Sphere(_Posed):
     name: str
     radius: float
     position: tuple[float, float, float]
-
-    @property
-    def wxyz(self) -> tuple[float, float, float, float]:  # type: ignore[override]
-        return IDENTITY_WXYZ
 
     def __post_init__(self) -> None:
         _set(self, "name", c.name(self.name, "name"))
