@@ -169,7 +169,12 @@ def panda_urdf_path() -> Path:
 
 
 def describe(model: str = WAM, tool_frame: str | None = None, *, base_dir: Path | None = None) -> RobotDescription:
-    """The description of a known arm (``"wam"``, ``"panda"``) or of a URDF file (relative to ``base_dir``)."""
+    """The description of a known arm (``"wam"``, ``"panda"``) or of a URDF file.
+
+    With ``base_dir`` (a scene's folder) the URDF path is taken from there, and it and every mesh it names must
+    resolve inside that folder (symlinks followed), as a scene's mesh obstacles must: a scene never makes the
+    package read a file outside its own folder. Without it, any path is read as given.
+    """
     if not isinstance(model, str) or not model.strip():
         raise RobotModelError(f"robot.model: expected a known robot ({', '.join(KNOWN)}) or a .urdf path, got {model!r}")
     if tool_frame is not None and (not isinstance(tool_frame, str) or not tool_frame):
@@ -179,11 +184,19 @@ def describe(model: str = WAM, tool_frame: str | None = None, *, base_dir: Path 
     if model == PANDA:
         return _panda(tool_frame)
     path = Path(model)
-    if not path.is_absolute() and base_dir is not None:
-        path = Path(base_dir) / path
     if path.suffix.lower() != ".urdf":
         raise RobotModelError(f"robot.model: expected a known robot ({', '.join(KNOWN)}) or a .urdf file, got {model!r}")
-    return from_urdf(path, tool_frame=tool_frame)
+    root = None
+    if base_dir is not None:
+        root = Path(base_dir).resolve()
+        path = (root / path).resolve()
+        if not _inside(path, root):
+            raise RobotModelError(f"robot.model: {model!r} resolves outside the scene file's folder")
+    return from_urdf(path, tool_frame=tool_frame, root=root)
+
+
+def _inside(path: Path, root: Path) -> bool:
+    return path == root or root in path.parents
 
 
 def _wam(tool_frame: str | None) -> RobotDescription:
@@ -216,13 +229,13 @@ def _panda(tool_frame: str | None) -> RobotDescription:
 
 
 def from_urdf(path: Path, *, tool_frame: str | None = None, flange_frame: str | None = None,
-              locked: Mapping[str, float] | None = None) -> RobotDescription:
+              locked: Mapping[str, float] | None = None, root: Path | None = None) -> RobotDescription:
     """A description of a URDF arm: its 7 revolute chain joints; other movable joints must be in ``locked``.
 
     A URDF has no acceleration or jerk limits: ``limits`` holds placeholders (the velocity limit per 1 s and per
     0.1 s^2) that no scene may use; ``unknown_limits`` names them, and a scene must set both (``scene/model.py``).
     """
-    urdf = parse_urdf(Path(path))
+    urdf = parse_urdf(Path(path), root)
     locked = dict(locked or {})
     chain = urdf.chain
     if len(chain) != NDOF:
@@ -291,14 +304,17 @@ def _origin(el: ET.Element | None, what: str) -> tuple[tuple[float, float, float
     return xyz, rpy  # type: ignore[return-value]
 
 
-def resolve_uri(uri: str, urdf_path: Path) -> Path:
-    """A mesh filename: ``package://pkg/rest`` is looked up in the folders above the URDF (a folder named pkg,
-    or a ``share/pkg``), a relative path is taken from the URDF's folder, ``file://`` as given."""
+def resolve_uri(uri: str, urdf_path: Path, root: Path | None = None) -> Path:
+    """A mesh filename: ``package://pkg/rest`` is looked up in the folders above the URDF (one named pkg, or one
+    holding pkg; only those inside ``root`` when given), a relative path is taken from the URDF's folder,
+    ``file://`` as given."""
     if uri.startswith("file://"):
         return Path(uri[7:])
     if uri.startswith("package://"):
         pkg, _, rest = uri[10:].partition("/")
         for folder in Path(urdf_path).resolve().parents:
+            if root is not None and not _inside(folder, root):
+                break
             for cand in (folder / rest, folder / pkg / rest) if folder.name == pkg else (folder / pkg / rest,):
                 if cand.is_file():
                     return cand
@@ -307,8 +323,9 @@ def resolve_uri(uri: str, urdf_path: Path) -> Path:
     return p if p.is_absolute() else Path(urdf_path).parent / p
 
 
-def parse_urdf(path: Path) -> Urdf:
-    """Links, joints and the revolute chain of a URDF file (RobotModelError on anything unusable)."""
+def parse_urdf(path: Path, folder: Path | None = None) -> Urdf:
+    """Links, joints and the revolute chain of a URDF file (RobotModelError on anything unusable); with
+    ``folder``, every mesh must resolve inside it."""
     try:
         root = ET.fromstring(Path(path).read_text(encoding="utf-8"))
     except OSError as err:
@@ -341,7 +358,11 @@ def parse_urdf(path: Path) -> Urdf:
                 raise RobotModelError(f"robot.model: {path}: link {name!r} has a <collision> without geometry")
             if shape.tag == "mesh":
                 scale = _floats(shape.get("scale"), 3, (1.0, 1.0, 1.0), f"link {name!r} mesh scale")
-                cols.append(UrdfCollision(xyz, rpy, "mesh", scale, resolve_uri(shape.get("filename") or "", path)))
+                mesh = resolve_uri(shape.get("filename") or "", path, folder)
+                if folder is not None and not _inside(mesh.resolve(), folder):
+                    raise RobotModelError(f"robot.model: {path.name}: mesh {shape.get('filename')!r} of link {name!r} "
+                                          "resolves outside the scene file's folder")
+                cols.append(UrdfCollision(xyz, rpy, "mesh", scale, mesh))
             elif shape.tag == "box":
                 cols.append(UrdfCollision(xyz, rpy, "box", _floats(shape.get("size"), 3, (), f"link {name!r} box size")))
             elif shape.tag == "cylinder":

@@ -164,3 +164,23 @@ def test_wam_spec_is_unchanged_by_the_new_fields():
     assert spec.model == "wam" and spec.tool_frame == "" and spec.hardware_limits == spec.limits
     assert RobotSpec(model="wam") == spec
     assert math.isclose(spec.mount_position[2], 0.75)
+
+
+def test_a_scene_reads_no_urdf_or_mesh_outside_its_folder(tmp_path):
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    write_arm(outside)
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    scene = folder / "s.toml"
+    scene.write_text('[scene]\nname = "x"\n[robot]\nmodel = "../elsewhere/toy.urdf"\n')
+    with pytest.raises(SceneError, match=r"robot\.model: '\.\./elsewhere/toy\.urdf' resolves outside the scene file's folder"):
+        load_scene(scene, resolve=False)
+    # a URDF inside the folder whose mesh points out of it
+    text = (outside / "toy.urdf").read_text().replace('filename="link3.stl"', 'filename="../elsewhere/link3.stl"')
+    (folder / "toy.urdf").write_text(text)
+    scene.write_text('[scene]\nname = "x"\n[robot]\nmodel = "toy.urdf"\n')
+    with pytest.raises(SceneError, match=r"mesh '\.\./elsewhere/link3\.stl' of link 'l3' resolves outside"):
+        load_scene(scene, resolve=False)
+    # the same files given to the API directly (no scene folder) are read as given
+    assert describe(str(folder / "toy.urdf")).joint_names[0] == "j1"
