@@ -49,7 +49,8 @@ def _quat(R: np.ndarray) -> tuple[float, float, float, float]:
         v[k] = (R[k, i] + R[i, k]) / s
         q = ((R[k, j] - R[j, k]) / s, v[0], v[1], v[2])
     n = math.sqrt(sum(c * c for c in q))
-    return tuple(float(c) / n for c in q)  # type: ignore[return-value]
+    w, x, y, z = (float(c) / n for c in q)
+    return w, x, y, z
 
 
 def _pose(xyz, rpy) -> np.ndarray:
