@@ -332,6 +332,8 @@ class WorkbenchApp:
             self.show_roadmap = g.add_checkbox("roadmap", True)
             self.show_free = g.add_checkbox("all edges", bool(self.roadmap.show_free),
                                             hint="the full roadmap; off: only the blocked edges (faint) and the plan")
+            self.show_blocked = g.add_checkbox("blocked edges", self.roadmap.show_blocked,
+                                               hint="the edges the boxes block, faint; off: nodes, poses and the plan")
             self.show_tube = g.add_checkbox("flow tube", True)
 
         self.task_dd.on_update(lambda _: self._refresh_task_text())
@@ -355,6 +357,8 @@ class WorkbenchApp:
         self.show_tube.on_update(lambda _: self.worker.submit(self._apply_visibility, key="visibility"))
         self.show_free.on_update(lambda _: self.worker.submit(
             lambda: self.roadmap.set_show_free(bool(self.show_free.value)), key="free-edges"))
+        self.show_blocked.on_update(lambda _: self.worker.submit(
+            lambda: self.roadmap.set_show_blocked(bool(self.show_blocked.value)), key="blocked-edges"))
 
     def _bound_text(self, handle) -> None:
         """Clear a text field as soon as a browser sets it longer than a name may be: viser keeps a field's value
@@ -374,10 +378,11 @@ class WorkbenchApp:
     # Thread-safe and non-blocking: each one submits a worker job. Tests call these directly.
 
     def request_move(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0), *, from_gizmo: bool = False) -> None:
-        """Move a movable box; coalesced per box. Programmatic moves also put its gizmo there."""
+        """Move a movable box; coalesced per box, behind the jobs submitted meanwhile (a drag never holds up a
+        click). Programmatic moves also put its gizmo there."""
         p, w = tuple(float(v) for v in position), tuple(float(v) for v in wxyz)
         t0 = time.perf_counter()
-        self.worker.submit(lambda: self._move(name, p, w, t0, not from_gizmo), key=("move", name))
+        self.worker.submit(lambda: self._move(name, p, w, t0, not from_gizmo), key=("move", name), requeue=True)
 
     def request_add_box(self, size=NEW_BOX_SIZE_M, position=NEW_BOX_POSITION) -> None:
         self.worker.submit(lambda: self._add_box(size, position))

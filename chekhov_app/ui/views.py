@@ -19,8 +19,9 @@ from .geometry import body_meshes, obstacle_mesh, unit_sphere
 
 RGB = tuple[int, int, int]
 FREE_EDGE: RGB = (228, 233, 240)
-BLOCKED_EDGE: RGB = (245, 175, 175)  # faint: a box may block thousands of edges
+BLOCKED_EDGE: RGB = (247, 208, 208)  # faint: a box may block thousands of edges, and the plan must stay readable
 PLAN_PATH: RGB = (235, 85, 0)
+PLAN_HALO: RGB = (255, 255, 255)  # drawn under the plan's path, so it stands out of a dense tangle of edges
 TUBE: RGB = (255, 200, 130)
 TUBE_ACTIVE: RGB = (255, 110, 0)
 STATIC_OBSTACLE: RGB = (150, 125, 100)
@@ -29,10 +30,13 @@ MOVABLE: RGB = (215, 65, 50)
 GHOST_OK: RGB = (60, 200, 90)
 GHOST_BAD: RGB = (230, 30, 30)
 GHOST_TARGET: RGB = (90, 150, 255)
-NODE: RGB = (110, 130, 160)
+NODE: RGB = (150, 165, 190)
 ARM: RGB = (85, 95, 112)
 POSE_NODE: RGB = (20, 120, 60)
 
+#: An arm pose closer than this (max over joints) to the one last sent is not sent again [rad]: ~0.1 mm at the tool,
+#: invisible, while a plant holding still jitters by less every control cycle (16 messages a frame to every client).
+ARM_SEND_TOL_RAD = 1e-4
 #: Displayed flow-tube radius limits [m]: thin enough to see the path inside, thick enough to see at all.
 TUBE_RADIUS_RANGE_M = (0.008, 0.08)
 
@@ -72,9 +76,10 @@ class ArmView:
         return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
 
     def set_q(self, q, *, force: bool = False) -> bool:
-        """Pose the arm at q; returns False (and sends nothing) when q did not change."""
+        """Pose the arm at q; returns False (and sends nothing) when q is within ARM_SEND_TOL_RAD of the pose
+        last sent."""
         q = np.asarray(q, float).reshape(NDOF)
-        if not force and self._q is not None and np.array_equal(q, self._q):
+        if not force and self._q is not None and float(np.max(np.abs(q - self._q))) <= ARM_SEND_TOL_RAD:
             return False
         pos, quat = self.body_poses(q)
         for h, p, w in zip(self._handles, pos, quat):
@@ -167,11 +172,12 @@ class RoadmapView:
 
     An obstacle event changes only the chunks holding a pair whose state flipped (``apply_delta``, from the
     report's ``blocked`` / ``freed`` edge ids): each such chunk is resent whole (its colours, or its points when
-    free edges are hidden). Whole chunks, not per-edge deltas, because viser keeps only the newest message per
-    node and property for a client that has not read the older one yet: a slow client then gets the newest state
-    of every chunk instead of a backlog (or a lost delta). Blocked edges are drawn faint (the plan drawn thick on
-    top stays readable when a box blocks thousands of edges); free ones can be hidden (``show_free``), which
-    collapses their segments to zero length in place, so counts and ids stay fixed.
+    free or blocked edges are hidden). Whole chunks, not per-edge deltas, because viser keeps only the newest
+    message per node and property for a client that has not read the older one yet: a slow client then gets the
+    newest state of every chunk instead of a backlog (or a lost delta). Blocked edges are drawn faint (the plan,
+    drawn thick with a halo, stays readable when a box blocks thousands of edges); free ones (``show_free``) and
+    blocked ones (``show_blocked``) can be hidden, which collapses their segments to zero length in place, so
+    counts and ids stay fixed. With both hidden an event sends nothing; showing either resends every chunk.
     """
 
     def __init__(self, scene, *, point_size_m: float = 0.009, thickness_px: float = 1.0, chunk: int = EDGE_CHUNK):
@@ -188,6 +194,7 @@ class RoadmapView:
         self.blocked_count = np.zeros(0, np.int32)  # blocked directed edges per pair
         self.tool_xyz = np.zeros((0, 3))
         self.show_free: bool | None = None  # None: decide from the roadmap's size at the first rebuild
+        self.show_blocked = True
         self.visible = True
         self.sent_chunks = 0  # chunk updates sent since the last rebuild (tests and the load report read it)
 
@@ -268,9 +275,8 @@ class RoadmapView:
         if span.stop <= span.start:
             return np.zeros((1, 2, 3), np.float32)
         pts = self.tool_xyz[self.pairs[span]]
-        if not self.show_free:
-            free = ~self.blocked_pairs[span]
-            pts[free, 1] = pts[free, 0]
+        hidden = np.where(self.blocked_pairs[span], not self.show_blocked, not self.show_free)
+        pts[hidden, 1] = pts[hidden, 0]
         return _f32(pts)
 
     def segment_points(self) -> np.ndarray:
@@ -285,9 +291,11 @@ class RoadmapView:
         return np.concatenate([np.asarray(h.colors) for h in self.chunks])[: len(self.pairs)]
 
     def _send(self, chunks) -> None:
+        if not self.show_free and not self.show_blocked:
+            return  # nothing of the edges is drawn: showing them again resends every chunk
         for k in chunks:
             h = self.chunks[int(k)]
-            if not self.show_free:
+            if not (self.show_free and self.show_blocked):
                 h.points = self._points(int(k))
             h.colors = self._colors(int(k))
             self.sent_chunks += 1
@@ -295,8 +303,17 @@ class RoadmapView:
     def set_show_free(self, show: bool) -> None:
         if bool(show) != self.show_free:
             self.show_free = bool(show)
-            for k, h in enumerate(self.chunks):
-                h.points = self._points(k)
+            self._resend_all()
+
+    def set_show_blocked(self, show: bool) -> None:
+        if bool(show) != self.show_blocked:
+            self.show_blocked = bool(show)
+            self._resend_all()
+
+    def _resend_all(self) -> None:
+        for k, h in enumerate(self.chunks):
+            h.points = self._points(k)
+            h.colors = self._colors(k)
 
     def set_visible(self, visible: bool) -> None:
         self.visible = bool(visible)
@@ -369,6 +386,10 @@ class PlanView:
         sphere = unit_sphere()
         # Screen-unit lines: world-unit ones get a second, blended antialiasing pass that costs a lot of frame
         # time under software WebGL.
+        # A white halo under the path (created first, so drawn first) keeps it readable in front of thousands of
+        # faint blocked edges.
+        self.halo = scene.add_line_segments("/plan/halo", np.zeros((1, 2, 3), np.float32), PLAN_HALO,
+                                            thickness=12.0, thickness_units="screen", visible=False)
         self.path = scene.add_line_segments("/plan/path", np.zeros((1, 2, 3), np.float32), PLAN_PATH,
                                             thickness=6.0, thickness_units="screen", visible=False)
         self.tube = scene.add_batched_meshes_simple(
@@ -401,9 +422,11 @@ class PlanView:
     def apply(self, d: PlanDrawing) -> None:
         self.tool_path = d.tool_path
         if len(d.path):
+            self.halo.points = d.path
+            self.halo.colors = np.broadcast_to(np.array(PLAN_HALO, np.uint8), (len(d.path), 2, 3)).copy()
             self.path.points = d.path
             self.path.colors = np.broadcast_to(np.array(PLAN_PATH, np.uint8), (len(d.path), 2, 3)).copy()
-        self.path.visible = len(d.path) > 0
+        self.halo.visible = self.path.visible = len(d.path) > 0
         self.segment_of_glyph = d.segment_of_glyph
         self.active_segment = -1
         self.tube.batched_positions = d.glyph_xyz
@@ -428,7 +451,7 @@ class PlanView:
         self.tube.visible = self.tube_wanted and self.shown
 
     def clear(self) -> None:
-        self.path.visible = False
+        self.halo.visible = self.path.visible = False
         self.tube.visible = False
         self.shown = False
         self.tool_path = np.zeros((0, 3))

@@ -2,9 +2,11 @@
 
 Browser callbacks (from any number of clients, on viser's threads) never touch the planner themselves: they
 submit a job. A job submitted under a key that is still pending *replaces* the pending one in place, so a
-burst of gizmo drag updates collapses to the newest pose and nothing queues behind a slow replan. Jobs run one
-at a time on this thread, which is what serializes the clients. When the queue runs dry the ``idle`` hook runs
-(the UI uses it to finish deferred all-pairs restores between drags).
+burst of gizmo drag updates collapses to the newest pose and nothing queues behind a slow replan. A stream
+submitted with ``requeue=True`` (the obstacle drags) goes to the back instead: twenty clients dragging keep
+their boxes' jobs pending all the time, and in place they would always be ahead of a click that came later.
+Jobs run one at a time on this thread, which is what serializes the clients. When the queue runs dry the
+``idle`` hook runs (the UI uses it to finish deferred all-pairs restores between drags).
 """
 
 from __future__ import annotations
@@ -48,7 +50,9 @@ class Worker:
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout_s)
 
-    def submit(self, fn: Job, key: object | None = None) -> None:
+    def submit(self, fn: Job, key: object | None = None, *, requeue: bool = False) -> None:
+        """Queue ``fn``; under a pending ``key`` it replaces that job (latest value), in its slot, or with
+        ``requeue`` at the back (latest slot: for a stream that must not hold up the jobs submitted after it)."""
         with self._cv:
             if self._stop:
                 return
@@ -57,7 +61,9 @@ class Worker:
                 key = ("fifo", next(self._fifo))
             elif key in self._jobs:
                 self.coalesced += 1
-            self._jobs[key] = fn  # an existing key keeps its place in the order: latest value, earliest slot
+            self._jobs[key] = fn
+            if requeue:
+                self._jobs.move_to_end(key)
             self._cv.notify_all()
 
     @property

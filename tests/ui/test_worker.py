@@ -45,6 +45,26 @@ def test_order_is_submission_order_and_a_coalesced_key_keeps_its_slot():
         w.stop()
 
 
+def test_a_requeued_stream_goes_behind_the_jobs_submitted_meanwhile():
+    """A drag stream (requeue=True) never holds up a click that came after its first update."""
+    gate = threading.Event()
+    seen: list[str] = []
+    w = _worker()
+    try:
+        w.submit(gate.wait)
+        w.submit(lambda: seen.append("drag1"), key="drag", requeue=True)
+        w.submit(lambda: seen.append("click"))
+        w.submit(lambda: seen.append("other"), key="other")
+        w.submit(lambda: seen.append("drag2"), key="drag", requeue=True)
+        w.submit(lambda: seen.append("later"))
+        gate.set()
+        assert w.wait_idle(5)
+        assert seen == ["click", "other", "drag2", "later"]
+        assert w.coalesced == 1
+    finally:
+        w.stop()
+
+
 def test_jobs_never_overlap_across_submitting_threads():
     active, peak, done = [0], [0], []
     lock = threading.Lock()
