@@ -96,7 +96,19 @@ def _bounded_repr() -> reprlib.Repr:
 
 
 _REPR = _bounded_repr()
-_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+CONTROL_RE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")  # C0, DEL, C1 (e.g. CSI \x9b), line breaks
+
+
+def one_line(text: str, max_len: int | None = None) -> str:
+    """``text`` with every line break and control character escaped, so a message can never span lines or move
+    a terminal's cursor; shortened to ``max_len`` (ending in ``...``) when given."""
+    out = CONTROL_RE.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), str(text))
+    return out if max_len is None or len(out) <= max_len else out[: max_len - 3] + "..."
+
+
+def is_real(x: object) -> bool:
+    """A real number (Python, numpy, Fraction), not a bool (True is no length)."""
+    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
 def brief(value: object, limit: int = 80) -> str:
@@ -114,7 +126,7 @@ def brief(value: object, limit: int = 80) -> str:
     except Exception:  # noqa: BLE001 -- a broken __repr__ must not hide the error being reported
         text = f"<{type(value).__name__}>"
     text = " ".join(text.split())
-    text = _CONTROL.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), text)
+    text = CONTROL_RE.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), text)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

@@ -27,7 +27,6 @@ shortest path contains a zombie, so a purge needs no fixup. See docs/apsp.md for
 from __future__ import annotations
 
 import math
-import numbers
 import operator
 import time
 from dataclasses import dataclass
@@ -36,6 +35,7 @@ from typing import Iterable, Sequence, SupportsFloat, SupportsIndex
 import numpy as np
 
 from ..errors import brief, real_floats
+from ..errors import is_real as _is_real
 from . import _kernels as K
 from . import _store
 from ._store import CREATED, NCAP, NHIST, NPATHS, NSP, R, SP, TOP, W, X, ZHEAD, ZTAIL
@@ -637,11 +637,6 @@ def _pair_weights(pairs: list) -> np.ndarray:
     for i, item in enumerate(pairs):
         out[i] = item[1]
     return out
-
-
-def _is_real(x: object) -> bool:
-    """A real number (Python, numpy, Fraction), not a bool."""
-    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
 def _is_real_array(x: object) -> bool:

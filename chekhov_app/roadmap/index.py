@@ -27,7 +27,6 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-import pinocchio as pin
 
 # the pure geometry (states, geom kinds, GeomTable, segment/box/cylinder kernels) lives in the collision package
 from ..collision.geometry import (BOX, CAPSULE, CYLINDER, FREE, HIT, UNDECIDED, GeomTable, _axis_d2,  # noqa: F401

@@ -17,7 +17,8 @@ from typing import Any, Iterator, NoReturn, Sequence
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import CONTROL_RE, SceneError, one_line
+from ..errors import is_real as _is_real
 
 # Bounds that keep a scene physically sensible and cheap to compile; documented in model.py.
 MAX_COORD_M = 10.0  # |x|, |y|, |z| of any position in the world frame
@@ -28,13 +29,8 @@ MAX_TIME_S = 3600.0  # any time stamp, window or duration
 JOINT_ABS_MAX_RAD = 2 * math.pi  # sanity bound before the (robot-specific) joint limits are applied
 
 NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
-CTRL_RE = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")  # C0, DEL, C1 (e.g. CSI \x9b), line breaks
+CTRL_RE = CONTROL_RE  # what a name or a message may not hold (errors.py has the one definition)
 _SHOW_MAX = 60
-
-
-def one_line(text: str) -> str:
-    """Escape every line break / control character so a message can never span lines."""
-    return CTRL_RE.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), text)
 
 
 def key_text(key: str) -> str:
@@ -140,10 +136,6 @@ def label(section: str, index: int, name: Any) -> str:
     if isinstance(name, str) and NAME_RE.fullmatch(name) and len(name) <= MAX_NAME_LEN:
         return f'{base} "{name}"'
     return base
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def _bounds_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:

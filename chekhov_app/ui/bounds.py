@@ -10,22 +10,20 @@ that names the field and the value; the UI shows it in the status line and chang
 from __future__ import annotations
 
 import math
-import re
 import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 from ..errors import ChekhovError
+from ..errors import one_line as escaped_line
 
-_CTRL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
 _SHOW_MAX = 40
 
 
 def one_line(text: str, max_len: int = 300) -> str:
-    """``text`` with control characters and line breaks escaped, shortened to ``max_len``."""
-    out = _CTRL.sub(lambda m: m.group(0).encode("unicode_escape").decode("ascii"), str(text))
-    return out if len(out) <= max_len else out[: max_len - 3] + "..."
+    """``errors.one_line`` shortened to what the status line shows."""
+    return escaped_line(text, max_len)
 
 
 def _show(value) -> str:
