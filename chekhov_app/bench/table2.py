@@ -224,6 +224,14 @@ def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
            "sources": {k: sum(r["source"] == k for r in rows) for k in {r["source"] for r in rows}}}
     out["ratio_p50"] = out["p50_ms"] / out["rrtc_p50_ms"]
     out["ratio_p99"] = out["p99_ms"] / out["rrtc_p99_ms"]
+    # the targets count every problem (a problem with no free path costs either planner its whole budget);
+    # apart, the problems both answered, where the time is planning rather than the budget running out
+    both = np.array([r["facade_ok"] and r["rrtc_ok"] for r in rows])
+    if both.any():
+        out.update(both_solved=int(both.sum()), both_p50_ms=float(np.percentile(f[both], 50)) * 1e3,
+                   both_p99_ms=float(np.percentile(f[both], 99)) * 1e3,
+                   both_rrtc_p50_ms=float(np.percentile(o[both], 50)) * 1e3,
+                   both_rrtc_p99_ms=float(np.percentile(o[both], 99)) * 1e3)
     out["targets"] = [(label, out[key], bound, op, bool(out[key] <= bound if op == "<=" else out[key] >= bound))
                       for label, key, bound, op in FACADE_TARGETS]
     return out
@@ -248,7 +256,7 @@ def run(scene, *, problems, repeats, seed, cache_dir, time_limit_s, planners=PLA
     hi = np.asarray(scene.roadmap.workspace_hi, float)
     probs = _problems(wb, rng, problems, 0.1, 0.3, lo, hi) + _pose_problems(wb)[:pose_pairs]
     clean, clean_g = wb.checkpoint(), wg.checkpoint()
-    spec = wb._tube_spec()
+    spec = wb.tube_spec()
     limits = wb.robot.limits
     checker = CollisionChecker(wb.robot, scene.static, (), margin_m=wb.margin_m,
                                base_dir=scene.path.parent if scene.path else None,
@@ -479,6 +487,12 @@ def write(rows, pred, info, summary, out: Path, stem: str, fac: dict | None = No
                       + ", ".join(f"{k} {v}" for k, v in sorted(fac["sources"].items()))
                       + f". Workbench construction (cache load + warm-up) {fac['build_s']:.2f} s; first move + plan "
                         f"after it {fac['first_ms']:.1f} ms."]
+        if "both_solved" in fac:
+            lines += ["", f"Over the {fac['both_solved']} problems both solved (no budget spent on a problem without a "
+                          f"free path): facade p50 {fac['both_p50_ms']:.2f} ms, p99 {fac['both_p99_ms']:.2f} ms; "
+                          f"RRTConnect + simplify p50 {fac['both_rrtc_p50_ms']:.2f} ms, p99 "
+                          f"{fac['both_rrtc_p99_ms']:.2f} ms (ratios {fac['both_p50_ms'] / fac['both_rrtc_p50_ms']:.2f}"
+                          f"x / {fac['both_p99_ms'] / fac['both_rrtc_p99_ms']:.2f}x)."]
     for kind, title in (("all", "All problems"), ("random", "Random node pairs with a box"),
                         ("pose", "Every ordered pose pair, no obstacles")):
         part = [x for x in summary if x["kind"] == kind]
