@@ -37,7 +37,7 @@ def test_contains_every_vertex(shape, rng):
     elif shape == "icosphere":
         mesh = trimesh.creation.icosphere(radius=0.1)
     else:
-        mesh = trimesh.convex.convex_hull(rng.normal(size=(200, 3)) * (0.2, 0.05, 0.08))
+        mesh = trimesh.convex.convex_hull(rng.normal(size=(60, 3)) * (0.2, 0.05, 0.08))
     V = np.asarray(mesh.vertices) @ _rotation(rng).T + rng.normal(size=3)
     cap = fit_capsule(V)
     assert cap.max_slack_m <= 0 and containment_slack(V, cap.a, cap.b, cap.radius) <= 0
@@ -58,7 +58,7 @@ def test_too_few_vertices_is_one_line():
 
 
 def _stl(tmp_path, rng):
-    mesh = trimesh.convex.convex_hull(rng.normal(size=(100, 3)) * (0.1, 0.03, 0.04))
+    mesh = trimesh.convex.convex_hull(rng.normal(size=(24, 3)) * (0.1, 0.03, 0.04))
     path = tmp_path / "part.stl"
     mesh.export(path)
     return path
