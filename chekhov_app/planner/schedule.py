@@ -35,7 +35,7 @@ from chekhov_app.errors import PlanningError, brief, real_floats
 #: docs/tubes.md), so what a push costs is a fixed amount of time, not a share of the segment: an absolute
 #: reserve, not a factor on T_min (the former blanket 1.5 x T_min gave a 3 s segment 1.5 s it never needed).
 #: How it was sized, and what a push late in a segment costs instead: docs/planner.md, "Schedules near T_min".
-RESERVE_S = 0.25
+RESERVE_S = 0.4
 #: ``speed`` (velocity scaling, as MoveIt's): preferred durations are divided by it; 1 is the fastest default.
 MIN_SPEED = 0.05
 #: Windows narrower than this (from float rounding) count as a single point, not as empty.

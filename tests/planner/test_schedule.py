@@ -453,7 +453,8 @@ def test_every_dispatched_schedule_satisfies_all_constraints(problem, pref_q, al
 def test_reschedule_agrees_with_oracle_and_never_moves_executed_events(problem, data):
     durations, start, windows, total = problem
     assume(_oracle_for(durations, start, windows, total) is not None)
-    nominal = schedule(durations, start_s=start, windows=windows, total_s=total)
+    # executed times at 1.5 x T_min: multiples of 1/8 s, so the oracle comparison stays exact (RESERVE_S is not)
+    nominal = schedule(durations, start_s=start, windows=windows, total_s=total, alpha=1.5)
     n = durations.n_segments
     k = data.draw(st.integers(1, n))
     executed = nominal.times_s[:k].copy()
