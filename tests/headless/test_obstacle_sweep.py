@@ -4,8 +4,9 @@ Issue 17: a cube added at 5.065 s crashed the run (the task's remaining duration
 replan). The sweep pins the class: for each kind of obstacle change and each time on a grid over the whole task
 (the last point after the last goal), the run must end with its report (no ``error``) and with the arm at rest
 inside its joint limits (a stopped run must also say why: a stop escalation). Boxes dropped onto the arm are
-collisions no planner can prevent: contacts are allowed, a run that does not end at rest is not. CI runs a coarse
-grid (24 runs, 17-42 s); ``-m slow`` a dense one (320 runs, 4-10 min: run only when selected explicitly).
+collisions no planner can prevent: contacts are allowed, a run that does not end at rest is not. The default suite
+(and so CI's plain ``python -m pytest``) runs a coarse grid: each kind once in every motion of the task and once after
+it (32 runs); the dense grid (320 runs, 4-10 min) skips itself unless ``-m slow`` selects it, so CI does not run it.
 """
 
 from dataclasses import replace
@@ -104,9 +105,12 @@ def test_the_issue_repro_ends_with_a_report_and_the_arm_at_rest(world):
 
 
 def test_obstacle_changes_over_the_task_coarse(world):
-    """Every kind at two moments of the task (staggered over a 6-point grid) and once after the last goal."""
+    """Every kind once in each of the task's three motions and once after its last goal, staggered over a 6-point
+    grid so that every point is used: of the shipped task's motions (goals at ~1.9, 4.6, 6.9 s), the grid puts 0 and
+    1.5 s in the first, 3.1 s in the second, 4.6 and 6.2 s in the third (4.6 s: its start) and 7.7 s after it. The
+    kinds at odd positions (among them both onto-the-arm kinds) take 1.5, 3.1, 6.2 s; the others 0, 3.1, 4.6 s."""
     g = _grid(world, 6)
-    _sweep(world, [(kind, [g[i % 2], g[i % 2 + 2], g[-1]]) for i, kind in enumerate(KINDS)])
+    _sweep(world, [(kind, [g[i % 2], g[2], g[3 + i % 2], g[-1]]) for i, kind in enumerate(KINDS)])
 
 
 @pytest.mark.slow
