@@ -94,6 +94,9 @@ class Urdf:
     joints: tuple[UrdfJoint, ...]
     root: str
     chain: tuple[UrdfJoint, ...]
+    base_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    base_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Placement of the root link under a URDF's ``world`` link (MuJoCo's own name), which becomes the mount."""
 
     def children(self, link: str) -> list[UrdfJoint]:
         return [j for j in self.joints if j.parent == link]
@@ -397,6 +400,16 @@ def parse_urdf(path: Path, folder: Path | None = None) -> Urdf:
     roots = [n for n in links if n not in children]
     if len(roots) != 1:
         raise RobotModelError(f"robot.model: {path}: expected one root link, got {roots}")
+    base_xyz, base_rpy = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    if roots[0] == "world":  # MuJoCo's name for its world body: a fixed joint from it places the real base
+        below = [j for j in joints if j.parent == "world"]
+        if len(below) != 1 or below[0].type != "fixed" or links["world"].mass > 0 or links["world"].collisions:
+            raise RobotModelError(f"robot.model: {path}: a link named 'world' must be empty and hold the arm "
+                                  "by one fixed joint")
+        base_xyz, base_rpy = below[0].xyz, below[0].rpy
+        joints = [j for j in joints if j is not below[0]]
+        del links["world"]
+        roots = [below[0].child]
     chain: list[UrdfJoint] = []
     link = roots[0]
     while True:  # follow the revolute joints down; fixed joints in between are allowed
@@ -411,7 +424,7 @@ def parse_urdf(path: Path, folder: Path | None = None) -> Urdf:
     for j in chain:
         if j.type == "continuous":
             raise RobotModelError(f"robot.model: {path}: joint {j.name!r} is continuous; joint limits are needed")
-    return Urdf(root.get("name") or Path(path).stem, links, tuple(joints), roots[0], tuple(chain))
+    return Urdf(root.get("name") or Path(path).stem, links, tuple(joints), roots[0], tuple(chain), base_xyz, base_rpy)
 
 
 def _descend(joints, link: str) -> list[UrdfJoint]:

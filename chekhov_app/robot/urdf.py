@@ -110,7 +110,7 @@ def urdf_xml(desc: RobotDescription, limits: Limits, mount_position: np.ndarray 
         c, s = math.cos(mount_yaw), math.sin(mount_yaw)
         T[:2, :2] = [[c, -s], [s, c]]
     base = ET.SubElement(mount, "body", name=urdf.root)
-    _place(base, T)
+    _place(base, T @ _pose(urdf.base_xyz, urdf.base_rpy))
     tip = urdf.chain[-1].child
     sites = {"flange": desc.flange_frame, "tool": desc.tool_frame}
     tip_body: list[ET.Element] = []

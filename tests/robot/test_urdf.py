@@ -184,3 +184,18 @@ def test_a_scene_reads_no_urdf_or_mesh_outside_its_folder(tmp_path):
         load_scene(scene, resolve=False)
     # the same files given to the API directly (no scene folder) are read as given
     assert describe(str(folder / "toy.urdf")).joint_names[0] == "j1"
+
+
+def test_a_world_root_link_becomes_the_mount(tmp_path, capsule_cache, rng):
+    path = write_arm(tmp_path)
+    text = open(path).read().replace('<robot name="toy">\n', '<robot name="toy">\n  <link name="world"/>\n'
+                                     '  <joint name="fix" type="fixed"><parent link="world"/><child link="l0"/>'
+                                     '<origin xyz="0.1 0.2 0.3" rpy="0 0 0.5"/></joint>\n')
+    open(path, "w").write(text)
+    robot = load_robot(scene_with(model=path), capsule_cache=capsule_cache)
+    ref = pin.buildModelFromUrdf(path)
+    rd = ref.createData()
+    for q in rng.uniform(robot.limits.position_lower, robot.limits.position_upper, size=(20, 7)):
+        pin.framesForwardKinematics(ref, rd, q)
+        np.testing.assert_allclose(robot.fk(q, "l7"), rd.oMf[ref.getFrameId("l7")].homogeneous, atol=1e-12)
+    assert robot.link_bodies[0] == "l0"
