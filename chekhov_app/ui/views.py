@@ -21,7 +21,6 @@ RGB = tuple[int, int, int]
 FREE_EDGE: RGB = (228, 233, 240)
 BLOCKED_EDGE: RGB = (247, 208, 208)  # faint: a box may block thousands of edges, and the plan must stay readable
 PLAN_PATH: RGB = (235, 85, 0)
-PLAN_HALO: RGB = (255, 255, 255)  # drawn under the plan's path, so it stands out of a dense tangle of edges
 TUBE: RGB = (255, 200, 130)
 TUBE_ACTIVE: RGB = (255, 110, 0)
 STATIC_OBSTACLE: RGB = (150, 125, 100)
@@ -174,8 +173,8 @@ class RoadmapView:
     report's ``blocked`` / ``freed`` edge ids): each such chunk is resent whole (its colours, or its points when
     free or blocked edges are hidden). Whole chunks, not per-edge deltas, because viser keeps only the newest
     message per node and property for a client that has not read the older one yet: a slow client then gets the
-    newest state of every chunk instead of a backlog (or a lost delta). Blocked edges are drawn faint (the plan,
-    drawn thick with a halo, stays readable when a box blocks thousands of edges); free ones (``show_free``) and
+    newest state of every chunk instead of a backlog (or a lost delta). Blocked edges are drawn faint, thin and
+    light (the plan and its tube stay readable when a box blocks thousands of edges); free ones (``show_free``) and
     blocked ones (``show_blocked``) can be hidden, which collapses their segments to zero length in place, so
     counts and ids stay fixed. With both hidden an event sends nothing; showing either resends every chunk.
     """
@@ -386,10 +385,6 @@ class PlanView:
         sphere = unit_sphere()
         # Screen-unit lines: world-unit ones get a second, blended antialiasing pass that costs a lot of frame
         # time under software WebGL.
-        # A white halo under the path (created first, so drawn first) keeps it readable in front of thousands of
-        # faint blocked edges.
-        self.halo = scene.add_line_segments("/plan/halo", np.zeros((1, 2, 3), np.float32), PLAN_HALO,
-                                            thickness=12.0, thickness_units="screen", visible=False)
         self.path = scene.add_line_segments("/plan/path", np.zeros((1, 2, 3), np.float32), PLAN_PATH,
                                             thickness=6.0, thickness_units="screen", visible=False)
         self.tube = scene.add_batched_meshes_simple(
@@ -422,11 +417,9 @@ class PlanView:
     def apply(self, d: PlanDrawing) -> None:
         self.tool_path = d.tool_path
         if len(d.path):
-            self.halo.points = d.path
-            self.halo.colors = np.broadcast_to(np.array(PLAN_HALO, np.uint8), (len(d.path), 2, 3)).copy()
             self.path.points = d.path
             self.path.colors = np.broadcast_to(np.array(PLAN_PATH, np.uint8), (len(d.path), 2, 3)).copy()
-        self.halo.visible = self.path.visible = len(d.path) > 0
+        self.path.visible = len(d.path) > 0
         self.segment_of_glyph = d.segment_of_glyph
         self.active_segment = -1
         self.tube.batched_positions = d.glyph_xyz
@@ -451,7 +444,7 @@ class PlanView:
         self.tube.visible = self.tube_wanted and self.shown
 
     def clear(self) -> None:
-        self.halo.visible = self.path.visible = False
+        self.path.visible = False
         self.tube.visible = False
         self.shown = False
         self.tool_path = np.zeros((0, 3))

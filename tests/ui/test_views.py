@@ -18,7 +18,7 @@ def server():
 
 
 def _roadmap(server, chunk: int = 4) -> RoadmapView:
-    """Ten nodes on a line, each joined to the next both ways (nine pairs, 18 directed edges: pair k = edges 2k, 2k+1)."""
+    """Ten nodes on a line, each joined to the next both ways (nine pairs; pair k is directed edges 2k, 2k+1)."""
     xyz = np.column_stack([np.arange(10.0), np.zeros(10), np.ones(10)])
     edges = np.array([(i, i + 1) for i in range(9)] + [(i + 1, i) for i in range(9)])
     edges = edges[np.argsort(np.r_[np.arange(9) * 2, np.arange(9) * 2 + 1])]

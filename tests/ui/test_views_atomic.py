@@ -7,10 +7,11 @@ entered an atomic block, while the frame loop, inside its own atomic block, took
 deadlock-prone, and with the try-lock it used, frames silently skipped the active-segment highlight); and the obstacle
 event's block waited for the Workbench lock (``wb.blocked_edges()``) while every websocket stood still.
 
-Checked without changing behaviour: every threading lock of the app, its Workbench, driver, sim loop and worker (and of
-their own parts, two levels down) is replaced by a recorder that delegates to the real lock, and ``server.atomic`` by one
-that delegates to viser's. The app then runs as ``chekhov serve`` runs it (real threads, a websocket client attached)
-through a goto, a drag onto the plan, a box added and removed and the tool gizmo's live IK. No timing is asserted.
+Checked without changing behaviour: every threading lock of the app, its Workbench, driver, sim loop and worker (and
+of their own parts, two levels down) is replaced by a recorder that delegates to the real lock, and ``server.atomic``
+by one that delegates to viser's. The app then runs as ``chekhov serve`` runs it (real threads, a websocket client
+attached) through a goto, a drag onto the plan, a box added and removed and the tool gizmo's live IK. No timing is
+asserted.
 """
 
 from __future__ import annotations
@@ -185,6 +186,6 @@ def test_no_lock_is_taken_inside_an_atomic_block_and_none_is_held_entering_one(w
     # the watch saw the app at work (so an empty violation list means something)
     assert received > 0
     assert any(n > 0 for k, n in watch.acquired.items() if k.startswith("wb.")), (watch.watched, watch.acquired)
-    assert watch.atomic_blocks.get("chekhov-ui-worker", 0) > 0 and watch.atomic_blocks.get("chekhov-ui-frames", 0) > 10, \
-        watch.atomic_blocks
+    blocks = watch.atomic_blocks
+    assert blocks.get("chekhov-ui-worker", 0) > 0 and blocks.get("chekhov-ui-frames", 0) > 10, blocks
     assert not watch.violations, "\n".join(f"{n}x {v}" for v, n in watch.violations.items())
