@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import operator
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -247,7 +247,7 @@ class RoutePlanner:
         tube = live.build_tube(qa, qb)
         return (tube.weight(live.objective), tube) if tube.valid else None
 
-    def _raise_unreachable(self, s_node, g_node, starts, goals):
+    def _raise_unreachable(self, s_node, g_node, starts, goals) -> NoReturn:
         if not starts:
             raise PlanningError("start: no collision-free local tube joins the start to the roadmap", reason="disconnected")
         if not goals:
