@@ -397,10 +397,15 @@ def targets(rows, info) -> list[tuple[str, str, bool | None]]:
     rc = {r["problem"]: r for r in rows if r["planner"] == "RRTConnect + simplify" and r["problem"] in fb}
     if fb:
         mine = float(np.percentile([r["time_s"] for r in fb.values()], 50))
-        theirs = float(np.percentile([r["time_s"] for r in rc.values()], 50)) if rc else float("nan")
-        out.append(("fallback answers at p50 <= 1.5x RRTConnect's own time (same problems)",
-                    f"{mine * 1e3:.1f} ms vs {theirs * 1e3:.1f} ms over {len(fb)} problems = {mine / theirs:.2f}x",
-                    bool(mine <= 1.5 * theirs)))
+        both = [p for p in fb if p in rc and rc[p]["success"]]  # RRTConnect's time where it answered too
+        theirs = float(np.percentile([rc[p]["time_s"] for p in both], 50)) if both else float("nan")
+        if theirs > 0:
+            out.append(("fallback answers at p50 <= 1.5x RRTConnect's own time (same problems)",
+                        f"{mine * 1e3:.1f} ms vs {theirs * 1e3:.1f} ms over {len(fb)} problems ({len(both)} that "
+                        f"RRTConnect also solved) = {mine / theirs:.2f}x", bool(mine <= 1.5 * theirs)))
+        else:
+            out.append(("fallback answers at p50 <= 1.5x RRTConnect's own time (same problems)",
+                        f"{mine * 1e3:.1f} ms over {len(fb)} problems; RRTConnect solved none of them", None))
         rep = [r for r in fb.values() if "repeat_s" in r]
         graph = sum(r["repeat_source"] != "fallback" for r in rep)
         p50 = float(np.percentile([r["repeat_s"] for r in rep], 50)) if rep else float("nan")
