@@ -17,6 +17,9 @@ def test_timing_stats():
     assert s.count == 5 and s.p50_ms == pytest.approx(3.0) and s.max_ms == pytest.approx(100.0)
     assert s.p95_ms == pytest.approx(np.percentile([1, 2, 3, 4, 100], 95))
     assert C.TimingStats.of([]).count == 0
+    # found by mypy: as a NamedTuple its count field hid tuple.count; the report keys stay the field names
+    assert s.as_dict() == {"count": 5, "p50_ms": s.p50_ms, "p95_ms": s.p95_ms, "max_ms": s.max_ms, "mean_ms": s.mean_ms}
+    assert not isinstance(s, tuple)
 
 
 def test_roadmap_and_obstacle_batches():
