@@ -100,6 +100,7 @@ def _flown(wb, kind, k, a, b, box, tries, budget_s):
     t0 = time.perf_counter()
     if box is not None:
         wb.add_obstacle(box)
+    why = ""  # the refusal's reason when there is no plan
     try:
         plan = wb.plan_route([b], start=a, shortcut=tries, fallback_s=budget_s)
     except PlanningError as err:

@@ -373,6 +373,7 @@ class SegmentFollower:
         "l2" projects the state on d; "bottleneck" reads it off the joint that binds the line's
         acceleration (its residual is then zero, and it needs no share of the limits).
         """
+        b: int | None = None  # the binding joint ("bottleneck")
         if projection == "l2":
             w = d
             dd = float(d @ d)
@@ -387,7 +388,7 @@ class SegmentFollower:
         res_start[:, 0] = q0 - q_a - s0 * d
         res_start[:, 1] = v0 - line_start[1] * d
         res_start[:, 2] = a0 - line_start[2] * d
-        if projection != "l2":
+        if b is not None:
             res_start[b] = 0.0
         return line_start, res_start
 
