@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from .planner.plan import Plan
     from .planner.route import Goal
     from .scene import Box
+    from .sim.kinematic import KinematicPlant
     from .sim.plant import Contact
     from .sim.plant import Plant as MujocoPlant
     from .workbench import Workbench
@@ -117,5 +118,6 @@ class Plant(Protocol):
 
 if TYPE_CHECKING:  # mypy holds the project's implementations to these protocols (nothing runs)
 
-    def _implementations(wb: Workbench, sim: MujocoPlant) -> tuple[PlanningWorld, Plant]:
-        return wb, sim
+    def _implementations(wb: Workbench, sim: MujocoPlant,
+                         preview: KinematicPlant) -> tuple[PlanningWorld, Plant, Plant]:
+        return wb, sim, preview
