@@ -302,9 +302,9 @@ def _floats(text: str | None, n: int, default: tuple[float, ...], what: str) -> 
 def _origin(el: ET.Element | None, what: str) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     if el is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    xyz = _floats(el.get("xyz"), 3, (0.0, 0.0, 0.0), f"{what} origin xyz")
-    rpy = _floats(el.get("rpy"), 3, (0.0, 0.0, 0.0), f"{what} origin rpy")
-    return xyz, rpy  # type: ignore[return-value]
+    x, y, z = _floats(el.get("xyz"), 3, (0.0, 0.0, 0.0), f"{what} origin xyz")  # _floats gives exactly n
+    roll, pitch, yaw = _floats(el.get("rpy"), 3, (0.0, 0.0, 0.0), f"{what} origin rpy")
+    return (x, y, z), (roll, pitch, yaw)
 
 
 def resolve_uri(uri: str, urdf_path: Path, root: Path | None = None) -> Path:
@@ -341,6 +341,7 @@ def parse_urdf(path: Path, folder: Path | None = None) -> Urdf:
     for el in root.findall("link"):
         name = el.get("name") or ""
         inertial = el.find("inertial")
+        inertia: tuple[float, ...]  # ixx iyy izz ixy ixz iyz
         mass, com, inertia = 0.0, (0.0, 0.0, 0.0), (0.0,) * 6
         if inertial is not None:
             m = inertial.find("mass")
@@ -351,7 +352,7 @@ def parse_urdf(path: Path, folder: Path | None = None) -> Urdf:
             keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
             vals = tuple(_floats(i_el.get(k) if i_el is not None else None, 1, (0.0,), f"link {name!r} {k}")[0]
                          for k in keys)
-            inertia = _rotate_inertia(vals, rpy)  # type: ignore[assignment]
+            inertia = _rotate_inertia(vals, rpy)
         cols = []
         for c in el.findall("collision"):
             xyz, rpy = _origin(c.find("origin"), f"link {name!r} collision")
