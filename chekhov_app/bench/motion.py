@@ -121,6 +121,8 @@ def fly_plan(wb, plant, prob: Problem) -> dict[str, Any]:
         return {"ok": False, "why": str(err.reason)}
     plan_s = time.perf_counter() - t0
     plan = ex.plan
+    if plan is None:  # start() raises when it has no plan; this keeps the types honest
+        return {"ok": False, "why": "no plan"}
     limit = plan.end_s + SETTLE_PAD_S
     while not ex.done and plant.t < limit:
         ex.step()
