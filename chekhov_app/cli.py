@@ -15,7 +15,7 @@ from . import __version__
 from .errors import ChekhovError
 
 DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "scenes" / "wam_table.toml"
-BENCHMARKS = ("apsp", "compile", "table1", "table2", "executive", "motion")
+BENCHMARKS = ("apsp", "compile", "table1", "table2", "executive", "motion", "mbm")
 
 
 def _not_built(what: str, issue: int) -> int:
@@ -65,7 +65,7 @@ def _cmd_bench(args: argparse.Namespace, rest: list[str]) -> int:
         mod = import_module(f"chekhov_app.bench.{args.name}")
     except ModuleNotFoundError as err:
         if err.name and err.name.startswith("chekhov_app.bench"):
-            return _not_built(f"bench {args.name}", {"apsp": 3, "compile": 4, "table1": 5, "table2": 5, "executive": 6, "motion": 15}[args.name])
+            return _not_built(f"bench {args.name}", {"apsp": 3, "compile": 4, "table1": 5, "table2": 5, "executive": 6, "motion": 15, "mbm": 18}[args.name])
         raise
     return mod.main(rest)
 
