@@ -51,6 +51,7 @@ READY = (0.0, -0.785398163397, 0.0, -2.356194490192, 0.0, 1.570796326795, 0.7853
 TARGET_SUCCESS = "success >= RRTConnect's (5 s budget)"
 TARGET_SPEED = "planning p50 <= 0.2 x RRTConnect's"
 SPEED_RATIO = 0.2
+NEAR_LIMIT_RAD = 0.12  # the roadmap keeps its samples this far inside the limits (roadmap.sampling)
 #: VAMP's published MBM figures (resources/README.md of vamp-planner 0.6.4, via our notes): all 7 Panda scenes
 #: pooled, no per-scene split published; AMD Ryzen 9 7950X, one core, SIMD collision checking on spheres.
 VAMP = {"hardware": "AMD Ryzen 9 7950X, one core", "planning_p50_us": 35.0, "planning_p95_us": 343.0,
@@ -113,6 +114,8 @@ class Row:
     exact_ok: bool = True
     waypoints: int = 0
     boxed: int = 0
+    near_limit: bool = False  # start or goal within NEAR_LIMIT_RAD of a joint limit
+    detail: str = ""
 
 
 def _why_invalid(checker, limits, p) -> str:
@@ -157,6 +160,8 @@ def run_scene(scene: str, problems, *, cache_dir: Path, samples: int, budget_s: 
         lim = wb.robot.limits
         why = _why_invalid(checker, lim, p)
         boxed = sum(not isinstance(o, Box) for o in p.obstacles)
+        ends = np.array([p.start, p.goal])
+        near = bool(min((ends - lim.position_lower).min(), (lim.position_upper - ends).min()) < NEAR_LIMIT_RAD)
         if why:
             rows += [Row(scene, p.index, name, False, False, float("nan"), source=why, boxed=boxed)
                      for name in ("chekhov", "rrtconnect")]
@@ -169,17 +174,17 @@ def run_scene(scene: str, problems, *, cache_dir: Path, samples: int, budget_s: 
         t2 = time.perf_counter()
         try:
             plan = wb.plan_route([p.goal], start=p.start, shortcut=SHORTCUT, fallback_s=budget_s)
-            src, ok = str(plan.source), True
+            src, ok, detail = str(plan.source), True, ""
         except PlanningError as err:
-            plan, src, ok = None, str(err.reason), False
+            plan, src, ok, detail = None, str(err.reason), False, str(err)[:200]
         t3 = time.perf_counter()
         exact = bool(rrtc.path_valid(plan.waypoints)) if plan is not None else True
         rows.append(Row(scene, p.index, "chekhov", True, ok and exact, t3 - t1, t2 - t1, src, exact,
-                        len(plan.waypoints) if plan is not None else 0, boxed))
+                        len(plan.waypoints) if plan is not None else 0, boxed, near, detail))
         wb.rollback(clean)
         res = rrtc.solve(p.start, p.goal, time_limit_s=budget_s, seed=p.index)
         rows.append(Row(scene, p.index, "rrtconnect", True, bool(res.success), res.solve_s + res.simplify_s,
-                        0.0, res.status, True, len(res.path), boxed))
+                        0.0, res.status, True, len(res.path), boxed, near))
         if bar is not None:
             bar.update()
     info = {"scene": scene, "nodes": int(len(wb.nodes)), "edges": int(len(wb.edges)), "roadmap": wb.roadmap_source,
@@ -204,6 +209,9 @@ def summarize(rows: list[Row], infos: dict[str, dict[str, Any]]) -> list[dict[st
         ours = [r for r in valid if r.planner == "chekhov"]
         s["chekhov_update_p50_ms"] = TimingStats.of([r.update_s for r in ours]).p50_ms
         s["chekhov_not_exact"] = sum(not r.exact_ok for r in ours)
+        s["chekhov_failed"] = sum(not r.success for r in ours)
+        s["chekhov_failed_near_limit"] = sum(not r.success and r.near_limit for r in ours)
+        s["valid_near_limit"] = sum(r.near_limit for r in ours)
         for src in sorted({r.source for r in ours}):
             s[f"source_{src}"] = sum(r.source == src for r in ours)
         bad = [r.source for r in mine if not r.valid and r.planner == "chekhov"]
@@ -254,6 +262,10 @@ def markdown(summary: list[dict[str, Any]], meta: dict[str, Any]) -> str:
     src = ["", "Our answers by source: " + "; ".join(
         f"{s['scene']}: " + ", ".join(f"{k[7:]} {v}" for k, v in s.items() if k.startswith("source_"))
         for s in summary) + "."]
+    src += ["", f"Our failures with an end within {NEAR_LIMIT_RAD:g} rad of a joint limit (the roadmap keeps its "
+            "nodes that far inside; a flow tube at the limit cannot be certified): " + "; ".join(
+                f"{s['scene']} {s['chekhov_failed_near_limit']} of {s['chekhov_failed']} (valid problems so near: "
+                f"{s['valid_near_limit']})" for s in summary) + "."]
     bad = [f"- {s['scene']}: " + "; ".join(f"{why} x{n}" for why, n in s["invalid"].items())
            for s in summary if s["invalid"]]
     if bad:
