@@ -121,7 +121,8 @@ class StateEstimator:
         self._data = robot.model.createData()
         self._damping = np.array(robot.model.damping, dtype=float)
         self._filters: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._last_key, self._last_filter = None, None
+        self._last_key: int | None = None  # the filter of the last step length (a fixed-rate loop hits it)
+        self._last_filter: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._x = np.zeros((3, NDOF))  # rows: q, q̇, d
         self._tau = np.zeros(NDOF)
         self.reset(t0, robot.home_q if q0 is None else q0, qd0)
@@ -154,7 +155,7 @@ class StateEstimator:
     def _filter(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One-step update x+ = F x + G u + K z of the steady-state filter, per step length."""
         key = round(dt * 1e9)  # ns: a fixed-rate loop hits one entry
-        if key == self._last_key:
+        if key == self._last_key and self._last_filter is not None:
             return self._last_filter
         f = self._filters.get(key)
         if f is None:
