@@ -24,8 +24,9 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numba as nb
 import numpy as np
@@ -33,10 +34,27 @@ import numpy as np
 from ..errors import PlanningError, brief
 from ..planner import SegmentBounds, Windows, reschedule
 from ..planner.schedule import WindowStatus, remaining_window
+from ..protocols import PlanningWorld, Plant
 from ..robot.limits import NDOF
 from ..tubes import ReferenceGenerator, reference, sample_reference
 from .ladder import climb
 from .modes import Mode
+
+if TYPE_CHECKING:
+    from ruckig import Trajectory
+
+    from ..planner.plan import Plan
+    from ..planner.route import Goal
+    from ..planner.world import UpdateReport
+    from ..robot.model import Robot
+    from ..scene.model import Scene
+    from ..sim.plant import Contact
+    from ..tubes import FlowTube, Reference
+    from .controller import Command, TubeController
+    from .estimator import Estimate, StateEstimator
+
+    Duration = float | tuple[float, float]  # a task's d_max, or its [d_min, d_max] window [s]
+    RefRow = tuple[np.ndarray, np.ndarray, np.ndarray]  # (q, q̇, q̈) of the reference at one instant
 
 CONTROL_DT_S = 0.001
 SHORTCUT_TRIES = 30  # per plan: ~3 ms on the default scene, motions 1.5-3.5x faster than rest at every node
@@ -79,6 +97,27 @@ def _same(a, b):
     return True
 
 
+class ExecutiveWorld(PlanningWorld, Protocol):
+    """What the executive needs of its Workbench (or the UI's plan desk): plans and the world's checks
+    (``protocols.PlanningWorld``), plus the arm it plans for and the scene it reads the fallback budget from."""
+
+    @property
+    def robot(self) -> Robot: ...
+
+    @property
+    def scene(self) -> Scene: ...
+
+
+@runtime_checkable
+class Dynamics(Protocol):
+    """What only a plant with dynamics answers (``sim.plant.Plant``; the kinematic preview has neither call):
+    an ``isinstance`` test tells the two apart before a push or a model error is handed to it."""
+
+    def push(self, body: str | int, force_xyz: Any, torque_xyz: Any = ..., duration_s: float = ...) -> None: ...
+
+    def set_model_error(self, model_error: Mapping[str, float] | Sequence[float] | None) -> None: ...
+
+
 @dataclass
 class Escalation:
     t_s: float
@@ -103,6 +142,8 @@ class GoalRecord:
             return False
         if self.window is None:
             return True
+        if self.arrival_s is None:  # reached with no arrival time (the executive sets both): no window is met
+            return False
         return self.window[0] - 1e-3 <= self.arrival_s <= self.window[1] + 1e-3
 
     def to_dict(self) -> dict[str, Any]:
@@ -154,8 +195,9 @@ class RunLog:
 class Executive:
     """Flies a task's plan on a plant. ``workbench`` plans and tracks obstacles; ``plant`` is the MuJoCo WAM."""
 
-    def __init__(self, workbench, plant, *, controller=None, estimator=None, trace_every: int = 10,
-                 predict: bool = True, shortcut: int = SHORTCUT_TRIES):
+    def __init__(self, workbench: ExecutiveWorld, plant: Plant, *, controller: TubeController | None = None,
+                 estimator: StateEstimator | None = None, trace_every: int = 10, predict: bool = True,
+                 shortcut: int = SHORTCUT_TRIES):
         from .controller import TubeController
         from .estimator import StateEstimator
 
@@ -180,18 +222,22 @@ class Executive:
             raise ValueError(f"shortcut: expected a number of tries >= 0, got {brief(shortcut)}")
         self.shortcut = int(shortcut)  # local-tube tries per plan that skip roadmap nodes (0: graph plans only)
         self.log = RunLog()
-        self.plan = None
-        self._goals: list = []
+        self.plan: Plan | None = None  # None until start() adopts the first plan; never None again after it
+        self._goals: list[Goal] = []
         self._windows: dict[int, tuple[float, float]] = {}
-        self._duration = None
+        self._duration: Duration | None = None
         self._next_goal = 0
         self._seg = 0
-        self._ref = None
+        self._ref: Reference | Trajectory | None = None  # the reference being tracked (a tube's, or a brake)
         self._ref_t0 = 0.0
         self._ref_end = 0.0  # _ref_t0 + the reference's duration (kept by _sample_ref)
-        self._ref_rows: list = []
+        self._ref_n = 0  # 1 ms instants of the reference
+        self._chunk0 = -1  # the first instant of the loaded chunk
+        self._ref_rows: list[RefRow] = []
         self._threshold = math.inf  # the active tube's re-seed threshold (set with its segment)
-        self._ref_q = self._ref_qd = self._ref_qdd = None
+        self._ref_q: np.ndarray | None = None  # the loaded chunk, (k, 7) each
+        self._ref_qd: np.ndarray | None = None
+        self._ref_qdd: np.ndarray | None = None
         self._executed: list[float] = []
         self._holdoff_until = -math.inf
         self._mode = Mode.IDLE
@@ -202,9 +248,9 @@ class Executive:
         self._dispatch_hold_until = -math.inf
         self._pending_delay = 0.0
         self._t_start = 0.0
-        self._last_cmd = None
+        self._last_cmd: Command | None = None
         self._held_prev = False
-        self._brake_gen = None
+        self._brake_gen: ReferenceGenerator | None = None
         self._recent: deque[float] = deque(maxlen=THRASH_COUNT)  # times of the latest escalations
         self._thrash_wait = RETRY_S  # doubles while the arm stays held; reset when a segment completes
         self._sat_cycles = 0  # consecutive cycles with a saturated joint
@@ -215,7 +261,8 @@ class Executive:
 
     # ------------------------------------------------------------------------------------ setup
 
-    def start(self, goals, *, start=None, duration=None, windows: dict[int, tuple[float, float]] | None = None,
+    def start(self, goals: list[Goal], *, start: Goal | None = None, duration: Duration | None = None,
+              windows: dict[int, tuple[float, float]] | None = None,
               goal_names: list[str] | None = None, relax_timing: bool = False, elapsed_s: float = 0.0) -> None:
         """Plan the task (goals in order, windows keyed by goal index, seconds from the task start) and dispatch it.
 
@@ -238,20 +285,21 @@ class Executive:
         windows = self._windows
         if elapsed_s > 0.0:  # the windows and the deadline as seconds from now (the one shifting rule, as a replan's)
             windows, duration = self._goal_windows(elapsed_s, now), self._task_total(elapsed_s, now)
-        kw = dict(start=start, duration=duration, windows=windows, start_s=now, shortcut=self.shortcut,
-                  fallback_s=self._fallback_s(duration))
+        fallback_s = self._fallback_s(duration)
         if relax_timing:
-            rung = climb(self.wb, self._goals, partial=False, **kw)
+            rung = climb(self.wb, self._goals, start=start, duration=duration, windows=windows, start_s=now,
+                         shortcut=self.shortcut, fallback_s=fallback_s, partial=False)
             plan = rung.plan
             if rung.untimed:
                 self.log.events.append({"t_s": self.plant.t, "event": "windows_dropped", "reason": str(rung.refused)})
         else:
-            plan = self.wb.plan_route(self._goals, **kw)
+            plan = self.wb.plan_route(self._goals, start=start, duration=duration, windows=windows, start_s=now,
+                                      shortcut=self.shortcut, fallback_s=fallback_s)
         self.log.events.append({"t_s": self.plant.t, "event": "plan", "latency_s": time.perf_counter() - t0})
         self._warm(plan)
         self._adopt(plan, self.plant.t)
 
-    def _warm(self, plan) -> None:
+    def _warm(self, plan: Plan) -> None:
         """Once per executive, before anything moves: run the escalation path (an off-segment re-seed, the
         rollout, a brake) on the first plan without keeping anything. numba loads each kernel of it from its
         cache on first use, ~70 ms apiece and ~0.35 s in all, and that stalled the 1 kHz loop at the first push."""
@@ -285,7 +333,7 @@ class Executive:
         """Change mode through the state machine (``Mode.to`` raises on a transition it does not allow)."""
         self._mode = self._mode.to(mode)
 
-    def _adopt(self, plan, now: float) -> None:
+    def _adopt(self, plan: Plan, now: float) -> None:
         self.plan = plan
         self._seg = 0
         self._executed = [float(plan.schedule.times_s[0])]
@@ -300,21 +348,30 @@ class Executive:
 
     def _reach(self, now: float, event: int) -> None:
         """The plan's goals at ``event`` are reached now (event 0: where the arm starts, before anything moves)."""
-        for idx, ev in enumerate(self.plan.goal_events):
+        for idx, ev in enumerate(self._flown.goal_events):
             g = self._next_goal + idx
             if ev == event and g < len(self.log.goals) and not self.log.goals[g].reached:
                 self.log.goals[g].reached = True
                 self.log.goals[g].arrival_s = now - self._t_start
 
-    def _target(self, j: int) -> float:
-        return float(self.plan.schedule.times_s[j + 1])
+    @property
+    def _flown(self) -> Plan:
+        """The plan being flown, for the paths that only run with one: ``start`` adopts the first plan (or raises,
+        leaving the executive idle), and nothing sets ``plan`` back to None."""
+        plan = self.plan
+        assert plan is not None, "executive: no plan (start() adopts the first)"
+        return plan
 
-    def _seed_segment(self, now: float, x0=None, a0=None) -> None:
+    def _target(self, j: int) -> float:
+        return float(self._flown.schedule.times_s[j + 1])
+
+    def _seed_segment(self, now: float, x0: np.ndarray | None = None, a0: np.ndarray | None = None) -> None:
         """(Re)build the active segment's reference from ``x0`` (default: rest at its waypoint) to its target time."""
         j = self._seg
-        tube = self.plan.tubes[j]
+        plan = self._flown
+        tube = plan.tubes[j]
         if x0 is None:
-            x0 = np.concatenate([self.plan.waypoints[j], np.zeros(NDOF)])
+            x0 = np.concatenate([plan.waypoints[j], np.zeros(NDOF)])
         remaining = max(self._target(j) - now, 0.0)
         self.controller.use_tube(tube)
         self._ref = reference(tube, x0, remaining, a0=a0)
@@ -323,8 +380,10 @@ class Executive:
 
     def _sample_ref(self) -> None:
         """Sample the reference lazily, one REF_CHUNK of 1 ms instants at a time (a re-seed stays cheap)."""
-        self._ref_n = int(math.ceil(self._ref.duration / CONTROL_DT_S)) + 1
-        self._ref_end = self._ref_t0 + self._ref.duration
+        ref = self._ref
+        assert ref is not None, "executive: _sample_ref before a reference"  # every caller has just set one
+        self._ref_n = int(math.ceil(ref.duration / CONTROL_DT_S)) + 1
+        self._ref_end = self._ref_t0 + ref.duration
         if self.plan is not None and self._seg < self.plan.n_segments:  # the monitor's bound for this reference
             self._threshold = self.plan.tubes[self._seg].reseed_threshold_rad
         self._chunk0 = -1
@@ -333,12 +392,13 @@ class Executive:
     def _load_chunk(self, k0: int) -> None:
         k1 = min(k0 + REF_CHUNK, self._ref_n)
         t = np.arange(k0, k1) * CONTROL_DT_S
+        assert self._ref is not None, "executive: a reference chunk before a reference"  # _sample_ref set it
         self._ref_q, self._ref_qd, self._ref_qdd = sample_reference(self._ref, t)
         # (q, q̇, q̈) row views per instant, made once per chunk: the 1 kHz loop then indexes a list
         self._ref_rows = list(zip(self._ref_q, self._ref_qd, self._ref_qdd))
         self._chunk0 = k0
 
-    def _ref_at(self, now: float):
+    def _ref_at(self, now: float) -> RefRow:
         k = round((now - self._ref_t0) / CONTROL_DT_S)
         i = k - self._chunk0
         if 0 <= i < len(self._ref_rows) and k < self._ref_n:  # within the loaded chunk: the 1 kHz case
@@ -435,7 +495,7 @@ class Executive:
             log.trace_q.append(p.q)
             log.trace_ref.append(ref[0].copy())
 
-    def _record_contacts(self, found, t: float) -> None:
+    def _record_contacts(self, found: list[Contact], t: float) -> None:
         """Contacts found in the state at time ``t``, into the log and its episodes."""
         log = self.log
         for c in found:
@@ -447,13 +507,17 @@ class Executive:
             # executive driving into it. An arm resting on a surface flickers in and out of contact at 0.1 mm, so
             # touching again one of the same pairs within CONTACT_EPISODE_GAP_S continues the episode.
             pairs = {f"{c[0]}/{c[1]}" for c in found}
-            ep = log.contact_episodes[-1] if log.contact_episodes else None
-            gap = t - ep["end_s"] if ep else math.inf
-            unbroken = gap <= CONTACT_UNBROKEN_S
-            again = gap <= CONTACT_EPISODE_GAP_S and bool(pairs & set(ep["pairs"]))
-            if not (unbroken or again) and len(log.contact_episodes) < MAX_CONTACTS_KEPT:
-                ep = {"start_s": t, "end_s": t, "pairs": [], "min_distance_m": math.inf}
+            last = log.contact_episodes[-1] if log.contact_episodes else None
+            if last is not None:
+                gap = t - last["end_s"]
+                unbroken = gap <= CONTACT_UNBROKEN_S
+                again = gap <= CONTACT_EPISODE_GAP_S and bool(pairs & set(last["pairs"]))
+            # a new episode, unless this one goes on (or the kept ones are full: the last one then takes it)
+            if last is None or (not (unbroken or again) and len(log.contact_episodes) < MAX_CONTACTS_KEPT):
+                ep: dict[str, Any] = {"start_s": t, "end_s": t, "pairs": [], "min_distance_m": math.inf}
                 log.contact_episodes.append(ep)
+            else:
+                ep = last
             ep["end_s"] = t
             ep["pairs"].extend(sorted(pairs - set(ep["pairs"])))
             ep["min_distance_m"] = min(ep["min_distance_m"], *(float(c[2]) for c in found))
@@ -470,14 +534,15 @@ class Executive:
 
     # ------------------------------------------------------------------------------------ events
 
-    def _segment_end(self, now: float, est) -> None:
+    def _segment_end(self, now: float, est: Estimate) -> None:
         """The reference reached its target time: record arrival, dispatch the next segment."""
         j = self._seg
         self._executed.append(now)
         self._thrash_wait = RETRY_S
         k = j + 1
+        n_segments = self._flown.n_segments
         if self._mode is Mode.RETREATING:
-            if k >= self.plan.n_segments:  # parked at the retreat node: wait there for a plan
+            if k >= n_segments:  # parked at the retreat node: wait there for a plan
                 self._set(Mode.STOPPED)
                 self._retry_at = now
                 return
@@ -485,7 +550,7 @@ class Executive:
             self._seed_segment(now)
             return
         self._reach(now, k)
-        if k >= self.plan.n_segments:
+        if k >= n_segments:
             self._plan_finished(now)
             return
         self._seg = k
@@ -519,11 +584,11 @@ class Executive:
         # A partial plan ends at the last goal it could reach: wait there, retrying for the rest.
         self._set(Mode.STOPPED)
         self._retry_at = now
-        nxt = self.log.goals[min(self._next_goal + len(self.plan.goal_events), len(self.log.goals) - 1)].name
+        nxt = self.log.goals[min(self._next_goal + len(self._flown.goal_events), len(self.log.goals) - 1)].name
         self.log.escalations.append(Escalation(now, "stop", f"waiting for a plan to {nxt}"))
         self._brake(now, self.estimator.estimate)
 
-    def _escalate(self, now: float, est, ref, reason: str) -> None:
+    def _escalate(self, now: float, est: Estimate, ref: RefRow, reason: str) -> None:
         self._holdoff_until = now + MONITOR_HOLDOFF_S
         self._recent.append(now)
         if len(self._recent) == THRASH_COUNT and now - self._recent[0] <= THRASH_WINDOW_S:
@@ -531,7 +596,7 @@ class Executive:
             self._held(now, est, f"{reason}; {THRASH_COUNT} escalations in {THRASH_WINDOW_S:.0f} s")
             return
         x = np.concatenate([est.q, est.qd])
-        tube = self.plan.tubes[self._seg]
+        tube = self._flown.tubes[self._seg]
         t0 = time.perf_counter()
         remaining = self._target(self._seg) - now
         if remaining > 0:
@@ -547,7 +612,7 @@ class Executive:
             return
         self._replan(now, est, reason + "; reschedule infeasible")
 
-    def _held(self, now: float, est, why: str) -> None:
+    def _held(self, now: float, est: Estimate, why: str) -> None:
         """The arm does not follow its reference: stop and yield rather than push at full torque against
         whatever holds it; the retries resume when it is let go, waiting twice as long each time it is not."""
         self._recent.clear()
@@ -556,14 +621,14 @@ class Executive:
         self._retry_at = now + self._thrash_wait
         self._thrash_wait = min(2.0 * self._thrash_wait, RETRY_MAX_S)
 
-    def _clear(self, traj) -> bool:
+    def _clear(self, traj: Reference) -> bool:
         """A re-seeded reference leaves the checked segment while its residual decays (<= the tube's corridor,
         at most the residual time): check that part against the current world before flying it."""
         t = np.arange(0.0, min(traj.duration, RESEED_CHECK_S), RESEED_CHECK_DT_S)
         q = sample_reference(traj, t)[0]
         return bool(self.wb.is_valid_batch(q).all())
 
-    def _predict_ok(self, tube, x, traj) -> bool:
+    def _predict_ok(self, tube: FlowTube, x: np.ndarray, traj: Reference) -> bool:
         """Forward-simulate the controller on the robot model (no disturbance) and test the end state against R_g."""
         if not self.predict:
             return True
@@ -572,10 +637,11 @@ class Executive:
         end = rollout_end_state(self.robot, self.controller, x, traj, dt_s=0.004)
         return tube.goal_region.contains(end)
 
-    def _reschedule_from(self, now: float, reason: str, *, x=None, a0=None, remaining_min=None, fixed_now=None,
-                         t0=None) -> bool:
+    def _reschedule_from(self, now: float, reason: str, *, x: np.ndarray | None = None, a0: np.ndarray | None = None,
+                         remaining_min: float | None = None, fixed_now: float | None = None,
+                         t0: float | None = None) -> bool:
         t0 = time.perf_counter() if t0 is None else t0
-        plan = self.plan
+        plan = self._flown
         j = self._seg
         lo = np.array([t.duration_bounds[0] for t in plan.tubes])
         hi = np.array([t.duration_bounds[1] for t in plan.tubes])
@@ -615,7 +681,7 @@ class Executive:
         self.log.escalations.append(Escalation(now, "reschedule", reason, time.perf_counter() - t0))
         return True
 
-    def _fallback_s(self, duration) -> float:
+    def _fallback_s(self, duration: Duration | None) -> float:
         """What a replan's sampling fallback may spend: the task's remaining slack, capped by the scene's budget.
         With a deadline, at most half of the time left before it (the motion needs the rest), never under 50 ms."""
         if duration is None:
@@ -658,7 +724,7 @@ class Executive:
         self.log.events.append({"t_s": now, "event": "deadline_missed" if key == "deadline" else "window_missed",
                                 "reason": f"{what} has passed at {now - self._t_start:.3f} s; flying on without it"})
 
-    def _replan(self, now: float, est, reason: str, start_s: float | None = None) -> bool:
+    def _replan(self, now: float, est: Estimate, reason: str, start_s: float | None = None) -> bool:
         t0 = time.perf_counter()
         # a withheld dispatch (delay) stays withheld: the new plan starts when the hold ends
         start_s = max(now, self._dispatch_hold_until) if start_s is None else start_s
@@ -674,14 +740,15 @@ class Executive:
                          shortcut=self.shortcut, fallback_s=self._fallback_s(duration))
         except PlanningError as err:
             return self._no_plan(now, est, f"{reason}; no plan: {err}")
-        plan, err = rung.plan, rung.refused
+        plan, refused = rung.plan, rung.refused
         if rung.untimed:
-            self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(err)})
+            self.log.events.append({"t_s": now, "event": "windows_dropped", "reason": str(refused)})
         elif rung.goals is not None:
+            assert refused is not None, "ladder: a partial rung without its refusal"  # climb's rung 3 keeps it
             k = len(plan.goal_events)
-            self.log.events.append({"t_s": now, "event": "partial_plan", "goals": k, "reason": str(err)})
+            self.log.events.append({"t_s": now, "event": "partial_plan", "goals": k, "reason": str(refused)})
             reason = (f"{reason}; goals after {self.log.goals[self._next_goal + k - 1].name} unreachable "
-                      f"({err.reason}): going that far")
+                      f"({refused.reason}): going that far")
         self.log.escalations.append(Escalation(now, "replan", reason, time.perf_counter() - t0))
         if was_stopped:  # resumed (a retry, a goal change or an obstacle event found a plan)
             self.log.escalations.append(Escalation(now, "resume", "a plan exists again"))
@@ -706,17 +773,18 @@ class Executive:
             self._seed_segment(now, x)
         return True
 
-    def _remaining_goals(self) -> list:
+    def _remaining_goals(self) -> list[Goal]:
         done = sum(1 for g in self.log.goals if g.reached)
         self._next_goal = done
         return self._goals[done:]
 
-    def _no_plan(self, now: float, est, reason: str) -> bool:
+    def _no_plan(self, now: float, est: Estimate, reason: str) -> bool:
         """No plan to the goals: back off to a node the arm came through (away from what blocked it), else stop."""
         if self._mode in (Mode.STOPPED, Mode.RETREATING, Mode.YIELDED):
             self._retry_at = now + RETRY_S
             return False
-        back = [v for v in reversed(self.plan.nodes[: self._seg + 1]) if v >= 0] if self.plan is not None else []
+        flown = self.plan
+        back = [v for v in reversed(flown.nodes[: self._seg + 1]) if v >= 0] if flown is not None else []
         for v in back[:3]:
             try:
                 plan = self.wb.plan(int(v), start=est.q, start_s=now)
@@ -732,7 +800,7 @@ class Executive:
             return False
         return self._stop(now, est, reason)
 
-    def _stop(self, now: float, est, reason: str) -> bool:
+    def _stop(self, now: float, est: Estimate, reason: str) -> bool:
         """No plan: brake to rest within the limits where the arm is, and retry periodically."""
         self._brake(now, est)
         if not self._mode.stopped:
@@ -742,7 +810,7 @@ class Executive:
         self._retry_at = now + RETRY_S
         return False
 
-    def _brake(self, now: float, est) -> None:
+    def _brake(self, now: float, est: Estimate) -> None:
         if self._brake_gen is None:
             self._brake_gen = ReferenceGenerator(self.robot.limits)
         # An emergency stop brakes with what the motors can do (half the torque limit over the joint's own
@@ -752,7 +820,7 @@ class Executive:
         self._ref_t0 = now
         self._sample_ref()
 
-    def _try_resume(self, now: float, est) -> None:
+    def _try_resume(self, now: float, est: Estimate) -> None:
         """Retry while stopped: every RETRY_S at first, backing off to RETRY_MAX_S while nothing changes
         (a stopped arm far from the roadmap costs ~20 local tubes per try); obstacle events retry at once."""
         self._last_retry_s = now
@@ -763,7 +831,10 @@ class Executive:
     # ------------------------------------------------------------------------------- world events
 
     def push(self, link: int, force_n, torque_nm=(0.0, 0.0, 0.0), duration_s: float = 0.1) -> None:
-        self.plant.push(int(link), force_n, torque_nm, duration_s)
+        plant = self.plant
+        if not isinstance(plant, Dynamics):
+            raise TypeError(f"push: {type(plant).__name__} has no dynamics to push (the kinematic preview)")
+        plant.push(int(link), force_n, torque_nm, duration_s)
         self.log.events.append({"t_s": self.plant.t, "event": "push", "link": int(link), "force_n": list(force_n)})
 
     def delay(self, duration_s: float) -> None:
@@ -784,7 +855,7 @@ class Executive:
             est = self.estimator.estimate
             self._replan(now, est, f"goal {index} changed to {pose}")
 
-    def obstacle_event(self, report, moved_box_name: str) -> None:
+    def obstacle_event(self, report: UpdateReport, moved_box_name: str) -> None:
         """After the Workbench applied an obstacle change: replan at once if the remaining plan is blocked.
 
         After the task the arm holds its last goal (a shove is fought off), unless the change put an obstacle
@@ -819,10 +890,11 @@ class Executive:
     def _local_blocked(self) -> bool:
         from ..roadmap.edges import segment_samples
 
-        for j in range(self._seg, self.plan.n_segments):
-            if self.plan.edge_ids[j] < 0:
-                S = segment_samples(self.plan.waypoints[j], self.plan.waypoints[j + 1], self.wb.resolution_rad)
+        plan = self._flown
+        for j in range(self._seg, plan.n_segments):
+            if plan.edge_ids[j] < 0:
+                S = segment_samples(plan.waypoints[j], plan.waypoints[j + 1], self.wb.resolution_rad)
                 # the rule the planner accepted it by: a start inside the margin may back out of it
-                if not self.wb.segment_clear(S, from_start=j == 0 and self.plan.nodes[0] < 0):
+                if not self.wb.segment_clear(S, from_start=j == 0 and plan.nodes[0] < 0):
                     return True
         return False

@@ -13,24 +13,23 @@ the ladder's calls come in the same order whoever answers them).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 from ..errors import PlanningError
 
-
-class RoutePlanner(Protocol):
-    """What the ladder needs of a planner (the Workbench, or a stand-in that answers the same calls)."""
-
-    def plan_route(self, goals: list, start: Any = None, duration: Any = None,
-                   windows: dict[int, tuple[float, float]] | None = None, **kw: Any) -> Any: ...
+if TYPE_CHECKING:
+    from ..planner.plan import Plan
+    from ..planner.route import Goal
+    from ..protocols import Planner
 
 
 @dataclass(frozen=True)
 class Rung:
     """The plan a ladder found and how far down it had to go. ``refused``: the first refusal (None at rung 1)."""
 
-    plan: Any
+    plan: Plan
     untimed: bool = False  # rung 2: the windows and the duration were dropped
     goals: int | None = None  # rung 3: only this many goals (the reachable head)
     refused: PlanningError | None = None
@@ -43,8 +42,9 @@ def goal_side(err: PlanningError) -> bool:
     return err.reason.no_route and "start:" not in str(err)
 
 
-def climb(planner: RoutePlanner, goals: list, *, start: Any, duration: Any, windows: dict[int, tuple[float, float]],
-          start_s: float, shortcut: int, fallback_s: float, partial: bool = True) -> Rung:
+def climb(planner: Planner, goals: Sequence[Goal], *, start: Goal, duration: Any,
+          windows: dict[int, tuple[float, float]], start_s: float, shortcut: int, fallback_s: float,
+          partial: bool = True) -> Rung:
     """The first plan down the ladder (module docstring), or the last PlanningError."""
     try:
         return Rung(planner.plan_route(goals, start=start, duration=duration, windows=windows, start_s=start_s,
@@ -61,8 +61,8 @@ def climb(planner: RoutePlanner, goals: list, *, start: Any, duration: Any, wind
         return Rung(head[1], goals=head[0], refused=err)
 
 
-def _head(planner: RoutePlanner, goals: list, start: Any, windows: dict[int, tuple[float, float]], start_s: float,
-          shortcut: int) -> tuple[int, Any] | None:
+def _head(planner: Planner, goals: Sequence[Goal], start: Goal, windows: dict[int, tuple[float, float]],
+          start_s: float, shortcut: int) -> tuple[int, Plan] | None:
     """(k, plan) for the longest reachable head ``goals[:k]`` (windows kept where they still hold), or None."""
     for k in range(len(goals) - 1, 0, -1):
         head = {i: w for i, w in windows.items() if i < k}

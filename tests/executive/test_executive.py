@@ -224,3 +224,30 @@ def test_a_contact_lasting_one_control_cycle_is_recorded(world):
     assert ex.log.contact_count >= 1 and {c["obstacle"] for c in ex.log.contacts} == {"obstacle_blip"}
     assert {round(c["t_s"], 9) for c in ex.log.contacts} == {round(t_touch, 9)}  # the state the step began from
     assert len(ex.log.contact_episodes) == 1
+
+
+# ------------------------------------------------------------------------- what mypy found (typed executive)
+
+
+def test_a_goal_reached_without_an_arrival_time_meets_no_window():
+    """``GoalRecord.arrival_s`` is optional: a record marked reached without a time (built by hand; the executive
+    sets both) judged its window by comparing None and raised TypeError in the report's ``to_dict``."""
+    from chekhov_app.executive.executive import GoalRecord
+
+    g = GoalRecord("above_bin", (1.0, 4.0), reached=True)
+    assert g.met is False and g.to_dict()["met"] is False
+    assert GoalRecord("above_bin", None, reached=True).met is True  # no window: reached is enough
+    assert GoalRecord("above_bin", (1.0, 4.0), reached=True, arrival_s=2.0).met is True
+
+
+def test_a_push_on_a_plant_without_dynamics_is_a_one_line_error(world):
+    """The kinematic preview has no ``push`` (``protocols.Plant`` leaves it out): Executive.push on it raised
+    AttributeError from inside; it now says what it cannot do (Session.handle refuses such a push before this)."""
+    from chekhov_app.executive.executive import Executive
+    from chekhov_app.sim.kinematic import KinematicPlant
+
+    _, wb, _ = world
+    ex = Executive(wb, KinematicPlant(wb.robot, wb.scene), trace_every=0)
+    with pytest.raises(TypeError, match=r"^push: KinematicPlant has no dynamics to push"):
+        ex.push(4, (0.0, 10.0, 0.0))
+    assert not any(e["event"] == "push" for e in ex.log.events)
