@@ -21,16 +21,31 @@ plan call names its start.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..scene.disturbance import (Delay, Disturbance, Freeze, GoalChange, ModelError, Noise, ObstacleAdd,
                                  ObstacleMove, ObstacleRemove, Push)
-from .executive import Executive, RunLog
+from .executive import Dynamics, Executive, ExecutiveWorld, RunLog
 from .modes import Mode
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..planner.plan import Plan
+    from ..planner.world import UpdateReport
+    from ..scene.model import Task
+    from ..sim.kinematic import KinematicPlant
+    from ..sim.plant import Plant as MujocoPlant
+    from ..workbench import Workbench
+
 OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the planner while one moves (50 Hz)
+#: A moving box is reported to the planner as the volume it sweeps over this horizon [s] at its perceived velocity
+#: (the last two reports): a plan, a re-seed or a retreat made against where it is now would run into where it
+#: goes next (the shipped obstacle_cross carries a parcel into the arm's retreat that way). About the time a stop
+#: and a replan take at the WAM's limits.
+PREDICT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -50,17 +65,19 @@ class Session:
     passed to every ``Executive`` the session starts.
     """
 
-    def __init__(self, wb, plant, *, planner=None, **executive: Any):
+    def __init__(self, wb: Workbench, plant: MujocoPlant | KinematicPlant, *, planner: ExecutiveWorld | None = None,
+                 **executive: Any):
         self.wb = wb
         self.plant = plant
-        self.planner = wb if planner is None else planner
+        self.planner: ExecutiveWorld = wb if planner is None else planner
         self._ex_kw = {k: v for k, v in executive.items() if v is not None}
         self.ex: Executive | None = None
         self._moving: dict[str, float] = {}  # box name -> plant time its scripted motion ends
+        self._seen: dict[str, tuple[float, np.ndarray, tuple[float, ...]]] = {}  # box -> (t, position, true size)
 
     @classmethod
-    def mujoco(cls, wb, q0, *, seed: int = 0, model_error=None, noise_rad: float = 0.0, spare_slots: int | None = None,
-               **executive: Any) -> "Session":
+    def mujoco(cls, wb: Workbench, q0: ArrayLike, *, seed: int = 0, model_error=None, noise_rad: float = 0.0,
+               spare_slots: int | None = None, **executive: Any) -> "Session":
         """A session on the MuJoCo WAM of ``wb``'s scene, at rest at ``q0``."""
         from ..sim import Plant
         from ..sim.plant import SPARE_SLOTS
@@ -71,7 +88,7 @@ class Session:
         return cls(wb, plant, **executive)
 
     @classmethod
-    def kinematic(cls, wb, q0, **executive: Any) -> "Session":
+    def kinematic(cls, wb: Workbench, q0: ArrayLike, **executive: Any) -> "Session":
         """A session on a plant without dynamics (``sim.KinematicPlant``: the UI's preview), at ``q0``."""
         from ..sim.kinematic import KinematicPlant
 
@@ -93,7 +110,7 @@ class Session:
         self.ex = ex
         return ex
 
-    def start_task(self, task, *, relax_timing: bool = False) -> Executive:
+    def start_task(self, task: Task, *, relax_timing: bool = False) -> Executive:
         """``start`` for a scene ``Task`` (its goals, windows and duration, from its start pose)."""
         goals = [g.pose for g in task.goals]
         windows = {i: g.window for i, g in enumerate(task.goals) if g.window is not None}
@@ -122,7 +139,7 @@ class Session:
         ex, plant, wb = self.ex, self.plant, self.wb
         match event:
             case Push(link=link, force_n=force, torque_nm=torque, duration_s=d):
-                if not getattr(plant, "pushable", True):
+                if not isinstance(plant, Dynamics):
                     return Handled(False, "push: ignored by the kinematic preview (no dynamics); "
                                           "the executive driver acts on it")
                 if ex is not None:
@@ -151,16 +168,25 @@ class Session:
                 if d > 0:  # the plant moves it; the planner hears where it is at the perception rate
                     plant.move_obstacle(name, pos, wxyz, duration_s=d)
                     self._moving[name] = plant.t + d
-                else:
-                    self.world_changed(wb.move_obstacle(name, pos, wxyz))
+                    size = self._seen[name][2] if name in self._seen else tuple(wb.obstacles[name].size)
+                    self._seen[name] = (plant.t, np.asarray(plant.obstacle_pose(name)[0], float), size)
+                else:  # a jump ends any glide under way: the box is itself again, where it lands
+                    self._moving.pop(name, None)
+                    seen = self._seen.pop(name, None)
+                    self.world_changed(wb.move_obstacle(name, pos, wxyz, size=seen[2] if seen else None))
                 text = f"move {name}"
             case ObstacleAdd(box=box):
                 self.world_changed(wb.add_obstacle(box))
                 text = f"add {box.name}"
             case ObstacleRemove(name=name):
+                self._moving.pop(name, None)
+                self._seen.pop(name, None)
                 self.world_changed(wb.remove_obstacle(name))
                 text = f"remove {name}"
             case ModelError(mass_scale=scale):
+                if not isinstance(plant, Dynamics):
+                    return Handled(False, "model_error: ignored by the kinematic preview (no dynamics); "
+                                          "the executive driver acts on it")
                 plant.set_model_error(tuple(scale))
                 text = "model error"
             case Noise(q_std_rad=std):
@@ -173,13 +199,16 @@ class Session:
         return Handled(True, text)
 
     # ------------------------------------------------------------------ the world
-    def world_changed(self, report) -> None:
+    def world_changed(self, report: UpdateReport) -> None:
         """After the Workbench applied an obstacle change (``report``): the plant and the executive follow it."""
         self.mirror(report.name)
         self.react(report)
 
     def mirror(self, name: str) -> None:
-        """Put box ``name`` into the plant where the Workbench has it now (or take it out)."""
+        """Put box ``name`` into the plant where the Workbench has it now (or take it out); a box the plant is
+        moving itself stays the plant's (the Workbench holds its predicted sweep, not the box)."""
+        if name in self._moving:
+            return
         box = self.wb.obstacles.get(name)
         have = name in self.plant.obstacle_names
         if box is None:
@@ -190,18 +219,28 @@ class Session:
         else:
             self.plant.add_obstacle(box)
 
-    def react(self, report) -> None:
+    def react(self, report: UpdateReport) -> None:
         """The executive hears of an obstacle change the plant already has (replans when its plan is blocked)."""
         if self.ex is not None:
             self.ex.obstacle_event(report, report.name)
 
     def _sync_moving(self) -> None:
+        """Report each moving box: while it moves, as the box swept over ``PREDICT_S`` at its perceived velocity
+        (in the box's own frame, so the sweep stays a box); at the end of its motion, as itself where it stopped."""
         plant = self.plant
         for name, until in list(self._moving.items()):
             pos, wxyz = plant.obstacle_pose(name)
-            self.react(self.wb.move_obstacle(name, tuple(pos), tuple(wxyz)))
+            pos = np.asarray(pos, float)
+            t0, p0, size = self._seen[name]
+            self._seen[name] = (plant.t, pos, size)
             if plant.t >= until:
-                del self._moving[name]
+                del self._moving[name], self._seen[name]
+                self.react(self.wb.move_obstacle(name, tuple(pos), tuple(wxyz), size=size))
+                continue
+            ahead = (pos - p0) / (plant.t - t0) * PREDICT_S if plant.t > t0 else np.zeros(3)
+            local = _rotation(wxyz).T @ ahead  # the sweep along the box's own axes
+            swept = tuple(float(s) for s in np.asarray(size) + np.abs(local))
+            self.react(self.wb.move_obstacle(name, tuple(pos + 0.5 * ahead), tuple(wxyz), size=swept))
 
     # ------------------------------------------------------------------ what it is doing
     @property
@@ -214,7 +253,7 @@ class Session:
         return Mode.IDLE if self.ex is None else self.ex.mode
 
     @property
-    def plan(self):
+    def plan(self) -> Plan | None:
         """The plan being flown (None: no task, or stopped with none to fly)."""
         ex = self.ex
         return None if ex is None or ex.mode.stopped else ex.plan
@@ -239,3 +278,13 @@ class Session:
     @property
     def t_s(self) -> float:
         return float(self.plant.t)
+
+
+def _rotation(wxyz) -> np.ndarray:
+    """The rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = (float(v) for v in wxyz)
+    n = (w * w + x * x + y * y + z * z) ** 0.5 or 1.0
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

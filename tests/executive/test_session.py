@@ -136,3 +136,15 @@ def test_the_session_never_touches_the_workbench_arm_configuration(scene, roadma
     for _ in range(3000):
         drv.step(0.001)
     assert drv.ex.log.escalations and drv.ex.log.escalations[0].level in ("replan", "stop")
+
+
+def test_a_model_error_on_the_kinematic_preview_is_refused_like_a_push(scene, roadmap):
+    """The preview's plant has no dynamics (no ``set_model_error``, no ``push``): a ModelError event raised
+    AttributeError out of ``Session.handle`` (mypy found it once the plant was typed); it is refused with a line."""
+    wb = Workbench(scene, roadmap=roadmap)
+    s = Session.kinematic(wb, wb.nodes[wb.node_names[scene.task("pick_and_place").start]])
+    for event, kind in ((ModelError(at_s=0.0, mass_scale=1.1), "model_error"),
+                        (Push(at_s=0.0, link=4, force_n=(0.0, 10.0, 0.0)), "push")):
+        done = s.handle(event)
+        assert not done.acted and done.message.startswith(f"{kind}: ignored by the kinematic preview (no dynamics)")
+    assert s.handle(Noise(at_s=0.0, q_std_rad=1e-4)).acted  # accepted (the preview measures exactly)
