@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import CompileError, PlanningError, SceneError
 from ..executive.executive import Executive
 from ..executive.session import Session
+from ..planner.plan import Plan
 from ..scene.disturbance import ModelError, Noise, ObstacleAdd
 
 TRACE_EVERY = 10  # control cycles between trace samples (100 Hz) when traces are kept (plots, --trace)
@@ -163,18 +164,20 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
     t_wall = state.t_wall = time.perf_counter()  # the real-time factor counts simulation + control, not the first plan
     t_cpu = state.t_cpu = time.process_time()
     head["initial_plan_s"] = t_wall - t_plan
+    assert ex.plan is not None, "runner: start_task returned without a plan"  # it adopts one or raises
     plan_end = ex.plan.end_s
     limit = spec.max_sim_s if spec.max_sim_s is not None else plan_end + TIMEOUT_PAD_S + sum(
         getattr(d, "duration_s", 0.0) or 0.0 for d in disturbances)
     # A replan late in the run (after a stop, say) moves the end: the run follows its newest plan, up to a cap.
     hard_limit = limit + MAX_EXTENSION_S if spec.max_sim_s is None else limit
-    seen_plan = ex.plan
+    seen_plan: Plan = ex.plan
     pending = list(disturbances)
     bar = None
+    bar_total = round(plan_end, 1)
     if progress:
         from tqdm import tqdm
 
-        bar = state.bar = tqdm(total=round(plan_end, 1), desc="sim", unit="s")
+        bar = state.bar = tqdm(total=bar_total, desc="sim", unit="s")
     last_bar = 0.0
     settle_until = math.inf
     next_at = pending[0].at_s if pending else math.inf
@@ -195,7 +198,7 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
                                        now + (getattr(d, "duration_s", 0.0) or 0.0) + DISTURBED_SETTLE_S)
             next_at = pending[0].at_s if pending else math.inf
         step()
-        if ex.plan is not seen_plan:
+        if ex.plan is not seen_plan and ex.plan is not None:  # (never None again after start_task)
             seen_plan = ex.plan
             limit = min(max(limit, seen_plan.end_s + TIMEOUT_PAD_S), hard_limit)
         t = plant.t
@@ -214,8 +217,8 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
         elif t >= settle_until and not pending and not session.moving and _at_rest(plant):
             break
         if bar is not None and t - last_bar >= 0.1:
-            bar.update(round(min(t, bar.total) - last_bar, 1))
-            last_bar = min(t, bar.total)
+            bar.update(round(min(t, bar_total) - last_bar, 1))
+            last_bar = min(t, bar_total)
     if bar:
         bar.close()
         state.bar = None
