@@ -16,7 +16,7 @@ import traceback
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,13 @@ from ..executive.executive import Executive
 from ..executive.session import Session
 from ..planner.plan import Plan
 from ..scene.disturbance import ModelError, Noise, ObstacleAdd
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from ..scene.model import Scenario, Scene, Task
+    from ..sim.plant import Plant as MujocoPlant
+    from ..workbench import Workbench
 
 TRACE_EVERY = 10  # control cycles between trace samples (100 Hz) when traces are kept (plots, --trace)
 SETTLE_S = 0.5  # simulated after the last arrival, so a late overshoot would still be seen
@@ -47,7 +54,7 @@ class RunSpec:
     shortcut: bool = True  # plans skip roadmap nodes where a straight local tube is faster (Executive.shortcut)
 
 
-def _pick(scene, spec: RunSpec):
+def _pick(scene: Scene, spec: RunSpec) -> tuple[Scenario | None, Task]:
     scenarios = {s.name: s for s in scene.scenarios}
     if spec.scenario is not None:
         if spec.scenario not in scenarios:
@@ -96,7 +103,8 @@ def _trace_lines(err: BaseException, n: int = 8) -> list[str]:
     return [f"{_where(f)} in {f.name}" for f in traceback.extract_tb(err.__traceback__)[-n:]]
 
 
-def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = False) -> tuple[dict[str, Any], Executive | None]:
+def run(scene: Scene, spec: RunSpec = RunSpec(), *, workbench: Workbench | None = None,
+        progress: bool = False) -> tuple[dict[str, Any], Executive | None]:
     """Run headless; returns (report dict, executive) — the executive's log holds the traces for plots.
 
     A run always ends with its report: an unknown scenario or task raises ``PlanningError(bad_input)`` before
@@ -120,20 +128,22 @@ def run(scene, spec: RunSpec = RunSpec(), *, workbench=None, progress: bool = Fa
 class _RunState:
     """What a run has built so far, for the error report of a run that fails part-way."""
 
-    wb: Any = None
-    plant: Any = None
+    wb: Workbench | None = None
+    plant: MujocoPlant | None = None
     session: Session | None = None
     t_wall: float | None = None
     t_cpu: float | None = None
     cpu_s: float | None = None
-    bar: Any = None
+    bar: tqdm[Any] | None = None  # the progress bar, closed by the error report when the run fails
 
     @property
     def ex(self) -> Executive | None:
         return None if self.session is None else self.session.ex
 
 
-def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progress):
+def _run(scene: Scene, spec: RunSpec, scenario: Scenario | None, task: Task, head: dict[str, Any], state: _RunState,
+         workbench: Workbench | None, progress: bool) -> tuple[dict[str, Any], Executive | None]:
+    from ..sim.plant import Plant as MujocoPlant
     from ..workbench import Workbench
 
     disturbances = sorted(scenario.disturbances if scenario else (), key=lambda d: d.at_s)
@@ -146,7 +156,9 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
         wb, wb.nodes[wb.node_names[task.start]], seed=spec.seed, spare_slots=adds,
         model_error=tuple(model_error.mass_scale) if model_error else None, noise_rad=noise.q_std_rad if noise else 0.0,
         trace_every=spec.trace_every, shortcut=None if spec.shortcut else 0)
-    plant = state.plant = session.plant
+    plant = session.plant
+    assert isinstance(plant, MujocoPlant), "runner: Session.mujoco made another plant"  # _at_rest reads MuJoCo's
+    state.plant = plant
     head["roadmap"] = {"nodes": int(len(wb.nodes)), "edges": int(len(wb.edges))}
     t_plan = time.perf_counter()
     try:
@@ -231,11 +243,11 @@ def _run(scene, spec, scenario, task, head, state: _RunState, workbench, progres
     return {**head, "outcome": Outcome(log.outcome), **_log_fields(ex, wb, plant, task, wall, state.cpu_s)}, ex
 
 
-def _at_rest(plant) -> bool:
+def _at_rest(plant: MujocoPlant) -> bool:
     return float(np.abs(plant.mj_data.qvel[: plant.qd.size]).max()) <= AT_REST_RAD_S
 
 
-def _log_fields(ex: Executive, wb, plant, task, wall: float, cpu: float | None = None) -> dict[str, Any]:
+def _log_fields(ex: Executive, wb: Workbench, plant: MujocoPlant, task: Task, wall: float, cpu: float | None = None) -> dict[str, Any]:
     """The report's body from the executive's log and the plant's final state. ``cpu``: this process's CPU time
     over the same span as ``wall`` (on a shared machine the wall-clock factor also measures the neighbours)."""
     log = ex.log
@@ -261,7 +273,7 @@ def _log_fields(ex: Executive, wb, plant, task, wall: float, cpu: float | None =
     }
 
 
-def _deadline(task, ex: Executive | None) -> dict[str, Any] | None:
+def _deadline(task: Task, ex: Executive | None) -> dict[str, Any] | None:
     """The task's duration window against when its last goal was reached (None: the task has none)."""
     if task.duration is None:
         return None
@@ -274,7 +286,7 @@ def _deadline(task, ex: Executive | None) -> dict[str, Any] | None:
             "missed_at_s": ex.log.deadline_missed_s if ex is not None else None}
 
 
-def _error_report(head: dict[str, Any], task, state: _RunState, err: Exception) -> dict[str, Any]:
+def _error_report(head: dict[str, Any], task: Task, state: _RunState, err: Exception) -> dict[str, Any]:
     """The report of a run that failed inside: what failed, in one line, and whatever was collected."""
     report: dict[str, Any] = {**head, "outcome": Outcome.ERROR, "error": error_line(err),
                               "error_trace": _trace_lines(err),
