@@ -4,6 +4,7 @@ plan between the shortest route and a detour, so every drag event produces a new
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,19 +25,27 @@ class Toggle:
         return float(self.b[self.axis] - self.a[self.axis])
 
 
-def _settle(app) -> None:
-    assert app.wait_idle(30), "the UI worker did not finish"
+def settle(app, timeout_s: float = 60.0) -> None:
+    """The worker done, and the executive's own replanning (its thread) swapped in and drawn: the UI's plan is the
+    one the sim flies, with nothing left to replan."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        assert app.wait_idle(30), "the UI worker did not finish"
+        if not getattr(app.driver, "planning", False) and app.plan is app.sim.snapshot.plan:
+            return
+        assert time.monotonic() < deadline, "the executive's replan was not drawn"
+        time.sleep(0.02)
 
 
 def prepare_toggle(app, box: str = "crate", offsets=(0.3, -0.3, 0.4, -0.4)) -> Toggle:
     app.request_pause(True)
-    _settle(app)
+    settle(app)
     plan = None
     for goal in GOALS:
         if goal not in app.wb.node_names:
             continue
         app.request_goto(goal)
-        _settle(app)
+        settle(app)
         if app.plan is not None and len(app.plan.nodes) >= 3 and min(app.plan.nodes[1:3]) >= 0:
             plan = app.plan
             break
@@ -50,15 +59,19 @@ def prepare_toggle(app, box: str = "crate", offsets=(0.3, -0.3, 0.4, -0.4)) -> T
             a = b.copy()
             a[axis] += off
             app.request_move(box, a)
-            _settle(app)
+            settle(app)
             free = app.plan is plan or (app.plan is not None and tuple(app.plan.nodes) == tuple(plan.nodes))
             if not free:
                 continue
             app.request_move(box, b)  # check that B really changes the plan, then go back to A
-            _settle(app)
+            settle(app)
             changed = app.plan is not None and app.plan is not plan and tuple(app.plan.nodes) != tuple(plan.nodes)
             app.request_move(box, a)
-            _settle(app)
-            if changed and app.plan is not None:
+            settle(app)
+            # The executive keeps a detour that is still clear (it replans only what a box blocks): ask again for
+            # the goal, so the plan is the shortest route, which B blocks.
+            app.request_goto(goal)
+            settle(app)
+            if changed and app.plan is not None and tuple(app.plan.nodes) == tuple(plan.nodes):
                 return Toggle(box, axis, a, b, tuple(app.plan.nodes))
     raise AssertionError("no free spot next to the plan for the toggle scenario")

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from . import _browser as br
-from ._scenario import prepare_toggle
+from ._scenario import prepare_toggle, settle
 
 pytestmark = [pytest.mark.browser, pytest.mark.skipif(br.missing() is not None, reason=br.missing() or "")]
 ARTIFACTS = Path(os.environ.get("CHEKHOV_UI_ARTIFACTS", Path(__file__).parent / "artifacts"))
@@ -45,7 +45,18 @@ def _not_blank(path: Path) -> None:
     assert canvas.std() > 20, "the canvas looks blank"
 
 
+@pytest.fixture
+def graph_app(wb):
+    """The preview flying roadmap paths (no shortcut): the drag scenario needs a plan of two or more segments."""
+    from chekhov_app.ui import KinematicPreviewDriver, WorkbenchApp
+
+    a = WorkbenchApp(wb, port=0, driver=KinematicPreviewDriver(wb, shortcut=0)).start()
+    yield a
+    a.stop()
+
+
 def test_page_renders_the_arm_where_the_server_poses_it(app, browser):
+    app.set_loop(True)  # the arm keeps moving however long the page takes to load (a held arm sends nothing)
     app.request_run("pick_and_place")
     assert app.wait_idle(20)
     page = br.open_workbench(browser, app.url)
@@ -74,7 +85,8 @@ def test_page_renders_the_arm_where_the_server_poses_it(app, browser):
         page.close()
 
 
-def test_mouse_drag_of_a_gizmo_replans_and_redraws(app, browser):
+def test_mouse_drag_of_a_gizmo_replans_and_redraws(graph_app, browser):
+    app = graph_app
     toggle = prepare_toggle(app)
     page = br.open_workbench(browser, app.url)
     try:
@@ -87,8 +99,8 @@ def test_mouse_drag_of_a_gizmo_replans_and_redraws(app, browser):
         drag.press()
         drag.move_to(toggle.distance_m, steps=8)
         drag.release()
-        assert app.wait_idle(20)
-        deadline = time.monotonic() + 5
+        settle(app)  # the executive replans on its own thread: wait until its new plan is drawn
+        deadline = time.monotonic() + 15
         while time.monotonic() < deadline and (br.status_text(page) == status0 or br.plan_signature(page) == plan0):
             time.sleep(0.05)
         status1, plan1 = br.status_text(page), br.plan_signature(page)

@@ -105,3 +105,38 @@ def test_wrong_protocol_version_is_rejected(app):
                 await asyncio.wait_for(ws.recv(), 2)
 
     run(scenario())
+
+
+def test_a_client_that_falls_behind_gets_the_newest_roadmap_and_status_not_a_queue(ui, wb):
+    """While nothing can be sent (an atomic block held open: what a client that cannot keep up sees of the broadcast
+    buffer), 30 obstacle events flip the same roadmap chunks back and forth; afterwards the client receives each
+    changed chunk property once and the status line once, the newest of each."""
+    rm = ui.roadmap
+    a = np.array(wb.obstacles["crate"].position)
+    b = a + (0.0, -0.08, 0.06)
+
+    def events() -> None:
+        for k in range(30):
+            ui.request_move("crate", b if k % 2 == 0 else a)
+            assert ui.wait_idle(30)
+
+    async def scenario():
+        async with ViserWsClient(ui.port) as c:
+            status = c.markdown_uuid("ready:")
+            sent0 = rm.sent_chunks
+            with ui.server.atomic():
+                n0 = len(c.messages)
+                await asyncio.to_thread(events)
+                await asyncio.sleep(0.3)  # the client keeps reading: the server holds everything back
+                held = len(c.messages) - n0
+            await asyncio.sleep(1.0)
+            return c.messages[n0:], held, rm.sent_chunks - sent0, status
+
+    msgs, held, sent, status = run(scenario())
+    assert held == 0
+    updates = [(m["name"], tuple(sorted(m.get("updates", {})))) for m in msgs
+               if str(m.get("name", "")).startswith("/roadmap/edges/")]
+    assert sent >= 30 and updates, "the moves should flip some chunks on every event"
+    assert len(updates) == len(set(updates)) < sent, updates  # one message per chunk property, not one per event
+    lines = [m["updates"]["_markdown"] for m in msgs if m.get("uuid") == status and "_markdown" in m.get("updates", {})]
+    assert lines == [ui.status_text] and lines[0].startswith(f"replan {wb.last_report.seq}:")
