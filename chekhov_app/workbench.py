@@ -218,8 +218,8 @@ class Workbench:
     def add_obstacle(self, box) -> UpdateReport:
         return self.world.add_obstacle(box)
 
-    def move_obstacle(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0)) -> UpdateReport:
-        return self.world.move_obstacle(name, position, wxyz)
+    def move_obstacle(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0), *, size=None) -> UpdateReport:
+        return self.world.move_obstacle(name, position, wxyz, size=size)
 
     def remove_obstacle(self, name: str) -> UpdateReport:
         return self.world.remove_obstacle(name)

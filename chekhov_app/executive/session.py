@@ -233,7 +233,7 @@ class Session:
             pos = np.asarray(pos, float)
             t0, p0, size = self._seen[name]
             self._seen[name] = (plant.t, pos, size)
-            if plant.t >= until:
+            if plant.t >= until + plant.dt_s:  # the plant has set the box down (its glide ends a cycle after)
                 del self._moving[name], self._seen[name]
                 self.react(self.wb.move_obstacle(name, tuple(pos), tuple(wxyz), size=size))
                 continue

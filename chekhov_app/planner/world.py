@@ -231,10 +231,15 @@ class World:
         self._notify(report)
         return report
 
-    def move_obstacle(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0)) -> UpdateReport:
+    def move_obstacle(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0), *, size=None) -> UpdateReport:
+        """Move box ``name`` (and resize it when ``size`` is given: a moving box is planned around as the volume
+        it will sweep, ``executive.session``)."""
         with self._live.lock:
             old = self._get(name)
-            report = self._place(replace(old, position=tuple(position), wxyz=tuple(wxyz)), ObstacleEvent.MOVE)
+            new = replace(old, position=tuple(position), wxyz=tuple(wxyz))
+            if size is not None:
+                new = replace(new, size=tuple(size))
+            report = self._place(new, ObstacleEvent.MOVE)
         self._notify(report)
         return report
 

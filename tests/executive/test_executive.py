@@ -188,7 +188,9 @@ def test_a_replan_after_the_tasks_minimum_duration_keeps_rescheduling(world):
                            "issue17")
     assert report["outcome"] == "completed" and "error" not in report
     after = [e for e in ex.log.escalations if e.t_s >= 5.065]
-    assert after[0].level == "replan" and len(after) > 1  # the ladder kept climbing after the replan
+    # the cube lands on the path: the arm replans at once, or stops and replans (which one depends on where the
+    # schedule has the arm at 5.065 s); either way a plan is made after the minimum duration and the ladder goes on
+    assert after[0].level in ("replan", "stop") and any(e.level == "replan" for e in after) and len(after) > 1
     assert report["deadline"]["met"] and report["deadline"]["missed_at_s"] is None
     assert not any(e["event"] == "deadline_missed" for e in report["events"])
 

@@ -148,3 +148,27 @@ def test_a_model_error_on_the_kinematic_preview_is_refused_like_a_push(scene, ro
         done = s.handle(event)
         assert not done.acted and done.message.startswith(f"{kind}: ignored by the kinematic preview (no dynamics)")
     assert s.handle(Noise(at_s=0.0, q_std_rad=1e-4)).acted  # accepted (the preview measures exactly)
+
+
+def test_a_moving_box_is_planned_around_as_the_volume_it_sweeps(scene, roadmap):
+    """While the plant glides a box, the planner holds the box swept over PREDICT_S at its perceived velocity (a
+    retreat made against where it is now ran into where it went next: obstacle_cross's 1373 contacts with the
+    faster schedule); when the glide ends the box is itself again, where it stopped."""
+    from chekhov_app.executive.session import OBSTACLE_EVERY, PREDICT_S
+
+    wb = Workbench(scene, roadmap=roadmap, restore="inline")
+    s = Session.mujoco(wb, wb.home_q)
+    s.start(["ready"])
+    true = wb.obstacles["parcel"]
+    target = (true.position[0], true.position[1] + 0.5, true.position[2])
+    s.handle(ObstacleMove(0.0, "parcel", target, None, 1.0))
+    s.step(5 * OBSTACLE_EVERY)  # 0.1 s into the glide: 0.5 m/s along +y
+    seen = wb.obstacles["parcel"]
+    ahead = 0.5 * PREDICT_S
+    assert seen.size[1] == pytest.approx(true.size[1] + ahead, abs=0.02)
+    assert seen.size[0] == pytest.approx(true.size[0], abs=1e-6) and seen.size[2] == pytest.approx(true.size[2], abs=1e-6)
+    pos, _ = s.plant.obstacle_pose("parcel")
+    assert seen.position[1] == pytest.approx(pos[1] + ahead / 2, abs=0.02)  # centred half the sweep ahead
+    s.step(1000)  # past the glide's end
+    end = wb.obstacles["parcel"]
+    assert end.size == true.size and np.allclose(end.position, target, atol=1e-6)
