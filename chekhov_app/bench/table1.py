@@ -128,7 +128,7 @@ def _drags(wb, rng, lo, hi, drags: int = 30, steps: int = 20, step_m: float = 0.
     from ..workbench import RestoreMode
 
     out = []
-    mode, wb.restore_mode = wb.restore_mode, RestoreMode.MANUAL
+    mode, wb.world.restore_mode = wb.restore_mode, RestoreMode.MANUAL
     for _ in range(drags):
         p = rng.uniform(lo, hi)
         d = rng.normal(size=3)
@@ -139,7 +139,7 @@ def _drags(wb, rng, lo, hi, drags: int = 30, steps: int = 20, step_m: float = 0.
             out.append(r.detection_s + r.active_path_s)
         wb.remove_obstacle("drag")
         wb.restore_all_pairs()
-    wb.restore_mode = mode
+    wb.world.restore_mode = mode
     return out
 
 
