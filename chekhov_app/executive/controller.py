@@ -24,7 +24,7 @@ model acceleration, or d̂ learns to cancel friction a second time.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
@@ -32,6 +32,12 @@ import pinocchio as pin
 
 from ..robot.limits import NDOF, finite_vector
 from .estimator import Estimate, joint_array
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..robot.model import Robot
+    from ..tubes import FlowTube
 
 KP_DEFAULT = 100.0  # ω = 10 rad/s, ζ = 1: tubes.ControllerSpec's defaults
 KD_DEFAULT = 20.0
@@ -92,7 +98,8 @@ def _finish(tau, const, v, inv_knee, ref_qd, friction_out, saturated):
 class TubeController:
     """One per control loop (it reuses pinocchio data and buffers; not thread-safe)."""
 
-    def __init__(self, robot, *, kp=KP_DEFAULT, kd=KD_DEFAULT, reject_disturbance: bool = True,
+    def __init__(self, robot: Robot, *, kp: ArrayLike = KP_DEFAULT, kd: ArrayLike = KD_DEFAULT,
+                 reject_disturbance: bool = True,
                  friction_knee_rad_s: float | None = FRICTION_KNEE_RAD_S):
         self._model = robot.model
         self._data = robot.model.createData()
@@ -121,7 +128,7 @@ class TubeController:
     def kd(self) -> np.ndarray:
         return self._kd.copy()
 
-    def set_gains(self, kp, kd) -> None:
+    def set_gains(self, kp: ArrayLike, kd: ArrayLike) -> None:
         """Per-joint (or scalar) gains [1/s², 1/s]; both must be > 0 for a stable error system."""
         gains = []
         for name, g in (("kp", kp), ("kd", kd)):
@@ -135,7 +142,7 @@ class TubeController:
             gains.append(g)
         self._kp[:], self._kd[:] = gains
 
-    def use_tube(self, tube) -> None:
+    def use_tube(self, tube: FlowTube) -> None:
         """Take the gains the tube was certified with (``FlowTube.kp`` / ``kd``)."""
         self.set_gains(tube.kp, tube.kd)
 
@@ -150,7 +157,8 @@ class TubeController:
         dist = self._zero if dist is None else joint_array(dist, "estimate.disturbance")
         return self.command_arrays(q, v, dist, ref_q, ref_qd, ref_qdd)
 
-    def command_arrays(self, q, v, dist, ref_q, ref_qd, ref_qdd) -> Command:
+    def command_arrays(self, q: np.ndarray, v: np.ndarray, dist: np.ndarray, ref_q: np.ndarray, ref_qd: np.ndarray,
+                       ref_qdd: np.ndarray) -> Command:
         """``command`` without its argument checks, for the executive's 1 kHz loop (~2 us of its cycle): every
         argument must be a float64 7-vector (the kernels index without bounds checks); ``dist`` is used as given,
         whatever ``reject_disturbance`` says."""

@@ -7,13 +7,20 @@ the same computed-torque law, torque limits included, on pinocchio's forward dyn
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from ..robot.limits import NDOF
 from ..tubes import sample_reference
+
+if TYPE_CHECKING:
+    from ruckig import Trajectory
+
+    from ..robot.model import Robot
+    from ..tubes import Reference
+    from .controller import TubeController
 
 
 class _State(NamedTuple):
@@ -22,7 +29,8 @@ class _State(NamedTuple):
     qd: np.ndarray
 
 
-def rollout_end_state(robot, controller, x0, traj, *, dt_s: float = 0.004) -> np.ndarray:
+def rollout_end_state(robot: Robot, controller: TubeController, x0: np.ndarray, traj: Reference | Trajectory, *,
+                      dt_s: float = 0.004) -> np.ndarray:
     """(14,) model state at the end of ``traj`` when ``controller`` tracks it from ``x0``."""
     model = robot.model
     data = model.createData()
