@@ -108,15 +108,14 @@ def _inside(plant, lo, hi) -> bool:
 def fly_plan(wb, plant, prob: Problem) -> dict[str, Any]:
     """The executive with its defaults flies start -> goal (plan_route, shortcut=30, default schedule)."""
     from ..errors import PlanningError
-    from ..executive.executive import Executive
+    from ..executive.session import Session
 
     q0 = _q(wb, prob.start)
     plant.reset(q0)
-    wb.current_q = q0.copy()
-    ex = Executive(wb, plant, trace_every=0)
+    session = Session(wb, plant, trace_every=0)  # what `chekhov run` drives, with its defaults
     t0 = time.perf_counter()
     try:
-        ex.start([prob.goal], start=prob.start)
+        ex = session.start([prob.goal], start=prob.start)
     except PlanningError as err:
         return {"ok": False, "why": str(err.reason)}
     plan_s = time.perf_counter() - t0
@@ -125,7 +124,7 @@ def fly_plan(wb, plant, prob: Problem) -> dict[str, Any]:
         return {"ok": False, "why": "no plan"}
     limit = plan.end_s + SETTLE_PAD_S
     while not ex.done and plant.t < limit:
-        ex.step()
+        session.step()
     g = ex.log.goals[-1]
     tube = plan.tubes[-1] if plan.tubes else None
     window = bool(g.reached and tube is not None and tube.goal_region.contains(np.concatenate([plant.q, plant.qd])))
