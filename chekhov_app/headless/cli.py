@@ -9,9 +9,13 @@ from __future__ import annotations
 import argparse
 import sys
 from enum import IntEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import ChekhovError, PlanningError
+
+if TYPE_CHECKING:
+    from ..executive.executive import Executive
+    from ..scene.model import Scene
 
 
 class RunExit(IntEnum):
@@ -31,7 +35,7 @@ def trace_every(args: argparse.Namespace) -> int:
     return TRACE_EVERY if (getattr(args, "plot", None) or getattr(args, "trace", False)) else 0
 
 
-def with_speed(scene, speed: float | None):
+def with_speed(scene: Scene, speed: float | None) -> Scene:
     """The scene with ``--speed`` as its ``[roadmap] speed`` (None: the scene's own); ChekhovError when out of range."""
     if speed is None:
         return scene
@@ -44,7 +48,7 @@ def with_speed(scene, speed: float | None):
     return replace(scene, roadmap=replace(scene.roadmap, speed=float(speed)))
 
 
-def execute(args: argparse.Namespace, scene=None) -> tuple[dict[str, Any], Any, RunExit]:
+def execute(args: argparse.Namespace, scene: Scene | None = None) -> tuple[dict[str, Any], Executive | None, RunExit]:
     """Load the scene and run it as ``chekhov run`` does: (report, executive or None, exit code).
 
     ``chekhov bench executive`` measures through this function, so its numbers are what the CLI gives (``scene``:
