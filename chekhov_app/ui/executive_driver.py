@@ -54,13 +54,16 @@ import time
 from collections import OrderedDict, deque
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from ..errors import PlanningError
 from ..scene.disturbance import GoalChange
 from .driver import DriverEvent, DriverState
+
+if TYPE_CHECKING:
+    from ..planner import Plan
 
 START_TOL_RAD = 0.02  # the arm may be this far (max over joints) from a precomputed plan's start to fly it
 START_S_TOL = 0.003  # a precomputed plan's start time may differ this much from the swap's control cycle
@@ -99,7 +102,7 @@ class _Call:
 @dataclass
 class _Answer:
     call: _Call  # the call as computed (start, start time, windows moved to the swap moment)
-    plan: object | None
+    plan: Plan | None
     error: BaseException | None
     world: tuple  # _world_key() when it was computed
     used: bool = False
@@ -122,29 +125,20 @@ class _PlanDesk:
     """What the executive sees as its Workbench: everything is the Workbench's, except that the two planning
     calls are answered according to ``mode`` (see the module docstring)."""
 
-    _OWN = frozenset({"_wb", "_plant", "mode", "answers", "asked", "stats", "fallback_s", "plan_world",
-                      "refusal_worlds"})
-
     def __init__(self, wb, plant):
-        object.__setattr__(self, "_wb", wb)
-        object.__setattr__(self, "_plant", plant)
-        object.__setattr__(self, "mode", DIRECT)
-        object.__setattr__(self, "answers", [])
-        object.__setattr__(self, "asked", [])
-        object.__setattr__(self, "stats", {"in_step_plans": 0, "in_step_s": 0.0, "stale": 0, "new_call": 0})
-        object.__setattr__(self, "fallback_s", None)  # cap on the sampling fallback's budget (None: the scene's)
+        self._wb = wb
+        self._plant = plant
+        self.mode: str = DIRECT
+        self.answers: list[_Answer] = []
+        self.asked: list[_Call] = []
+        self.stats: dict[str, float] = {"in_step_plans": 0, "in_step_s": 0.0, "stale": 0, "new_call": 0}
+        self.fallback_s: float | None = None  # cap on the sampling fallback's budget (None: the scene's)
         #: The newest obstacle event (UpdateReport.seq) the executive's current decision accounts for.
-        object.__setattr__(self, "plan_world", 0)
-        object.__setattr__(self, "refusal_worlds", [])  # SERVE: worlds of the precomputed refusals handed out
+        self.plan_world: int = 0
+        self.refusal_worlds: list[int] = []  # SERVE: worlds of the precomputed refusals handed out
 
-    def __getattr__(self, name):
+    def __getattr__(self, name):  # what the executive reads of its planner besides the two planning calls
         return getattr(self._wb, name)
-
-    def __setattr__(self, name, value):  # nothing the executive sets on its planner is the desk's own
-        if name in _PlanDesk._OWN:
-            object.__setattr__(self, name, value)
-        else:
-            setattr(self._wb, name, value)
 
     def plan_route(self, goals, start=None, duration=None, windows=None, **kw):
         return self._ask("plan_route", (list(goals),), dict(start=start, duration=duration, windows=windows, **kw))
@@ -675,7 +669,7 @@ class ExecutiveDriver:
                         self.stats["spliced"] += 1
                     self._swap = sw
             while not sw.served.wait(0.05):
-                if self._stop:
+                if self._stop_asked():
                     return
                 with self._lock:  # stopped stepping (paused, task stopped) before the moment came
                     if self._swap is sw and self._frozen and self.plant.t < t_at - START_S_TOL:
@@ -774,6 +768,10 @@ class ExecutiveDriver:
             desk.mode = DIRECT
             for a in answers:
                 a.used = False
+
+    def _stop_asked(self) -> bool:
+        """``close`` sets ``_stop`` from another thread: read it afresh (a loop's own test of it says nothing)."""
+        return self._stop
 
     def _serve(self, sw: _Swap) -> None:
         """At the swap moment, under the lock: ask the executive again, answering from ``sw.answers``."""

@@ -68,6 +68,7 @@ class TaskRun:
     def route(self) -> Route:
         """The rest of the task: the untimed approach, or the goals not reached yet with their windows."""
         if self.phase == "approach":
+            assert self.start is not None  # an approach is made only to a named start
             return Route((self.start,), None, None)
         left = tuple(self.goals[self.reached:])
         windows = {i: self.windows[self.reached + i] for i in range(len(left)) if self.reached + i in self.windows}
