@@ -19,9 +19,9 @@ box dropped where a link of the arm will be 0.05-2.5 s later, and the crate carr
 sweep (never through the base and shoulder, which cannot get out of the way). Each run's time to react is computed
 from the twin: from when the box has covered the configuration the arm arrives in until the arm, not reacting, would
 touch it. With at least the reaction time (detection + replan + braking at the scene's limits, ``reaction_s``) the run
-must have no contact with the box at rest (one beginning while the box is carried is counted apart: the executive does
-not predict where a carried box goes) and reach every goal that stays free; every run must end with its report, at rest
-inside the joint limits. Quick: 12 seeds (24 runs); ``-m slow``: 100 (200 runs).
+must have no contact with the box at rest (one beginning while the box is carried is counted apart: the box ran into
+the arm) and reach every goal that stays free; every run must end with its report, at rest inside the joint limits.
+Quick: 12 seeds (24 runs); ``-m slow``: 100 (200 runs).
 """
 
 from collections import Counter
@@ -382,8 +382,8 @@ def _check_path(results, limits):
             why.append(f"not at rest inside the limits: {fs}")
         n_free = free.index(False) if False in free else len(free)
         missed = [x["name"] for x in r["goals"][:n_free] if not x["reached"]]
-        # who moved into whom: a contact that begins while the box is being carried is the box's (the executive
-        # replans against where a box is, 50 times a second, and does not predict where a carried one goes next)
+        # who moved into whom: a contact that begins while the box is being carried is the box's (the executive sees
+        # it at 50 Hz and can only guess where it goes next; it may have stopped for it in its way)
         carried = [(d.at_s, d.at_s + d.duration_s) for d in ds if isinstance(d, ObstacleMove) and d.duration_s > 0]
         eps = r["contact_episodes"]
         by_box = [ep for ep in eps if any(a <= ep["start_s"] <= b for a, b in carried)]
