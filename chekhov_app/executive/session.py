@@ -20,7 +20,7 @@ plan call names its start.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -237,10 +237,17 @@ class Session:
                 del self._moving[name], self._seen[name]
                 self.react(self.wb.move_obstacle(name, tuple(pos), tuple(wxyz), size=size))
                 continue
-            ahead = (pos - p0) / (plant.t - t0) * PREDICT_S if plant.t > t0 else np.zeros(3)
-            local = _rotation(wxyz).T @ ahead  # the sweep along the box's own axes
-            swept = tuple(float(s) for s in np.asarray(size) + np.abs(local))
-            self.react(self.wb.move_obstacle(name, tuple(pos + 0.5 * ahead), tuple(wxyz), size=swept))
+            velocity = (pos - p0) / (plant.t - t0) if plant.t > t0 else np.zeros(3)
+            box = self.wb.obstacles[name]
+            for horizon in (PREDICT_S, 0.5 * PREDICT_S, 0.0):
+                # never a sweep over where the arm is now: the arm must still be able to plan its way out of it
+                ahead = velocity * horizon
+                local = _rotation(wxyz).T @ ahead  # the sweep along the box's own axes
+                swept = replace(box, size=tuple(float(s) for s in np.asarray(size) + np.abs(local)),
+                                position=tuple(float(v) for v in pos + 0.5 * ahead), wxyz=tuple(wxyz))
+                if horizon == 0.0 or not self.wb.world.collides(swept, np.asarray(plant.q, float)[None]).any():
+                    break
+            self.react(self.wb.move_obstacle(name, swept.position, swept.wxyz, size=swept.size))
 
     # ------------------------------------------------------------------ what it is doing
     @property
