@@ -50,12 +50,14 @@ from typing import Callable
 
 import numpy as np
 import viser
+from viser import uplot
 
 from ..errors import ChekhovError, PlanningError, SceneError
 from ..robot.limits import NDOF
 from ..scene import Box, Delay, Freeze, GoalChange, Pose, Push
 from .bounds import InputBounds, check_bindable, one_line, save_target
 from ..executive.modes import Mode
+from ..planner.plan import Plan
 from .driver import Driver, DriverEvent
 from .executive_driver import KinematicPreviewDriver
 from .sim import SimLoop, SimSnapshot
@@ -164,7 +166,7 @@ class WorkbenchApp:
         self.status_text = ""
         self.frame_count = 0
         self.frame_rate_hz = 0.0
-        self.plan = None
+        self.plan: Plan | None = None
         self.plan_seq = 0
         self.task: TaskRun | None = None
         self.loop = False
@@ -313,7 +315,7 @@ class WorkbenchApp:
             self.save_btn = g.add_button("Save scene")
             self.save_md = g.add_markdown("")
         with g.add_folder("Figures"):
-            xs = {"x": {"time": False, "auto": True}}
+            xs: dict[str, uplot.Scale] = {"x": {"time": False, "auto": True}}
             self.fig_latency = g.add_uplot((np.zeros(0), np.zeros(0), np.zeros(0)),
                                            ({"label": "event"}, {"label": "update ms", "stroke": "#d62728", "width": 2},
                                             {"label": "to plan ms", "stroke": "#1f77b4", "width": 2}),
@@ -576,7 +578,7 @@ class WorkbenchApp:
         if events:
             self._on_driver_events([(0, self._now(), ev) for ev in events])
 
-    def _show_plan(self, plan) -> None:
+    def _show_plan(self, plan: Plan) -> None:
         self.plan = plan
         goal = self.task.next_goal if self.task is not None else plan.goal
         self._post_drawing(self.plan_view.drawing(plan, self._robot))
@@ -645,7 +647,8 @@ class WorkbenchApp:
             return
         self._goal_reached(run, lambda: self._scheduled.get(ev.event, run.clock(at_s)), self._start_executive, at_s)
 
-    def _goal_reached(self, run, scheduled_s, after_approach, at_s: float) -> None:
+    def _goal_reached(self, run: TaskRun, scheduled_s: Callable[[], float], after_approach: Callable[[], object],
+                      at_s: float) -> None:
         """Log the arrival at ``run.next_goal`` at sim time ``at_s`` (against ``scheduled_s()`` when timed) and
         advance the task; ``after_approach`` starts the task proper once the arm is at its start pose."""
         goal = run.next_goal
@@ -660,18 +663,17 @@ class WorkbenchApp:
             self._event(f"task {run.name!r}: at the start pose; the task clock starts")
             after_approach()
         elif run.finished:
-            self._finish_task()
+            self._finish_task(run)
             return
         elif run.next_goal in self.wb.node_names:
             self.ghost_target.set_q(self.wb.nodes[self.wb.node_names[run.next_goal]])
         self._status_plan()
 
-    def _finish_task(self) -> None:
-        run = self.task
+    def _finish_task(self, run: TaskRun) -> None:
         if self.loop and run.start is not None:
             run.restart(self._now())
             self._event(f"task {run.name!r}: loop {run.loops}")
-            self._begin()
+            self._begin(run)
             return
         self._event(f"task {run.name!r}: done")
         self.task = None
@@ -721,19 +723,19 @@ class WorkbenchApp:
         self.task_md.content = self._task_text(self.task_dd.value)
 
     def _run(self, name: str) -> None:
-        self.task = TaskRun.from_task(self.wb.scene.task(name))
-        self.task.clock0_s = self._now()
+        self.task = run = TaskRun.from_task(self.wb.scene.task(name))
+        run.clock0_s = self._now()
         if self.paused:
             self._event("paused: press Pause / resume to start moving")
-        self._begin()
+        self._begin(run)
 
     def _goto(self, pose: str) -> None:
-        self.task = TaskRun.go_to(pose)
-        self.task.clock0_s = self._now()
-        self._begin()
+        self.task = run = TaskRun.go_to(pose)
+        run.clock0_s = self._now()
+        self._begin(run)
 
-    def _begin(self) -> None:
-        run = self.task
+    def _begin(self, run: TaskRun) -> None:
+        """Start ``run`` (the current ``self.task``): approach its start pose, or fly its goals from here."""
         if run.phase == "approach" and self._rest_node is not None and self._rest_node == self.wb.node_names.get(run.start):
             run.goal_reached(self._now())  # already at the start pose: the clock starts now
         else:
@@ -842,15 +844,17 @@ class WorkbenchApp:
             position = self.bounds.check_position("tool gizmo", position)
             wxyz = self.bounds.check_wxyz("tool gizmo", wxyz)
         except ChekhovError as err:  # dragged off the workspace (or junk from a browser): nothing to solve
-            res, why, detail = None, "workspace", one_line(str(err).removeprefix("tool gizmo: "), 120)
+            why: str | None = "workspace"
+            solved, detail = None, one_line(str(err).removeprefix("tool gizmo: "), 120)
         else:
             res = self.wb.ik(position, wxyz, seed_q=self._ik_q if self._ik_q is not None else np.array(self.sim.snapshot.q))
             why = None if res.success else res.reason
+            solved = np.array(res.q) if why is None else None
             detail = f"{res.position_error_m * 1e3:.0f} mm short" if why == "unreachable" else ""
         self._ik_ok, self._ik_why, self._ik_detail = why is None, why, detail
         with self.server.atomic():
-            if why is None:
-                self._ik_q = np.array(res.q)
+            if solved is not None:
+                self._ik_q = solved
                 self.ghost_ik.set_q(self._ik_q)
                 self.ghost_ik.set_color(GHOST_OK)
             else:
@@ -863,10 +867,12 @@ class WorkbenchApp:
         if self._ik_why is not None:
             detail = f" ({self._ik_detail})" if self._ik_detail else ""
             return f"**{_IK_WHY[self._ik_why]}**{detail}; the ghost shows the last reachable pose"
-        here = self._pose_here(self._ik_q) if self._ik_q is not None else None
+        q = self._ik_q
+        assert q is not None  # no reason recorded: _ik or _toggle_gizmo solved a q
+        here = self._pose_here(q)
         if here is not None:
             return f"reachable, but {here} is already here: drag the gizmo to a new spot"
-        return f"reachable: q = [{', '.join(f'{v:.2f}' for v in self._ik_q)}]"
+        return f"reachable: q = [{', '.join(f'{v:.2f}' for v in q)}]"
 
     def _pose_here(self, q) -> str | None:
         """``pose "home"`` (or ``a roadmap node``) when a node sits within SAME_POSE_RAD of ``q``, else None."""
@@ -909,6 +915,7 @@ class WorkbenchApp:
         if not self._gizmo_on or self._ik_q is None:
             raise _Refused(f"{what}: turn on the tool gizmo and drag it to where the pose should be")
         if not self._ik_ok:
+            assert self._ik_why is not None  # every path that clears _ik_ok records why
             raise _Refused(f"{what}: {_IK_WHY[self._ik_why]}; drag the gizmo back until the ghost is green")
         here = self._pose_here(self._ik_q)
         if here is not None:
@@ -920,7 +927,7 @@ class WorkbenchApp:
                 raise _Refused(f"{what}: {_ADD_WHY[err.reason]}") from None
             raise
         self._poses_changed(select=name)
-        self.pose_name.value = self._free_pose_name()
+        self.pose_name.value = self._free_pose_name()  # type: ignore[misc]  # viser puts a method between value getter and setter
         return f'added pose "{name}" ({len(rep.edges)} edges to the roadmap, {rep.seconds * 1e3:.0f} ms)'
 
     def _free_pose_name(self) -> str:
@@ -1008,7 +1015,7 @@ class WorkbenchApp:
             for dd in (self.goto_dd, self.change_dd, self.pose_dd):
                 dd.options = poses or ["(none)"]
             if select in poses:
-                self.pose_dd.value = select
+                self.pose_dd.value = select  # type: ignore[misc]  # viser puts a method between value getter and setter
             self.task_dd.options = tasks
             self.task_md.content = task_text
 
@@ -1027,7 +1034,7 @@ class WorkbenchApp:
         names = sorted(self.wb.obstacles) or ["(none)"]
         self.box_dd.options = names
         if select in names:
-            self.box_dd.value = select
+            self.box_dd.value = select  # type: ignore[misc]  # viser puts a method between value getter and setter
 
     def _apply_visibility(self) -> None:
         self.roadmap.set_visible(bool(self.show_roadmap.value))
@@ -1185,7 +1192,8 @@ def _wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
 
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.asarray(R, float).reshape(9))
-    return tuple(float(v) for v in q)
+    w, x, y, z = (float(v) for v in q)
+    return w, x, y, z
 
 
 def host_warning(host: str) -> str | None:

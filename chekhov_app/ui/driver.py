@@ -9,9 +9,15 @@ exactly where the reference puts it; it cannot be pushed).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Callable, Protocol, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..executive.modes import Mode
+    from ..planner.plan import Plan
+    from ..planner.world import UpdateReport
 
 
 @dataclass(frozen=True)
@@ -74,3 +80,25 @@ class Driver(Protocol):
         """Events since the last poll, oldest first."""
 
     def state(self) -> DriverState: ...
+
+    #: Called with an error the driver's own replanner thread caught (None: not reported).
+    on_error: Callable[[BaseException], None] | None
+
+    @property
+    def mode(self) -> Mode:
+        """The executive's mode (``Mode.IDLE`` without a task)."""
+
+    def start_task(self, goals: Sequence[str], *, duration: tuple[float, float] | None = None,
+                   windows: dict[int, tuple[float, float]] | None = None, goal_names: list[str] | None = None,
+                   seq: int = 0, elapsed_s: float = 0.0) -> None:
+        """Plan and fly ``goals`` from where the arm is, the task clock started ``elapsed_s`` ago (PlanningError:
+        no plan)."""
+
+    def plan(self) -> Plan | None:
+        """The plan being flown (None: no task, or stopped without one)."""
+
+    def obstacle_event(self, report: UpdateReport) -> None:
+        """Let the executive react to a Workbench obstacle change."""
+
+    def change_goal(self, index: int, pose: str) -> None:
+        """Retarget goal ``index`` of the running task to pose ``pose``."""

@@ -63,7 +63,11 @@ from ..scene.disturbance import GoalChange
 from .driver import DriverEvent, DriverState
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from ..executive.modes import Mode
     from ..planner import Plan
+    from ..planner.world import UpdateReport
 
 START_TOL_RAD = 0.02  # the arm may be this far (max over joints) from a precomputed plan's start to fly it
 START_S_TOL = 0.003  # a precomputed plan's start time may differ this much from the swap's control cycle
@@ -398,11 +402,12 @@ class ExecutiveDriver:
         return self.session.ex
 
     @property
-    def mode(self):
+    def mode(self) -> Mode:
         return self.session.mode
 
-    def start_task(self, goals, *, duration=None, windows=None, goal_names=None, seq: int = 0,
-                   elapsed_s: float = 0.0) -> None:
+    def start_task(self, goals: Sequence[str], *, duration: tuple[float, float] | None = None,
+                   windows: dict[int, tuple[float, float]] | None = None, goal_names: list[str] | None = None,
+                   seq: int = 0, elapsed_s: float = 0.0) -> None:
         """Plan and dispatch ``goals`` from the arm's state, the task clock started ``elapsed_s`` ago; PlanningError
         if no plan exists. A first plan refused for its timing is flown untimed (the executive's ladder; the events
         list says so)."""
@@ -421,12 +426,12 @@ class ExecutiveDriver:
         with self._lock:
             self.session.stop()
 
-    def plan(self):
+    def plan(self) -> Plan | None:
         """The plan the executive flies (None: no task, or stopped without a plan to the goals)."""
         with self._lock:
             return self.session.plan
 
-    def obstacle_event(self, report) -> None:
+    def obstacle_event(self, report: UpdateReport) -> None:
         """Mirror a Workbench obstacle change into the physics and let the executive react to it.
 
         In real time this only posts the change: the sim thread mirrors it at its next step (the plant takes the box

@@ -100,9 +100,11 @@ def body_meshes(model: mujoco.MjModel, *, include_world: bool = False, include_m
         if not parts:
             continue
         merged = trimesh.util.concatenate(parts)
-        rgba = model.geom_rgba[by_body[b][0]]
+        # concatenate is typed as returning any Geometry; Trimesh parts always merge into one Trimesh
+        assert isinstance(merged, trimesh.Trimesh)
+        r, g, b_ = (int(round(255 * x)) for x in model.geom_rgba[by_body[b][0]][:3])
         out.append(BodyMesh(b, model.body(b).name, np.asarray(merged.vertices, np.float32),
-                            np.asarray(merged.faces, np.uint32), tuple(int(round(255 * x)) for x in rgba[:3])))
+                            np.asarray(merged.faces, np.uint32), (r, g, b_)))
     return out
 
 

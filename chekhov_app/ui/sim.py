@@ -20,11 +20,14 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from .driver import DriverEvent
+
+if TYPE_CHECKING:
+    from ..planner.plan import Plan
 
 EVENTS_KEPT = 256
 RATE_HZ = 100.0  # sim thread wake-ups per second: a 10 ms step (10 control cycles under the executive); more
@@ -47,7 +50,7 @@ class SimSnapshot:
     sim_s: float  # seconds simulated by this loop (task time: it stops while paused)
     t_s: float  # the driver's own clock (plant time under the executive)
     q: np.ndarray
-    plan: object | None  # the plan being flown (Plan values; never mutated by readers)
+    plan: Plan | None  # the plan being flown (Plan values; never mutated by readers)
     plan_id: int  # +1 whenever ``plan`` is a different object than in the previous snapshot
     plan_seq: int
     segment: int
@@ -83,6 +86,8 @@ class SimLoop:
         self.max_slice_s = float(max_slice_s)
         self.max_lag_s = float(max_lag_s)
         self.on_publish = on_publish
+        #: Told of an exception a step raised in the thread (the clock keeps running); None: not reported.
+        self.on_error: Callable[[BaseException], None] | None = None
         self.paused = False
         self._step_lock = threading.Lock()  # advance() from a test and the thread never interleave
         self._stop = threading.Event()
@@ -164,7 +169,7 @@ class SimLoop:
                     done = time.perf_counter()
                     self._publish(max(anchor_sim + (done - anchor_wall) - self._sim_s, 0.0), done)
             except Exception as err:  # keep the clock running; the app reports the failure
-                report = getattr(self, "on_error", None)
+                report = self.on_error
                 if report is not None:
                     report(err)
                 self._stop.wait(0.05)

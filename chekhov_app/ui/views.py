@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import mujoco
 import numpy as np
 
 from ..robot.limits import NDOF
 from .geometry import body_meshes, obstacle_mesh, unit_sphere
+
+if TYPE_CHECKING:
+    from viser import LabelHandle, LineSegmentsHandle, MeshHandle, PointCloudHandle, TransformControlsHandle
 
 RGB = tuple[int, int, int]
 FREE_EDGE: RGB = (228, 233, 240)
@@ -117,8 +120,8 @@ class ObstacleView:
             self.static_handles[ob.name] = scene.add_mesh_simple(
                 f"/static/{ob.name}", _f32(tm.vertices), np.asarray(tm.faces, np.uint32), color=color,
                 position=ob.position, wxyz=ob.wxyz, flat_shading=True)
-        self.gizmos: dict[str, object] = {}
-        self._meshes: dict[str, object] = {}
+        self.gizmos: dict[str, TransformControlsHandle] = {}
+        self._meshes: dict[str, MeshHandle] = {}
 
     @staticmethod
     def gizmo_name(box_name: str) -> str:
@@ -184,10 +187,10 @@ class RoadmapView:
         self._point_size = point_size_m
         self._thickness = thickness_px
         self._chunk = int(chunk)
-        self.points = None
-        self.pose_points = None
-        self.chunks: list = []
-        self.labels: dict[str, object] = {}
+        self.points: PointCloudHandle | None = None
+        self.pose_points: PointCloudHandle | None = None
+        self.chunks: list[LineSegmentsHandle] = []
+        self.labels: dict[str, LabelHandle] = {}
         self.pairs = np.zeros((0, 2), np.int64)
         self.edge_pair = np.zeros(0, np.int64)
         self.blocked_count = np.zeros(0, np.int32)  # blocked directed edges per pair
