@@ -9,7 +9,7 @@ import pytest
 from chekhov_app.executive.modes import Mode
 from chekhov_app.scene import Delay, Push
 from chekhov_app.ui.driver import Driver
-from chekhov_app.ui.executive_driver import KinematicPreviewDriver
+from chekhov_app.ui.executive_driver import ExecutiveDriver, KinematicPreviewDriver
 
 
 @pytest.fixture
@@ -26,6 +26,22 @@ def _run(driver, seconds, dt=0.01):
 
 def test_is_a_driver(driver):
     assert isinstance(driver, Driver) and driver.plans_itself
+
+
+def test_both_drivers_offer_every_call_the_app_makes(wb, driver):
+    """The protocol names the task-level calls the app makes (start_task, plan, obstacle_event, change_goal, mode,
+    on_error): a driver missing one is not a Driver."""
+    mujoco_driver = ExecutiveDriver(wb, shortcut=0)
+    for d in (driver, mujoco_driver):
+        assert isinstance(d, Driver)
+        assert d.mode is Mode.IDLE and d.plan() is None and d.on_error is None
+
+    class NoTaskCalls:  # the old four-call protocol only
+        name = "bare"
+        step, set_plan, apply, poll_events, state = (driver.step, driver.set_plan, driver.apply,
+                                                     driver.poll_events, driver.state)
+
+    assert not isinstance(NoTaskCalls(), Driver)
 
 
 def test_flies_the_reference_exactly_and_reports_the_goal(wb, driver):
