@@ -68,14 +68,16 @@ class InputBounds:
         for i, (v, lo, hi) in enumerate(zip(p, self.workspace_lo_m, self.workspace_hi_m)):
             if not lo <= v <= hi:
                 raise ChekhovError(f"{what}: position[{i}] = {_show(v)} m is outside the workspace {lo:g}..{hi:g} m")
-        return p  # type: ignore[return-value]
+        x, y, z = p  # _numbers gave exactly 3
+        return x, y, z
 
     def check_wxyz(self, what: str, wxyz) -> tuple[float, float, float, float]:
         q = _numbers(what, "wxyz", wxyz, 4)
         norm = math.sqrt(sum(v * v for v in q))
         if not 1e-6 < norm < 1e6:
             raise ChekhovError(f"{what}: wxyz = {_show(list(q))} is not a rotation (needs a nonzero quaternion)")
-        return q  # type: ignore[return-value]
+        w, x, y, z = q  # _numbers gave exactly 4
+        return w, x, y, z
 
     def check_size(self, what: str, size) -> tuple[float, float, float]:
         s = _numbers(what, "size", size, 3)
@@ -83,7 +85,8 @@ class InputBounds:
         for i, v in enumerate(s):
             if not lo <= v <= hi:
                 raise ChekhovError(f"{what}: size[{i}] = {_show(v)} m is outside {lo:g}..{hi:g} m")
-        return s  # type: ignore[return-value]
+        sx, sy, sz = s  # _numbers gave exactly 3
+        return sx, sy, sz
 
     def check_box_count(self, have: int) -> None:
         if have >= self.max_boxes:
