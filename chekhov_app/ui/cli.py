@@ -66,6 +66,7 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
     except OSError as err:
         raise ChekhovError(f"--port: cannot listen on {host}:{port} ({err.strerror or err})") from None
     app.start()
+    _wait_listening(app.url)  # the line below is a promise: a click on it must find the page
     print(f"chekhov serve: open {app.url}  (driver: {arm.name}; Ctrl-C to stop)", flush=True)
     stop = stop or threading.Event()
     previous = None
@@ -78,6 +79,22 @@ def serve(scene: str | Path, *, host: str = "127.0.0.1", port: int = 8080, drive
         app.stop()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _wait_listening(url: str, timeout_s: float = 10.0) -> None:
+    """Return once the page's socket accepts a connection (viser's server starts on its own thread; on a loaded
+    machine the first accept can come a moment after the constructor returns), or after ``timeout_s``."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection((parts.hostname, parts.port), timeout=0.5):
+                return
+        except OSError:
+            time.sleep(0.05)
 
 
 def main(args: argparse.Namespace) -> int:
