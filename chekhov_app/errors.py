@@ -84,7 +84,15 @@ class PlanningError(ChekhovError):
 
     def __init__(self, message: str, *, reason: Reason | str):
         self.reason = Reason(reason)  # an unknown tag is a programming error: ValueError names it
+        #: The argument the refusal is about (``start``, ``goal``, ``goals[1]``, ``windows``...): every message
+        #: names it first (``field: problem``), read here once so callers never parse the text.
+        self.field = message.split(": ", 1)[0] if ": " in message else ""
         super().__init__(f"{self.reason}: {message}")
+
+    @property
+    def start_side(self) -> bool:
+        """The refusal concerns where the arm starts (nothing about the goals can help)."""
+        return self.field == "start"
 
 
 def _bounded_repr() -> reprlib.Repr:

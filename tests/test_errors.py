@@ -91,3 +91,13 @@ def test_real_floats_refuses_complex_and_copies():
             real_floats(bad)
     with pytest.raises(TypeError):  # complex inside an object array: numpy's own float() refuses it
         real_floats(np.array([1.0, 2j], dtype=object))
+
+
+def test_planning_error_names_its_field_and_side():
+    from chekhov_app.errors import PlanningError, Reason
+
+    err = PlanningError("start: no collision-free local tube joins the start to the roadmap", reason="disconnected")
+    assert err.reason is Reason.DISCONNECTED and err.field == "start" and err.start_side
+    err = PlanningError("goals[1]: no pose named 'x' (have: a)", reason="unknown_pose")
+    assert err.field == "goals[1]" and not err.start_side
+    assert PlanningError("no field here", reason="bad_input").field == ""

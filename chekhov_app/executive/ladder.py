@@ -37,9 +37,8 @@ class Rung:
 
 def goal_side(err: PlanningError) -> bool:
     """The refusal concerns a goal, not the start: only then can leaving later goals out help (a start-side
-    failure - limits, collision, no tube out - fails every head). PlanningError has no side field yet, so the
-    start side is told by the field the message names (``start: ...``)."""
-    return err.reason.no_route and "start:" not in str(err)
+    failure - limits, collision, no tube out - fails every head)."""
+    return err.reason.no_route and not err.start_side
 
 
 def climb(planner: Planner, goals: Sequence[Goal], *, start: Goal, duration: Any,
