@@ -88,7 +88,9 @@ def _sha256(data: bytes) -> str:
 
 
 def _get(url: str) -> bytes:
-    with urllib.request.urlopen(url, timeout=TIMEOUT_S) as r:  # noqa: S310 - a fixed https address
+    # a fresh opener reads the proxy settings of this moment; urlopen would build and keep a process-wide one
+    # from the first call's environment (a test's unreachable proxy then broke every later urlopen in the process)
+    with urllib.request.build_opener().open(url, timeout=TIMEOUT_S) as r:  # noqa: S310 - a fixed https address
         return bytes(r.read())
 
 
