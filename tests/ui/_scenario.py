@@ -38,18 +38,30 @@ def settle(app, timeout_s: float = 60.0) -> None:
 
 
 def prepare_toggle(app, box: str = "crate", offsets=(0.3, -0.3, 0.4, -0.4)) -> Toggle:
+    """The first goal (of GOALS) whose plan of >= 2 roadmap segments has such an A/B pair. Each goal is asked from
+    the same start (the arm paused); a goal whose plan has no free A next to B is passed over for the next one."""
     app.request_pause(True)
     settle(app)
-    plan = None
-    for goal in GOALS:
-        if goal not in app.wb.node_names:
-            continue
-        app.request_goto(goal)
-        settle(app)
-        if app.plan is not None and len(app.plan.nodes) >= 3 and min(app.plan.nodes[1:3]) >= 0:
+    tried = 0
+    for _ in range(2):  # a second pass: settle() can return while a replan is being handed over (ui/executive_driver)
+        for goal in GOALS:
+            if goal not in app.wb.node_names:
+                continue
+            app.request_goto(goal)
+            settle(app)
             plan = app.plan
-            break
-    assert plan is not None, "no goal with a plan of two or more roadmap segments"
+            if plan is None or len(plan.nodes) < 3 or min(plan.nodes[1:3]) < 0:
+                continue
+            tried += 1
+            found = _toggle_for(app, goal, plan, box, offsets)
+            if found is not None:
+                return found
+        time.sleep(0.5)
+    assert tried, "no goal with a plan of two or more roadmap segments"
+    raise AssertionError(f"no free spot next to the plan for the toggle scenario ({tried} goals tried)")
+
+
+def _toggle_for(app, goal: str, plan, box: str, offsets) -> Toggle | None:
     times = plan.schedule.times_s
     j = max(1, plan.n_segments - 2)  # away from the start, where the arm rests: a box there blocks everything
     q_mid = plan.at([0.5 * (times[j] + times[j + 1])])[0][0]
@@ -74,4 +86,4 @@ def prepare_toggle(app, box: str = "crate", offsets=(0.3, -0.3, 0.4, -0.4)) -> T
             settle(app)
             if changed and app.plan is not None and tuple(app.plan.nodes) == tuple(plan.nodes):
                 return Toggle(box, axis, a, b, tuple(app.plan.nodes))
-    raise AssertionError("no free spot next to the plan for the toggle scenario")
+    return None
