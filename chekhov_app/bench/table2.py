@@ -15,6 +15,9 @@ Rows, the equal-quality comparison first:
   problems change the world, where a kept PRM roadmap would be invalid, so it does not run them).
 - ``Chekhov graph (paper protocol)``: obstacle update to the active goal's exact path + QCP, restore deferred, no
   shortcut, no fallback: the paper's Table 2 measurement.
+The facade timing (``--facade`` problems, apart from the rows): one box dragged by ``move_obstacle`` then
+``plan_route(shortcut=30)``, on the scene's own roadmap (what ``Workbench.from_scene`` gives a user; Table 2's
+``--samples`` roadmap only with ``--facade-samples``), against RRTConnect + simplify on the same problems.
 Executed duration: Chekhov's own schedule; OMPL paths get the same tubes per simplified segment, rest to rest at
 1.5 x each tube's minimum time (the schedule's default preference). Results go to
 docs/benchmarks/table2_<scene>.{csv,json,md,png}.
@@ -218,7 +221,7 @@ def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
         raise AssertionError("facade: no first call timed")
     f = np.array([r["facade_s"] for r in rows])
     o = np.array([r["rrtc_s"] for r in rows])
-    out: dict[str, Any] = {"problems": len(rows), "build_s": build_s, "first_ms": first_s * 1e3,
+    out: dict[str, Any] = {"problems": len(rows), "nodes": n, "samples": scene.roadmap.samples, "build_s": build_s, "first_ms": first_s * 1e3,
            "p50_ms": float(np.percentile(f, 50)) * 1e3, "p99_ms": float(np.percentile(f, 99)) * 1e3,
            "rrtc_p50_ms": float(np.percentile(o, 50)) * 1e3, "rrtc_p99_ms": float(np.percentile(o, 99)) * 1e3,
            "facade_solved": sum(r["facade_ok"] for r in rows), "rrtc_solved": sum(r["rrtc_ok"] for r in rows),
@@ -485,7 +488,8 @@ def write(rows, pred, info, summary, out: Path, stem: str, fac: dict | None = No
     if fac:
         lines += [f"| {label} | {got:.3g} | **{verdict(ok)}** (bound {op} {bound:g}) |"
                   for label, got, bound, op, ok in fac["targets"]]
-        lines += ["", f"Facade ({fac['problems']} problems, README defaults, a 0.3 m box moved then "
+        lines += ["", f"Facade ({fac['problems']} problems, README defaults: the scene's own roadmap, "
+                      f"{fac['samples']} samples, {fac['nodes']} nodes; a 0.3 m box moved then "
                       f"`plan_route(shortcut=30)`): p50 {fac['p50_ms']:.2f} ms, p99 {fac['p99_ms']:.2f} ms, "
                       f"solved {fac['facade_solved']}/{fac['problems']}; RRTConnect + simplify, same checker and "
                       f"problems: p50 {fac['rrtc_p50_ms']:.2f} ms, p99 {fac['rrtc_p99_ms']:.2f} ms, solved "
@@ -546,12 +550,17 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--planners", default=",".join(PLANNERS), help="OMPL planners to compare (comma-separated)")
     ap.add_argument("--pose-pairs", type=int, default=None, help="only the first N ordered pose pairs (default: all)")
     ap.add_argument("--facade", type=int, default=200, help="problems of the facade timing (0: skip it)")
+    ap.add_argument("--facade-samples", type=int, default=None,
+                    help="roadmap samples of the facade timing (default: the scene's own, as Workbench.from_scene "
+                         "builds it)")
     a = ap.parse_args(argv)
     if a.facade < 0:
         ap.error(f"--facade: expected a number of problems >= 0, or 0 to skip it (got {a.facade})")
-    scene = load_scene(a.scene)
+    shipped = load_scene(a.scene)
+    if a.facade_samples is not None and a.facade_samples < 1:
+        ap.error(f"--facade-samples: expected a number of samples >= 1 (got {a.facade_samples})")
     samples, problems, repeats = (80, 8, 3) if a.quick else (a.samples, a.problems, a.repeats)
-    scene = replace(scene, roadmap=replace(scene.roadmap, samples=samples))
+    scene = replace(shipped, roadmap=replace(shipped.roadmap, samples=samples))
     planners = tuple(p for p in a.planners.split(",") if p)
     bad = [p for p in planners if p not in PLANNERS]
     if bad or "RRTConnect" not in planners:
@@ -560,7 +569,10 @@ def main(argv: list[str]) -> int:
                            time_limit_s=a.time_limit, planners=planners, progress=not a.quick,
                            pose_pairs=a.pose_pairs)
     summary = summarize(rows)
-    fac = facade(scene, problems=a.facade, seed=a.seed, cache_dir=a.cache_dir, time_limit_s=a.time_limit) if a.facade else None
+    # the facade is timed on the roadmap a user gets from the README (the scene's own samples), not Table 2's
+    fac_scene = shipped if a.facade_samples is None else replace(
+        shipped, roadmap=replace(shipped.roadmap, samples=a.facade_samples))
+    fac = facade(fac_scene, problems=a.facade, seed=a.seed, cache_dir=a.cache_dir, time_limit_s=a.time_limit) if a.facade else None
     md = write(rows, pred, info, summary, a.out, f"table2_{scene.name}", fac)
     print(md.read_text())
     return 0  # a missed target is printed as missed; the run itself succeeded

@@ -30,14 +30,14 @@ def test_table1_smoke(tmp_path, cache):
 
 def test_table2_smoke(tmp_path, cache):
     argv = [SCENE, "--samples", "60", "--problems", "2", "--repeats", "2", "--planners", "RRTConnect", "--pose-pairs",
-            "3", "--time-limit", "1", "--facade", "3", "--cache-dir", str(cache), "--out", str(tmp_path)]
+            "3", "--time-limit", "1", "--facade", "3", "--facade-samples", "60", "--cache-dir", str(cache), "--out", str(tmp_path)]
     assert table2.main(argv) == 0
     data = json.loads((tmp_path / "table2_wam_table.json").read_text())
     planners = {r["planner"] for r in data["rows"]}
     assert {table2.FLOWN, "RRTConnect + simplify", table2.GRAPH, table2.REUSED} <= planners
     assert data["info"]["random_problems"] == 2 and data["info"]["pose_problems"] == 3
     assert all(t["verdict"] in ("met", "missed", "n/a") for t in data["targets"])
-    assert data["facade"]["problems"] == 3 and len(data["facade"]["targets"]) == len(table2.FACADE_TARGETS)
+    assert data["facade"]["problems"] == 3 and data["facade"]["samples"] == 60 and len(data["facade"]["targets"]) == len(table2.FACADE_TARGETS)
     md = (tmp_path / "table2_wam_table.md").read_text()
     assert md.index(table2.FLOWN) < md.index("RRTConnect + simplify") < md.index(table2.GRAPH)  # equal quality first
     with pytest.raises(SystemExit):
