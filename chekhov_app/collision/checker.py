@@ -258,10 +258,10 @@ class CollisionChecker:
 
     # ----------------------------------------------------------------------------------- queries
 
-    def _q(self, q) -> np.ndarray:
+    def _q(self, q, name: str = "q") -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (self._model.nq,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q: expected {self._model.nq} finite joint angles, got shape {q.shape}")
+            raise ValueError(f"{name}: expected {self._model.nq} finite joint angles, got shape {q.shape}")
         return q
 
     @property
@@ -309,6 +309,17 @@ class CollisionChecker:
         if first >= 0:
             return False
         return all(self._coal_valid(Q[i]) for i in undecided)
+
+    def segment_valid(self, qa, qb, resolution_rad: float) -> tuple[bool, int]:
+        """(``all_valid`` of the straight motion qa -> qb at ``resolution_rad``, its number of check configurations):
+        the configurations of ``roadmap.edges.segment_samples``, tested far end first. OMPL's motion check, with no
+        numpy work per segment (that work cost several times the check)."""
+        qa, qb = self._q(qa, "qa"), self._q(qb, "qb")
+        if not (resolution_rad > 0.0):
+            raise ValueError(f"resolution_rad: expected a positive step, got {resolution_rad!r}")
+        Q = self._kernel.segment_rows(qa, qb, resolution_rad)
+        first, undecided = self._kernel.scan(Q)
+        return first < 0 and all(self._coal_valid(Q[i]) for i in undecided), len(Q)
 
     def contacts(self, q) -> list[Contact]:
         """Every pair closer than its margin, with the distance coal reports."""

@@ -539,6 +539,44 @@ def _scan(Q, chain, geo, obs, topo, prm, und):
     return _run(Q, chain, geo, obs, topo, prm, np.empty(Q.shape[0], np.int8), und, True)
 
 
+@nb.njit("float64[:, ::1](float64[::1], float64[::1], float64)", cache=True, nogil=True)
+def _segment_rows(qa, qb, resolution_rad):
+    """The check configurations of the straight motion qa -> qb (``roadmap.edges.segment_samples``, bit for bit:
+    the same step count and the same linspace arithmetic), far end first, near end, then midpoints breadth-first
+    (``sampling_planner._check_order``): a collision is usually found after a few rows."""
+    n = qa.shape[0]
+    span = 0.0
+    for j in range(n):
+        span = max(span, abs(qb[j] - qa[j]))
+    steps = max(1, int(np.ceil(span / resolution_rad - 1e-12)))
+    order = np.empty(steps + 1, np.int64)
+    lo = np.empty(2 * steps, np.int64)  # every split of a span queues 2: at most 1 + 2 (steps - 1) spans
+    hi = np.empty(2 * steps, np.int64)
+    order[0], order[1] = steps, 0
+    k, head, tail = 2, 0, 1
+    lo[0], hi[0] = 0, steps
+    while head < tail:  # FIFO over spans = the level-by-level order
+        a, b = lo[head], hi[head]
+        head += 1
+        if b - a < 2:
+            continue
+        m = (a + b) // 2
+        order[k] = m
+        k += 1
+        lo[tail], hi[tail] = a, m
+        tail += 1
+        lo[tail], hi[tail] = m, b
+        tail += 1
+    step = 1.0 / steps
+    out = np.empty((steps + 1, n))
+    for r in range(steps + 1):
+        i = order[r]
+        t = 1.0 if i == steps else i * step + 0.0
+        for j in range(n):
+            out[r, j] = qa[j] * (1.0 - t) + qb[j] * t
+    return out
+
+
 # ------------------------------------------------------------------------------------------ building
 
 
@@ -795,6 +833,12 @@ class CollisionKernel:
         und = np.empty(len(Q) + 1, np.int64)
         first = int(_scan(Q, self._chain, self._geo, self._obs, self._topo, self._prm, und))
         return first, und[: int(np.argmax(und < 0))]
+
+    def segment_rows(self, qa, qb, resolution_rad: float) -> np.ndarray:
+        """(steps + 1, nq) check configurations of qa -> qb in far-end-first order, built in one compiled call (the
+        per-segment numpy work of a motion check cost several times the check itself)."""
+        return _segment_rows(np.ascontiguousarray(qa, np.float64), np.ascontiguousarray(qb, np.float64),
+                             float(resolution_rad))
 
     def geom_frames(self, Q) -> np.ndarray:
         """(N, G, 12) world [translation, row-major rotation] of every robot geom for the rows of Q, by the kernel's

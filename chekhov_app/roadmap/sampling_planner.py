@@ -104,6 +104,11 @@ class SegmentValidator(ob.MotionValidator):
             if verdict is not None:
                 self.checks += 1
                 return bool(verdict)
+        segment_valid = getattr(self._checker, "segment_valid", None)
+        if segment_valid is not None:  # the CollisionChecker: rows built and scanned far end first in compiled code
+            ok, rows = segment_valid(qa, qb, self._resolution_rad)
+            self.checks += rows
+            return bool(ok)
         samples = segment_samples(qa, qb, self._resolution_rad)
         steps = len(samples) - 1
         order = self._orders.get(steps)
