@@ -8,9 +8,15 @@ vertices projected across it (``trimesh.nsphere``) and the ends are pulled in as
 allow. The radius is padded by ``PAD_M`` so the capsule still holds every vertex after its numbers pass through
 MJCF text into MuJoCo and pinocchio; ``CONTAINMENT_TOLERANCE_M`` is what a check of the placed geometry allows.
 
+Where one capsule is too coarse (an L-shaped link, a wide hand), ``fit_capsules`` cuts the mesh's convex hull by
+planes into convex pieces and fits one capsule to each piece (its hull vertices plus the points where hull
+edges cross the cut). Each capsule contains its convex piece and the pieces cover the hull, so the union still
+contains the mesh. A cut is kept only when it shrinks the union's volume by ``SPLIT_GAIN`` (the union's volume
+is a seeded Monte Carlo estimate; the fit error stated is the hull's volume over it).
+
 Fits are cached as JSON (never a pickle), keyed by the sha256 of the mesh file's bytes, the fit parameters and
 ``FIT_VERSION``; the record carries a sha256 of its own content, and a record whose digest or key differs,
-or whose capsule no longer contains the mesh, is refitted.
+or whose capsules no longer contain the mesh, is refitted.
 """
 
 from __future__ import annotations
@@ -24,7 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-FIT_VERSION = 1
+FIT_VERSION = 2
+MAX_PIECES = 3
+"""At most this many capsules per mesh."""
+SPLIT_GAIN = 0.9
+"""A cut is kept when the union of the capsules after it has at most this fraction of the volume before."""
 PAD_M = 1e-6
 """Radius padding [m] over the tightest radius of the chosen axis: room for float rounding downstream."""
 CONTAINMENT_TOLERANCE_M = 1e-9
@@ -156,6 +166,130 @@ def fit_capsule(vertices: np.ndarray) -> Capsule:
     return Capsule(_t3(a), _t3(b), float(r), _volume(a, b, r), float(abs(hull.volume)), slack)
 
 
+# ------------------------------------------------------------------------------------------ several capsules
+
+#: Cut-plane normals tried: the 13 directions of a cube's faces, edges and corners (the piece's principal axes
+#: are added per piece).
+_CUT_NORMALS = tuple(np.array(v, float) / np.linalg.norm(v) for v in
+                     ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1),
+                      (0, 1, -1), (1, 1, 1), (1, 1, -1), (1, -1, 1), (1, -1, -1)))
+_CUT_FRACTIONS = np.linspace(0.15, 0.85, 11)
+_UNION_SAMPLES = 60000
+_CUT_SHORTLIST = 12  # cuts re-scored with capsules after the quick cylinder proxy
+
+
+def set_slack(points: np.ndarray, capsules) -> float:
+    """Largest over the points of (distance to the nearest capsule's surface, inside < 0): <= 0 when the union of
+    the capsules contains every point."""
+    P = np.asarray(points, float)
+    best = np.full(len(P), np.inf)
+    for c in capsules:
+        best = np.minimum(best, segment_distances(P, c.a, c.b) - c.radius)
+    return float(np.max(best))
+
+
+def union_volume(capsules, samples: int = _UNION_SAMPLES) -> float:
+    """Volume of the union of capsules [m^3]: seeded Monte Carlo in their bounding box (about 1 % here)."""
+    caps = list(capsules)
+    if len(caps) == 1:
+        return caps[0].volume_m3
+    lo = np.min([np.minimum(c.a, c.b) - c.radius for c in caps], axis=0)
+    hi = np.max([np.maximum(c.a, c.b) + c.radius for c in caps], axis=0)
+    X = np.random.default_rng(0).uniform(lo, hi, size=(samples, 3))
+    inside = np.zeros(samples, dtype=bool)
+    for c in caps:
+        inside |= segment_distances(X, c.a, c.b) <= c.radius
+    return float(inside.mean() * np.prod(hi - lo))
+
+
+def _halfspace_points(H: np.ndarray, edges: np.ndarray, n: np.ndarray, c: float, below: bool) -> np.ndarray:
+    """Vertices of (convex hull with vertices H and edges) cut by n.x <= c (below) or >= c: the hull's vertices
+    on that side and the points where its edges cross the plane (a convex piece's vertices are among these)."""
+    s = H @ n
+    side = s <= c if below else s >= c
+    sa, sb = s[edges[:, 0]], s[edges[:, 1]]
+    m = (np.minimum(sa, sb) < c) & (np.maximum(sa, sb) > c)
+    a, b = H[edges[m, 0]], H[edges[m, 1]]
+    t = (c - sa[m]) / (sb[m] - sa[m])
+    return np.concatenate([H[side], a + t[:, None] * (b - a)])
+
+
+def _proxy_volume(P: np.ndarray) -> float:
+    """Quick size of a piece for the cut search: the smallest bounding cylinder about a principal axis through
+    the centroid (the final capsules are fitted properly)."""
+    X = P - P.mean(axis=0)
+    best = math.inf
+    for u in np.linalg.svd(X, full_matrices=False)[2]:
+        t = X @ u
+        r = float(np.max(np.linalg.norm(X - t[:, None] * u, axis=1)))
+        best = min(best, math.pi * r * r * float(t.max() - t.min()))
+    return best
+
+
+def _best_cut(P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The plane cut of the convex hull of P into two pieces with the smallest summed proxy volume."""
+    import trimesh
+
+    hull = trimesh.convex.convex_hull(P)
+    H, E = np.asarray(hull.vertices, float), np.asarray(hull.edges_unique)
+    normals = list(_CUT_NORMALS) + list(np.linalg.svd(H - H.mean(axis=0), full_matrices=False)[2])
+    found = []
+    for n in normals:
+        s = H @ n
+        lo, hi = float(s.min()), float(s.max())
+        for f in _CUT_FRACTIONS:
+            c = lo + float(f) * (hi - lo)
+            A, B = _halfspace_points(H, E, n, c, True), _halfspace_points(H, E, n, c, False)
+            if len(A) >= 4 and len(B) >= 4:
+                found.append((_proxy_volume(A) + _proxy_volume(B), A, B))
+    if not found:
+        return None
+    found.sort(key=lambda x: x[0])
+
+    def capsule_volume(Q: np.ndarray) -> float:  # the tightest capsule about the piece's principal axes
+        return min(_volume(*_capsule_on_axis(Q, u)) for u in np.linalg.svd(Q - Q.mean(axis=0), full_matrices=False)[2])
+
+    _, A, B = min(found[:_CUT_SHORTLIST], key=lambda x: capsule_volume(x[1]) + capsule_volume(x[2]))
+    return A, B
+
+
+def fit_capsules(vertices: np.ndarray, max_pieces: int = MAX_PIECES) -> tuple[Capsule, ...]:
+    """Capsules whose union contains the convex hull of ``vertices`` (hence the mesh): one, or up to
+    ``max_pieces`` where cutting the hull shrinks the union's volume by SPLIT_GAIN each time (greedy: the piece
+    whose cut shrinks it most is cut next). Each capsule's ``hull_volume_m3`` is its own piece's."""
+    import trimesh
+
+    V = np.asarray(vertices, float).reshape(-1, 3)
+    pieces = [np.asarray(trimesh.convex.convex_hull(V).vertices, float)] if len(V) >= 4 else [V]
+    caps = [fit_capsule(V)]
+    while len(caps) < max_pieces:
+        best = None
+        for i, P in enumerate(pieces):
+            cut = _best_cut(P)
+            if cut is None:
+                continue
+            trial = caps[:i] + [fit_capsule(cut[0]), fit_capsule(cut[1])] + caps[i + 1:]
+            vol = union_volume(trial)
+            if best is None or vol < best[0]:
+                best = (vol, i, cut, trial)
+        if best is None or best[0] > SPLIT_GAIN * union_volume(caps):
+            break
+        _, i, cut, caps = best
+        pieces = pieces[:i] + [cut[0], cut[1]] + pieces[i + 1:]
+    slack = set_slack(V, caps)
+    if slack > 0:  # cannot happen by construction; a fit that fails its own check is never returned
+        raise RuntimeError(f"capsule fit leaves a vertex {slack:.3g} m outside")
+    return tuple(caps)
+
+
+def tightness(capsules) -> float:
+    """The fit error stated for a mesh: its convex hull's volume (the pieces' volumes add up to it) over the
+    union of its capsules, in (0, 1]."""
+    caps = list(capsules)
+    u = union_volume(caps)
+    return min(1.0, sum(c.hull_volume_m3 for c in caps) / u) if u > 0 else 1.0
+
+
 # ------------------------------------------------------------------------------------------ mesh files + cache
 
 
@@ -191,8 +325,9 @@ def _record_digest(record: dict) -> str:
     return _sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
 
 
-def fit_mesh_file(path: Path, scale=(1.0, 1.0, 1.0), cache_dir: Path | None = None) -> Capsule:
-    """The capsule of one mesh file, from the cache when a valid record exists, else fitted and stored.
+def fit_mesh_file(path: Path, scale=(1.0, 1.0, 1.0), cache_dir: Path | None = None,
+                  max_pieces: int = MAX_PIECES) -> tuple[Capsule, ...]:
+    """The capsules of one mesh file, from the cache when a valid record exists, else fitted and stored.
 
     ``cache_dir=None`` uses ``default_cache_dir()``; a cache that cannot be written is skipped (the fit stands).
     """
@@ -202,15 +337,16 @@ def fit_mesh_file(path: Path, scale=(1.0, 1.0, 1.0), cache_dir: Path | None = No
     except OSError as err:
         raise ValueError(f"mesh: cannot read {path} ({err.strerror})") from None
     key = _sha256(json.dumps({"mesh": _sha256(data), "scale": [float(s) for s in scale], "fit": FIT_VERSION,
-                              "pad": PAD_M}, sort_keys=True).encode())
+                              "pad": PAD_M, "pieces": int(max_pieces), "gain": SPLIT_GAIN},
+                             sort_keys=True).encode())
     folder = default_cache_dir() if cache_dir is None else Path(cache_dir)
     file = folder / f"{key}.json"
     vertices = mesh_vertices(path, scale)
     cached = _read_record(file, key, vertices)
     if cached is not None:
         return cached
-    cap = fit_capsule(vertices)
-    record = {"key": key, "source": path.name, "capsule": asdict(cap)}
+    caps = fit_capsules(vertices, max_pieces)
+    record = {"key": key, "source": path.name, "capsules": [asdict(c) for c in caps]}
     record["digest"] = _record_digest(record)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -219,20 +355,19 @@ def fit_mesh_file(path: Path, scale=(1.0, 1.0, 1.0), cache_dir: Path | None = No
         os.replace(tmp, file)
     except OSError:
         pass
-    return cap
+    return caps
 
 
-def _read_record(file: Path, key: str, vertices: np.ndarray) -> Capsule | None:
-    """A cached capsule whose key and digest match and that still contains the vertices, else None."""
+def _read_record(file: Path, key: str, vertices: np.ndarray) -> tuple[Capsule, ...] | None:
+    """Cached capsules whose key and digest match and whose union still contains the vertices, else None."""
     try:
         record = json.loads(file.read_text(encoding="utf-8"))
         if not isinstance(record, dict) or record.get("key") != key or record.get("digest") != _record_digest(record):
             return None
-        c = record["capsule"]
-        cap = Capsule(_t3(c["a"]), _t3(c["b"]), float(c["radius"]), float(c["volume_m3"]),
-                      float(c["hull_volume_m3"]), float(c["max_slack_m"]))
+        caps = tuple(Capsule(_t3(c["a"]), _t3(c["b"]), float(c["radius"]), float(c["volume_m3"]),
+                             float(c["hull_volume_m3"]), float(c["max_slack_m"])) for c in record["capsules"])
     except (OSError, ValueError, KeyError, TypeError, IndexError):
         return None
-    if not (math.isfinite(cap.radius) and cap.radius > 0) or containment_slack(vertices, cap.a, cap.b, cap.radius) > 0:
+    if not caps or not all(math.isfinite(c.radius) and c.radius > 0 for c in caps) or set_slack(vertices, caps) > 0:
         return None
-    return cap
+    return caps

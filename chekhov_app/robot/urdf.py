@@ -3,8 +3,10 @@
 One body per link, in the URDF's frames: a body sits at its joint's origin, a chain joint turns about its URDF
 axis through the body origin, fixed and locked joints (gripper fingers, held at ``description.locked``) give
 jointless bodies. Inertials keep the URDF's numbers (an inertial rotated by rpy is re-expressed in the link
-frame). Collision shapes: URDF boxes, cylinders and spheres are kept; each mesh becomes the capsule fitted to
-it (``capsules.py``), because the collision kernel's exact tests are for primitives. The ``flange`` and
+frame). Collision shapes: URDF boxes, cylinders and spheres are kept; each mesh becomes the capsules fitted to
+it (``capsules.py``: one, or up to three where one is too coarse), because the collision kernel's exact tests
+are for primitives. Geom names: ``<link>_c<k>`` for collision k of a link, ``<link>_c<k>_<i>`` for the capsules
+of a mesh fitted with several. The ``flange`` and
 ``tool`` sites sit on the last chain body (not in a jointless child: pinocchio 4.1 misplaces such sites, see
 assets/wam/wam.xml). Motors ``act_<joint>`` with ctrlrange = the torque limits. Every number is written with
 full ``repr`` precision, so both parsers see the same values.
@@ -67,17 +69,17 @@ def _place(el: ET.Element, T: np.ndarray) -> None:
         el.set("quat", _fmt(_quat(T[:3, :3])))
 
 
-def link_capsules(desc: RobotDescription, cache_dir: Path | None = None) -> dict[tuple[str, int], Capsule]:
-    """The fitted capsule of every mesh collision, in its link's frame, keyed by (link, collision index)."""
+def link_capsules(desc: RobotDescription, cache_dir: Path | None = None) -> dict[tuple[str, int], tuple[Capsule, ...]]:
+    """The fitted capsules of every mesh collision, in its link's frame, keyed by (link, collision index)."""
     urdf = _urdf(desc)
     out = {}
     for link in urdf.links.values():
         for k, col in enumerate(link.collisions):
             if col.kind == "mesh":
                 assert col.mesh is not None
-                cap = fit_mesh_file(col.mesh, col.params, cache_dir)
+                caps = fit_mesh_file(col.mesh, col.params, cache_dir)
                 T = _pose(col.xyz, col.rpy)
-                out[(link.name, k)] = cap.transformed(T[:3, :3], T[:3, 3])
+                out[(link.name, k)] = tuple(c.transformed(T[:3, :3], T[:3, 3]) for c in caps)
     return out
 
 
@@ -89,7 +91,7 @@ def _urdf(desc: RobotDescription) -> Urdf:
 
 def urdf_xml(desc: RobotDescription, limits: Limits, mount_position: np.ndarray | None = None,
              mount_yaw: float | None = None, *, cache_dir: Path | None = None,
-             capsules: dict[tuple[str, int], Capsule] | None = None) -> str:
+             capsules: dict[tuple[str, int], tuple[Capsule, ...]] | None = None) -> str:
     """The MJCF text of a URDF arm alone, mounted at ``mount_position`` / ``mount_yaw`` (default: the origin)."""
     urdf = _urdf(desc)
     caps = link_capsules(desc, cache_dir) if capsules is None else capsules
@@ -191,8 +193,10 @@ def _geom(body: ET.Element, link: str, k: int, col, caps) -> None:
     name = f"{link}_c{k}"
     T = _pose(col.xyz, col.rpy)
     if col.kind == "mesh":
-        cap = caps[(link, k)]
-        ET.SubElement(body, "geom", name=name, type="capsule", fromto=_fmt((*cap.a, *cap.b)), size=repr(cap.radius))
+        pieces = caps[(link, k)]
+        for i, cap in enumerate(pieces):
+            ET.SubElement(body, "geom", name=name if len(pieces) == 1 else f"{name}_{i}", type="capsule",
+                          fromto=_fmt((*cap.a, *cap.b)), size=repr(cap.radius))
         return
     el = ET.SubElement(body, "geom", name=name)
     if col.kind == "box":

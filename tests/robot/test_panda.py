@@ -7,13 +7,16 @@ fitted capsules against the meshes, the collision kernel against coal, IK, and t
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+import trimesh
 
 from chekhov_app.collision import CollisionChecker
-from chekhov_app.robot.capsules import CONTAINMENT_TOLERANCE_M, containment_slack, mesh_vertices
+from chekhov_app.robot.capsules import CONTAINMENT_TOLERANCE_M, MAX_PIECES, mesh_vertices, set_slack, tightness
 from chekhov_app.robot.description import describe, panda_urdf_path
 from chekhov_app.scene.obstacle import Box
 
@@ -123,46 +126,69 @@ def _mesh_collisions(robot):
                 yield link.name, k, col
 
 
-def test_fitted_capsules_contain_every_mesh_vertex(panda):
-    """Conservative fit, end to end: the capsules pinocchio (the kernel's source) and MuJoCo hold, in their own
-    numbers, contain every vertex of the collision mesh they replace within CONTAINMENT_TOLERANCE_M."""
+def _placed_capsules(panda, link: str, k: int):
+    """(pinocchio's capsules as segment ends + radius in the link's joint frame, MuJoCo's in the body frame) of
+    mesh collision k of ``link``: one geom named <link>_c<k>, or several named <link>_c<k>_<i>."""
     gm = panda.geometry_model()
-    objects = {g.name: g for g in gm.geometryObjects}
     m = panda.mujoco_model()
-    n = 0
-    for link, k, col in _mesh_collisions(panda):
-        V = mesh_vertices(col.mesh, col.params)
-        R = pin.rpy.rpyToMatrix(np.array(col.rpy))
-        V = V @ R.T + np.array(col.xyz)  # in the link frame
-        name = f"{link}_c{k}"
-        g = objects[name]
-        body = panda.model.frames[g.parentFrame]
-        assert body.name == link
-        P = g.placement  # the geom in its joint's frame; bring the vertices there too
-        Vj = V @ body.placement.rotation.T + body.placement.translation
+    base = f"{link}_c{k}"
+    names = [g.name for g in gm.geometryObjects if g.name == base or g.name.startswith(base + "_")]
+    pin_caps, mj_caps = [], []
+    for name in names:
+        g = gm.geometryObjects[gm.getGeometryId(name)]
+        assert panda.model.frames[g.parentFrame].name == link
         h, r = float(g.geometry.halfLength), float(g.geometry.radius)
-        a, b = P.act(np.array([0, 0, -h])), P.act(np.array([0, 0, h]))
-        assert containment_slack(Vj, a, b, r) <= CONTAINMENT_TOLERANCE_M
+        pin_caps.append(SimpleNamespace(a=g.placement.act(np.array([0, 0, -h])), b=g.placement.act(np.array([0, 0, h])),
+                                        radius=r))
         gid = m.geom(name).id
         Rm = np.zeros(9)
         mujoco.mju_quat2Mat(Rm, m.geom_quat[gid])
         axis = Rm.reshape(3, 3)[:, 2]
         ra, hm = m.geom_size[gid][0], m.geom_size[gid][1]
         c = m.geom_pos[gid]
-        assert containment_slack(V, c - hm * axis, c + hm * axis, ra) <= CONTAINMENT_TOLERANCE_M
+        mj_caps.append(SimpleNamespace(a=c - hm * axis, b=c + hm * axis, radius=ra))
+    return pin_caps, mj_caps
+
+
+def test_fitted_capsules_contain_every_mesh_vertex(panda):
+    """Conservative fit, end to end: the capsules pinocchio (the kernel's source) and MuJoCo hold, in their own
+    numbers, contain every vertex of the collision mesh they replace within CONTAINMENT_TOLERANCE_M, and, where
+    a mesh got several capsules, points sampled over and inside its convex hull too (the union holds the hull)."""
+    from scipy.spatial import Delaunay
+
+    n = pieces = 0
+    for link, k, col in _mesh_collisions(panda):
+        V = mesh_vertices(col.mesh, col.params)
+        R = pin.rpy.rpyToMatrix(np.array(col.rpy))
+        V = V @ R.T + np.array(col.xyz)  # in the link frame
+        pin_caps, mj_caps = _placed_capsules(panda, link, k)
+        assert 1 <= len(pin_caps) <= MAX_PIECES
+        body = panda.model.frames[panda.model.getFrameId(link)]
+        Vj = V @ body.placement.rotation.T + body.placement.translation  # the geoms sit in their joint's frame
+        assert set_slack(Vj, pin_caps) <= CONTAINMENT_TOLERANCE_M
+        assert set_slack(V, mj_caps) <= CONTAINMENT_TOLERANCE_M
+        if len(mj_caps) > 1:
+            hull = trimesh.convex.convex_hull(V)
+            X = np.random.default_rng(3).uniform(V.min(axis=0), V.max(axis=0), size=(30000, 3))
+            X = np.concatenate([X[Delaunay(hull.vertices).find_simplex(X) >= 0],
+                                trimesh.sample.sample_surface(hull, 10000, seed=4)[0]])
+            assert set_slack(X, mj_caps) <= CONTAINMENT_TOLERANCE_M
         n += 1
+        pieces += len(mj_caps)
     assert n == 9  # link0..link7 and the hand are meshes; the fingers are the URDF's boxes
+    assert pieces > n  # one capsule was too coarse somewhere (the hand, link 6): it got several
 
 
 def test_fitted_capsules_are_tight_enough_to_plan_with(panda, capsule_cache):
-    """The fit error, stated: each capsule's volume against its mesh's convex hull. A bounding-box capsule
+    """The fit error, stated: each mesh's convex hull against the union of its capsules. A bounding-box capsule
     (radius to a corner) would be far looser; the numbers here are what docs/robots.md quotes."""
     from chekhov_app.robot.urdf import link_capsules
 
     caps = link_capsules(panda.description, capsule_cache)
-    tight = {link: cap.tightness for (link, _), cap in caps.items()}
+    tight = {link: tightness(cs) for (link, _), cs in caps.items()}
     assert min(tight.values()) >= 0.4, tight
-    assert all(cap.max_slack_m <= 0 for cap in caps.values())
+    assert tight["panda_hand"] >= 0.6, tight  # one capsule held it at 0.45
+    assert all(c.max_slack_m <= 0 for cs in caps.values() for c in cs)
 
 
 def test_kernel_agrees_with_coal_on_the_panda(panda, rng):
