@@ -2,7 +2,8 @@
 
 The compiled roadmap is immutable; the live one grows (authored poses, learned nodes) and shrinks (removed poses,
 evicted learned nodes), and carries the reactive graph whose weights the World's obstacles change. One re-entrant
-lock guards all of it: the three parts take it, so a plan never sees half an obstacle event or half a new vertex.
+lock guards all of it: obstacle events and pose edits hold it; a plan holds it only for its graph searches, its
+learning and the final check that the world of then still admits it (``RoutePlanner.plan_route``).
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ class LiveRoadmap:
         self.extra = ExtraEdges()
         self._tubes: dict[int, Any] = {}
         self._pair_tubes: OrderedDict[tuple[int, int], Any] = OrderedDict()
+        self._pair_lock = threading.Lock()  # the tube cache alone: plans run without ``lock``
         self._spec = None
 
     def tube(self, e: int):
@@ -104,15 +106,18 @@ class LiveRoadmap:
     def pair_tube(self, u: int, v: int, qa: np.ndarray, qb: np.ndarray):
         """``build_tube(qa, qb)`` for live nodes u -> v at qa, qb, kept (bounded, least recently used out). A hit is
         checked against both configurations, so a node id given to another configuration (after a rollback) never
-        returns a stale tube. Call under the lock."""
+        returns a stale tube. Thread-safe (a plan calls it without ``lock``); the tube is built outside any lock."""
         key = (int(u), int(v))
-        hit = self._pair_tubes.get(key)
-        if hit is not None and np.array_equal(hit.q_a, qa) and np.array_equal(hit.q_b, qb):
-            self._pair_tubes.move_to_end(key)
-            return hit
-        tube = self._pair_tubes[key] = self.build_tube(qa, qb)
-        if len(self._pair_tubes) > PAIR_TUBES:
-            self._pair_tubes.popitem(last=False)
+        with self._pair_lock:
+            hit = self._pair_tubes.get(key)
+            if hit is not None and np.array_equal(hit.q_a, qa) and np.array_equal(hit.q_b, qb):
+                self._pair_tubes.move_to_end(key)
+                return hit
+        tube = self.build_tube(qa, qb)
+        with self._pair_lock:
+            self._pair_tubes[key] = tube
+            if len(self._pair_tubes) > PAIR_TUBES:
+                self._pair_tubes.popitem(last=False)
         return tube
 
     def samples(self, qa, qb) -> np.ndarray:

@@ -27,6 +27,9 @@ from .world import START_TOUCH_M, World
 Goal = str | int | np.ndarray | Sequence[float]
 #: The sampling fallback's time budget when the scene sets none [s] (a replan should not hold the arm longer).
 FALLBACK_BUDGET_S = 1.0
+#: Plans computed without the lock that the world invalidated before they were handed out are computed again this
+#: many times; then once more under the lock (which no obstacle event can then overtake).
+OFF_LOCK_TRIES = 3
 
 
 class RoutePlanner:
@@ -39,6 +42,8 @@ class RoutePlanner:
         self.learn = bool(learn)
         self._learned_stem = learned_stem
         self._fallbacks = 0
+        self.off_lock_retries = 0  # plans the world invalidated before they were handed out (computed again)
+        self.locked_plans = 0  # plans computed holding the lock after OFF_LOCK_TRIES such retries
         self.learned_status = self._replay_learned()
 
     # ------------------------------------------------------------------ queries
@@ -69,51 +74,95 @@ class RoutePlanner:
         if shortcut < 0:
             raise PlanningError("shortcut: expected a number of tries >= 0", reason="bad_input")
         budget = self._fallback_budget(fallback_s)
-        live = self._live
-        with live.lock:
-            self._world.synced()
-            cur_node, cur_q = self._endpoint(start, "start", is_start=True, seed_q=live.home_q)
-            cost, nodes, wps, tubes, eids, goal_events = 0.0, [cur_node], [cur_q], [], [], []
-            fell_back = False
-            for i, goal in enumerate(goals):
-                g_node, g_q = self._endpoint(goal, f"goals[{i}]" if len(goals) > 1 else "goal", seed_q=cur_q)
-                if g_node >= 0 and g_node == cur_node or (g_node < 0 and np.abs(g_q - cur_q).max() <= 1e-9):
-                    goal_events.append(len(nodes) - 1)
-                    continue
-                c, n_i, w_i, t_i, e_i, fb = self._connect(cur_node, cur_q, g_node, g_q, budget)
-                fell_back |= fb
-                cost += c
-                nodes += n_i[1:]
-                wps += list(w_i[1:])
-                tubes += t_i
-                eids += e_i
-                goal_events.append(len(nodes) - 1)
-                cur_node, cur_q = g_node, g_q
-            n_before = len(nodes)
-            if shortcut:
-                cost, nodes, wps, tubes, eids, goal_events = self._shortcut(nodes, wps, tubes, eids, goal_events,
-                                                                            shortcut)
-            learned = self.learned.touch(v for v in nodes if v >= 0)
-            source = (PlanSource.FALLBACK if fell_back else PlanSource.LEARNED if learned
-                      else PlanSource.GRAPH_SHORTCUT if len(nodes) < n_before else PlanSource.GRAPH)
-            by_id = {i: k for k, i in live.names.items()}
-            names = [by_id.get(v, "") for v in nodes]
-            if windows and windows_by == "goal":
-                windows = {goal_events[int(k)] if not isinstance(k, str) else k: v for k, v in windows.items()}
-            last = goals[-1]
-            goal_name = last if isinstance(last, str) else (names[-1] or "")
-            return make_plan(nodes, np.array(wps), tubes, eids, cost, objective=live.objective, goal=goal_name,
-                             names=names, duration=duration, windows=windows, start_s=start_s, source=source,
-                             goal_events=goal_events, speed=float(getattr(live.scene.roadmap, "speed", 1.0)))
+        live, world = self._live, self._world
+        args = (goals, start, duration, windows, start_s, windows_by, shortcut, budget)
+        # The plan is computed without the lock, against this thread's checker synced to the obstacles of one
+        # moment (graph searches take the lock for their own few ms): an obstacle event or another plan never
+        # waits for it. Before it is handed out it is checked, under the lock, against the world of then.
+        for _ in range(OFF_LOCK_TRIES):
+            with live.lock:
+                view, graph = world.view(), live.graph
+            plan = self._compute(*args, world.checker_for(view))
+            with live.lock:
+                if live.graph is graph and (world.seq == view.seq or self._still_clear(plan)):
+                    return self._finish(plan)
+            self.off_lock_retries += 1
+        with live.lock:  # the world moved under every try (a drag at full rate): plan holding it
+            self.locked_plans += 1
+            plan = self._compute(*args, world.synced())
+            return self._finish(plan)
 
-    def _endpoint(self, ref, field_name: str, is_start: bool = False, *, seed_q: np.ndarray) -> tuple[int, np.ndarray]:
+    def _finish(self, plan: Plan) -> Plan:
+        """Under the lock: the learned nodes the plan uses count as used (eviction keeps the used ones)."""
+        self.learned.touch(v for v in plan.nodes if v >= 0)
+        return plan
+
+    def _still_clear(self, plan: Plan) -> bool:
+        """Under the lock: is ``plan`` flyable in the world of now (its graph edges unblocked and their ends alive,
+        its local tubes clear, the first one with the relaxed start rule when it starts off the graph)?"""
+        live, world = self._live, self._world
+        w = live.graph.weights()
+        alive = live.graph.alive
+        if any(v >= 0 and (v >= len(alive) or not alive[v]) for v in plan.nodes):
+            return False
+        checker = world.synced()
+        for j, e in enumerate(plan.edge_ids):
+            if e >= 0:
+                if e >= len(w) or not math.isfinite(w[e]):
+                    return False
+            elif not world.segment_ok(live.samples(plan.waypoints[j], plan.waypoints[j + 1]),
+                                      relax_start=j == 0 and plan.nodes[0] < 0, checker=checker):
+                return False
+        return True
+
+    def _compute(self, goals, start, duration, windows, start_s, windows_by, shortcut, budget, chk) -> Plan:
+        """The plan for ``chk``'s world. Takes the lock only for graph searches and for learning (fallback paths
+        join the graph)."""
+        live = self._live
+        cur_node, cur_q = self._endpoint(start, "start", chk, is_start=True, seed_q=live.home_q)
+        cost, nodes, wps, tubes, eids, goal_events = 0.0, [cur_node], [cur_q], [], [], []
+        fell_back = False
+        for i, goal in enumerate(goals):
+            g_node, g_q = self._endpoint(goal, f"goals[{i}]" if len(goals) > 1 else "goal", chk, seed_q=cur_q)
+            if g_node >= 0 and g_node == cur_node or (g_node < 0 and np.abs(g_q - cur_q).max() <= 1e-9):
+                goal_events.append(len(nodes) - 1)
+                continue
+            c, n_i, w_i, t_i, e_i, fb = self._connect(cur_node, cur_q, g_node, g_q, chk, budget)
+            fell_back |= fb
+            cost += c
+            nodes += n_i[1:]
+            wps += list(w_i[1:])
+            tubes += t_i
+            eids += e_i
+            goal_events.append(len(nodes) - 1)
+            cur_node, cur_q = g_node, g_q
+        n_before = len(nodes)
+        if shortcut:
+            cost, nodes, wps, tubes, eids, goal_events = self._shortcut(nodes, wps, tubes, eids, goal_events,
+                                                                        shortcut, chk)
+        learned = any(int(v) in self.learned.nodes for v in nodes if v >= 0)
+        source = (PlanSource.FALLBACK if fell_back else PlanSource.LEARNED if learned
+                  else PlanSource.GRAPH_SHORTCUT if len(nodes) < n_before else PlanSource.GRAPH)
+        by_id = {i: k for k, i in live.names.items()}
+        names = [by_id.get(v, "") for v in nodes]
+        if windows and windows_by == "goal":
+            windows = {goal_events[int(k)] if not isinstance(k, str) else k: v for k, v in windows.items()}
+        last = goals[-1]
+        goal_name = last if isinstance(last, str) else (names[-1] or "")
+        plan = make_plan(nodes, np.array(wps), tubes, eids, cost, objective=live.objective, goal=goal_name,
+                         names=names, duration=duration, windows=windows, start_s=start_s, source=source,
+                         goal_events=goal_events, speed=float(getattr(live.scene.roadmap, "speed", 1.0)))
+        return plan
+
+    def _endpoint(self, ref, field_name: str, checker, is_start: bool = False, *,
+                  seed_q: np.ndarray) -> tuple[int, np.ndarray]:
         """(node id, configuration); node id -1 for an off-graph configuration.
 
         A start may lie inside the margin (the robot is where it is, e.g. after a push), even touching an obstacle
         by up to START_TOUCH_M (a shove left it on the table); its local tube must then leave the margin band
         monotonically (``World.segment_ok``), i.e. back away from what it touches.
         """
-        live, checker = self._live, self._world.synced()
+        live = self._live
         if isinstance(ref, (str, int, np.integer)) and not isinstance(ref, bool):
             v = live.node_id(ref, field_name)
             return v, live.nodes[v]
@@ -140,7 +189,7 @@ class RoutePlanner:
                                 reason="collision")
         return -1, arr
 
-    def _local_tubes(self, q: np.ndarray, outgoing: bool, k: int) -> list[tuple[int, float, Any]]:
+    def _local_tubes(self, q: np.ndarray, outgoing: bool, k: int, chk) -> list[tuple[int, float, Any]]:
         """Checked local tubes between off-graph q and its k nearest nodes: (node, weight, tube)."""
         live = self._live
         d = live.distances(q)
@@ -149,36 +198,38 @@ class RoutePlanner:
             if not np.isfinite(d[v]):
                 break
             qa, qb = (q, live.nodes[v]) if outgoing else (live.nodes[v], q)
-            if not self._world.segment_ok(live.samples(qa, qb), relax_start=outgoing):
+            if not self._world.segment_ok(live.samples(qa, qb), relax_start=outgoing, checker=chk):
                 continue
             tube = live.build_tube(qa, qb)
             if tube.valid:
                 out.append((int(v), tube.weight(live.objective), tube))
         return out
 
-    def _connect(self, s_node, s_q, g_node, g_q, budget_s: float = 0.0):
+    def _connect(self, s_node, s_q, g_node, g_q, chk, budget_s: float = 0.0):
         """One leg: (cost, nodes, waypoints, tubes, edge ids, came from the fallback)."""
         live = self._live
         k = 2 * live.scene.roadmap.neighbors
-        starts = [(s_node, 0.0, None)] if s_node >= 0 else self._local_tubes(s_q, True, k)
-        goals = [(g_node, 0.0, None)] if g_node >= 0 else self._local_tubes(g_q, False, k)
+        starts = [(s_node, 0.0, None)] if s_node >= 0 else self._local_tubes(s_q, True, k, chk)
+        goals = [(g_node, 0.0, None)] if g_node >= 0 else self._local_tubes(g_q, False, k, chk)
         # APSP lookups when restored, else one search on the current weights: never waits for a restore
-        if len(starts) == 1 and len(goals) == 1:
-            (a, wa, _), (b, wb, _) = starts[0], goals[0]
-            c, edges = (0.0, []) if a == b else live.graph.shortest(a, b)
-            found = (wa + wb + c, a, b, edges)
-        else:
-            found = live.graph.best_between([(v, w) for v, w, _ in starts], [(v, w) for v, w, _ in goals])
+        with live.lock:
+            if len(starts) == 1 and len(goals) == 1:
+                (a, wa, _), (b, wb, _) = starts[0], goals[0]
+                c, edges = (0.0, []) if a == b else live.graph.shortest(a, b)
+                found = (wa + wb + c, a, b, edges)
+            else:
+                found = live.graph.best_between([(v, w) for v, w, _ in starts], [(v, w) for v, w, _ in goals])
         best = (found[0], found[1], found[2]) if math.isfinite(found[0]) else (math.inf, None, None)
         direct = None
         if s_node < 0 or g_node < 0:
-            direct = self._direct(s_q, g_q)
+            direct = self._direct(s_q, g_q, chk)
             if direct is not None and direct[0] < best[0]:
                 best = (direct[0], None, None)
         if not math.isfinite(best[0]):
             if budget_s <= 0:
-                self._raise_unreachable(s_node, g_node, starts, goals)
-            return *self._fallback(s_node, s_q, g_node, g_q, starts, goals, budget_s), True
+                with live.lock:
+                    self._raise_unreachable(s_node, g_node, starts, goals)
+            return *self._fallback(s_node, s_q, g_node, g_q, starts, goals, budget_s, chk), True
         cost, a, b = best
         if a is None:
             assert direct is not None
@@ -196,7 +247,7 @@ class RoutePlanner:
         wps = np.array([s_q if v < 0 and i == 0 else g_q if v < 0 else live.nodes[v] for i, v in enumerate(nodes)])
         return cost, nodes, wps, tubes, eids, False
 
-    def _shortcut(self, nodes, wps, tubes, eids, goal_events, tries: int):
+    def _shortcut(self, nodes, wps, tubes, eids, goal_events, tries: int, chk):
         """Greedy farthest-first shortcutting: from each kept waypoint, the farthest later waypoint (never past the
         next goal) that a straight, collision-free (current world, with the margin), valid local tube reaches in
         less time than the roadmap path between them. Rest-to-rest tubes stop at every node, so skipping nodes is
@@ -216,7 +267,8 @@ class RoutePlanner:
                 if tries <= 0:
                     break
                 tries -= 1
-                if not self._world.segment_ok(live.samples(wps[i], wps[j]), relax_start=i == 0 and nodes[0] < 0):
+                if not self._world.segment_ok(live.samples(wps[i], wps[j]), relax_start=i == 0 and nodes[0] < 0,
+                                              checker=chk):
                     continue
                 tube = (live.pair_tube(nodes[i], nodes[j], wps[i], wps[j]) if nodes[i] >= 0 and nodes[j] >= 0
                         else live.build_tube(wps[i], wps[j]))
@@ -236,13 +288,13 @@ class RoutePlanner:
             i = j
         return float(sum(out_c)), out_n, out_w, out_t, out_e, [landed[g] for g in goal_events]
 
-    def _direct(self, qa, qb):
+    def _direct(self, qa, qb, chk):
         live = self._live
         if np.abs(qa - qb).max() <= 1e-9:
             return None
         if np.abs(qa - qb).max() > 4 * live.scene.roadmap.edge_resolution_rad * 10:
             return None
-        if not self._world.segment_ok(live.samples(qa, qb), relax_start=True):
+        if not self._world.segment_ok(live.samples(qa, qb), relax_start=True, checker=chk):
             return None
         tube = live.build_tube(qa, qb)
         return (tube.weight(live.objective), tube) if tube.valid else None
@@ -273,37 +325,39 @@ class RoutePlanner:
         except ValueError as err:
             raise PlanningError(str(err), reason="bad_input") from None
 
-    def _fallback(self, s_node, s_q, g_node, g_q, starts, goals, budget_s: float):
+    def _fallback(self, s_node, s_q, g_node, g_q, starts, goals, budget_s: float, checker):
         """The sampling planner's answer for a leg the graph cannot give (see ``planner/fallback.py``); its interior
         states are learned. Raises the graph's refusal when the goal itself is blocked (no planner can help, and
         the executive's partial plans key on it), else ``no_path_found`` with the budget used."""
         from .fallback import sample_path
 
         live, world = self._live, self._world
-        checker = world.synced()
-        try:
-            self._raise_unreachable(s_node, g_node, starts, goals)
-        except PlanningError as err:
-            refusal = err
+        with live.lock:
+            try:
+                self._raise_unreachable(s_node, g_node, starts, goals)
+            except PlanningError as err:
+                refusal = err
+            self._fallbacks += 1
+            seed = live.scene.roadmap.seed * 7919 + self._fallbacks
         why = str(refusal).split(": ", 1)[1]
         if not checker.is_valid(g_q):
             raise PlanningError(f"{why}; the goal itself is inside the margin of an obstacle", reason=refusal.reason)
         start_ok = bool(checker.is_valid(s_q))
         if not start_ok and not (checker.clearance(s_q) > -START_TOUCH_M and checker.self_collision_free(s_q)):
             raise PlanningError(f"{why}; the start itself is inside an obstacle", reason=refusal.reason)
-        self._fallbacks += 1
         params = live.scene.roadmap
         fb = sample_path(
             checker, live.robot.limits, s_q, g_q, budget_s=budget_s,
             planner=getattr(params, "planner", "RRTConnect"), resolution_rad=live.resolution_rad,
-            seed=params.seed * 7919 + self._fallbacks, start_ok=start_ok,
-            backs_out=lambda qa, qb: world.segment_ok(live.samples(qa, qb), relax_start=True),
+            seed=seed, start_ok=start_ok,
+            backs_out=lambda qa, qb: world.segment_ok(live.samples(qa, qb), relax_start=True, checker=checker),
             tube_for=live.build_tube)
         wps, tubes = fb.waypoints, list(fb.tubes)
         nodes = [s_node] + [-1] * (len(wps) - 2) + [g_node]
         cost = float(sum(t.weight(live.objective) for t in tubes))
         if self.learn:
-            self._learn(wps, s_node, g_node, tubes)
+            with live.lock:
+                self._learn(wps, s_node, g_node, tubes)
         return cost, nodes, wps, tubes, [-1] * len(tubes)
 
     def _learn(self, wps: np.ndarray, s_node: int, g_node: int, tubes: list) -> None:

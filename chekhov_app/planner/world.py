@@ -82,6 +82,15 @@ class UpdateReport:
 Subscriber = Callable[[UpdateReport], None]
 
 
+@dataclass(frozen=True, eq=False)
+class WorldView:
+    """The movable obstacles at one obstacle event (``seq``), taken under the lock: what a plan computed without
+    the lock is checked against (``World.checker_for``)."""
+
+    seq: int
+    obstacles: dict[str, Any]
+
+
 def world_bounds(box, margin_m: float) -> tuple[np.ndarray, np.ndarray]:
     """World axis-aligned box around an oriented box grown by the margin: (lo, hi) in metres."""
     w, x, y, z = (float(v) for v in box.wxyz)
@@ -124,6 +133,8 @@ class World:
         self.last_restore_s: float | None = None  # seconds of the last background restore
         self._box_probe: BoxProbe | None = None  # built on the first collides()
         self._subscribers: list[Subscriber] = []
+        self._make_checker = checker
+        self._local = threading.local()  # per planning thread: its own checker (coal data is not thread-safe)
 
     # ------------------------------------------------------------------ read access
 
@@ -160,6 +171,37 @@ class World:
             self._dirty.clear()
         return self._checker
 
+    @property
+    def seq(self) -> int:
+        """The number of obstacle events applied so far."""
+        return self._seq
+
+    def view(self) -> WorldView:
+        """The obstacles of now, for a plan computed without the lock. Call under the lock."""
+        return WorldView(self._seq, dict(self._obstacles))
+
+    def checker_for(self, view: WorldView):
+        """This thread's own validity checker, synced to ``view``'s obstacles (no lock needed: nobody else uses
+        it). Built once per thread; a sync moves only the boxes that differ (O(1) each, a rebuild per add/remove)."""
+        local = self._local
+        chk = getattr(local, "checker", None)
+        if chk is None:
+            chk = local.checker = self._make_checker()
+        have = chk.movable
+        for name in [n for n in have if n not in view.obstacles]:
+            chk.remove_obstacle(name)
+        for name, box in view.obstacles.items():
+            old = have.get(name)
+            if old is None:
+                chk.add_obstacle(box)
+            elif old is not box and old != box:
+                if tuple(old.size) != tuple(box.size):
+                    chk.remove_obstacle(name)
+                    chk.add_obstacle(box)
+                else:
+                    chk.move_obstacle(name, box.position, box.wxyz)
+        return chk
+
     def is_valid(self, q) -> bool:
         """Collision-free with the margin against the static scene and the current obstacles."""
         with self._live.lock:
@@ -173,11 +215,11 @@ class World:
         with self._live.lock:
             return float(self.synced().clearance(q))
 
-    def segment_ok(self, S: np.ndarray, relax_start: bool = False) -> bool:
+    def segment_ok(self, S: np.ndarray, relax_start: bool = False, checker=None) -> bool:
         """All check configurations valid with the margin; with ``relax_start`` a leading run inside the margin
         band is accepted while its clearance is positive and does not shrink (the motion backs out of the band).
-        Call under the lock, after ``synced``."""
-        checker = self._checker
+        Call under the lock, after ``synced`` (or give a ``checker_for`` checker: no lock needed)."""
+        checker = self._checker if checker is None else checker
         if not relax_start:
             return checker.all_valid(S)  # one kernel call, stopping at the first invalid configuration
         ok = checker.is_valid_batch(S)

@@ -80,3 +80,110 @@ def test_world_owns_the_obstacles_the_planner_reads(wb):
     wb.world.obstacles.clear()  # a copy: the World keeps its own
     assert "d" in wb.obstacles
     assert wb.scene.movable[-1] == box  # the scene view composes the authoring side and the World
+
+
+# ---------------------------------------------------------------------------------------- plans off the lock
+# A plan held the live roadmap's one lock for its whole run (its local tubes, shortcuts, the sampling fallback),
+# so every obstacle event, and the UI worker behind it, waited for the slowest plan in flight (issue 16's load
+# test: the worker waited 9 s of 40 on it). A plan now holds the lock only for its graph searches and a final
+# check. The plan is stopped inside its first tube on purpose (no timing luck) while another thread changes the
+# world.
+
+def _off_graph_start(wb, name: str) -> np.ndarray:
+    """A valid configuration next to pose ``name`` but not on the graph (a plan from it builds local tubes)."""
+    q0 = wb.nodes[wb.node_names[name]]
+    for step in (0.02, 0.04, -0.02, -0.04):
+        q = q0 + step
+        if wb.is_valid(q):
+            return q
+    raise AssertionError(f"no valid configuration next to {name!r}")
+
+
+def _hold_inside_plan(wb):
+    """Make the next tube build wait until released: (inside: set once a plan is there, release)."""
+    live = wb._live
+    inside, release = threading.Event(), threading.Event()
+    build = live.build_tube
+
+    def held(qa, qb):
+        inside.set()
+        assert release.wait(30), "the test never released the plan"
+        return build(qa, qb)
+
+    live.build_tube = held
+    return inside, release
+
+
+def _plan_in_thread(wb, goal: str, start) -> tuple[threading.Thread, list]:
+    out: list = []
+
+    def run():
+        try:
+            out.append(wb.plan(goal, start=start))
+        except Exception as err:  # handed to the test's assertion
+            out.append(err)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t, out
+
+
+def test_an_obstacle_event_does_not_wait_for_a_plan_in_flight(wb):
+    names = sorted(wb.node_names)
+    start = _off_graph_start(wb, names[0])
+    inside, release = _hold_inside_plan(wb)
+    planner, out = _plan_in_thread(wb, names[1], start)
+    try:
+        assert inside.wait(30), "the plan never built a local tube"
+        moved = threading.Thread(target=wb.add_obstacle, args=(Box("e", (0.1, 0.1, 0.1), (0.9, 0.9, 1.5)),),
+                                 daemon=True)
+        moved.start()
+        moved.join(5.0)
+        waited = moved.is_alive()  # the code before: blocked on the lock the plan held
+    finally:
+        release.set()
+    planner.join(30)
+    moved.join(30)
+    assert not waited, "an obstacle event waited for the plan in flight"
+    assert out and not isinstance(out[0], Exception), out
+
+
+def test_a_plan_the_world_invalidated_while_it_was_computed_is_planned_again(wb):
+    """The final check under the lock: a box put onto the plan while it was computed sends it round again, and
+    the plan handed out is flyable in the world of its return."""
+    from chekhov_app.roadmap.edges import segment_samples
+
+    names = sorted(wb.node_names)
+    start = _off_graph_start(wb, names[0])
+    plans = {g: wb.plan(g, start=start) for g in names[1:]}  # the plans the empty world gives
+    goal = max(plans, key=lambda g: sum(e >= 0 for e in plans[g].edge_ids))
+    free = plans[goal]
+    graph = [j for j, e in enumerate(free.edge_ids) if e >= 0]
+    assert graph, "the test needs a plan with a roadmap edge"
+    j = graph[len(graph) // 2]
+    mid = 0.5 * (free.waypoints[j] + free.waypoints[j + 1])
+    spot = wb.robot.fk(mid)[:3, 3]
+    inside, release = _hold_inside_plan(wb)
+    retries = wb.planner.off_lock_retries
+    planner, out = _plan_in_thread(wb, goal, start)
+    try:
+        assert inside.wait(30)
+        rep = wb.add_obstacle(Box("f", (0.08, 0.08, 0.08), tuple(spot)))  # the plan in flight crosses it
+    finally:
+        wb._live.build_tube = type(wb._live).build_tube.__get__(wb._live)
+        release.set()
+    planner.join(60)
+    assert int(free.edge_ids[j]) in set(rep.blocked.tolist())
+    plan = out[0]
+    if isinstance(plan, PlanningError):  # nothing goes round the box: a refusal for the world of now is right
+        assert wb.planner.off_lock_retries > retries
+        return
+    assert not isinstance(plan, Exception), plan
+    assert wb.planner.off_lock_retries == retries + 1  # the first answer was refused by the final check
+    w = wb.edge_weights()
+    for k, e in enumerate(plan.edge_ids):
+        if e >= 0:
+            assert np.isfinite(w[e]), f"segment {k} uses blocked edge {e}"
+        else:
+            S = segment_samples(plan.waypoints[k], plan.waypoints[k + 1], wb.resolution_rad)
+            assert wb.segment_clear(S, from_start=k == 0), f"local segment {k} is not clear"
