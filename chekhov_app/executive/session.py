@@ -20,6 +20,7 @@ plan call names its start.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -27,7 +28,7 @@ import numpy as np
 
 from ..scene.disturbance import (Delay, Disturbance, Freeze, GoalChange, ModelError, Noise, ObstacleAdd,
                                  ObstacleMove, ObstacleRemove, Push)
-from .executive import Dynamics, Executive, ExecutiveWorld, RunLog
+from .executive import RETRY_S, Dynamics, Executive, ExecutiveWorld, RunLog
 from .modes import Mode
 
 if TYPE_CHECKING:
@@ -46,6 +47,7 @@ OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the plann
 #: goes next (the shipped obstacle_cross carries a parcel into the arm's retreat that way). About the time a stop
 #: and a replan take at the WAM's limits.
 PREDICT_S = 0.5
+_RETRYING = (Mode.STOPPED, Mode.RETREATING)  # the modes whose ``step`` retries planning at ``_retry_at``
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,11 @@ class Session:
         self.ex: Executive | None = None
         self._moving: dict[str, float] = {}  # box name -> plant time its scripted motion ends
         self._seen: dict[str, tuple[float, np.ndarray, tuple[float, ...]]] = {}  # box -> (t, position, true size)
+        #: Retries while stopped (or retreating) are not run inside ``step`` but flagged in ``retry_due`` for the
+        #: caller to run with ``retry()``: the UI's real-time driver plans them on its replanner thread, where a
+        #: plan of 0.1-1 s does not hold up the sim (a retry's plan ran under the sim lock before).
+        self.defer_retries = False
+        self.retry_due = False
 
     @classmethod
     def mujoco(cls, wb: Workbench, q0: ArrayLike, *, seed: int = 0, model_error=None, noise_rad: float = 0.0,
@@ -129,10 +136,28 @@ class Session:
             return
         step = ex.step
         log = ex.log
+        defer, plant = self.defer_retries, self.plant
         for _ in range(n):
             if self._moving and log.cycles % OBSTACLE_EVERY == 0:
                 self._sync_moving()
+            if defer and ex._retry_at <= plant.t and ex._mode in _RETRYING:
+                ex._retry_at = math.inf  # the executive's own retry in ``step`` would plan here: the caller's now
+                self.retry_due = True
             step()
+
+    def retry(self) -> None:
+        """The retry ``step`` left to the caller (``defer_retries``): the executive tries to plan from where the arm
+        is now, as its own step would have (a plan resumes the task; none backs the period off)."""
+        self.retry_due = False
+        ex = self.ex
+        if ex is not None and ex._mode in _RETRYING:
+            ex._try_resume(self.plant.t, ex.estimator.estimate)
+
+    def retry_settled(self) -> None:
+        """A deferred retry ended without the executive deciding (dropped, superseded): it retries again as usual."""
+        ex = self.ex
+        if ex is not None and ex._mode in _RETRYING and ex._retry_at == math.inf:
+            ex._retry_at = self.plant.t + RETRY_S
 
     def handle(self, event: Disturbance, *, origin: str = "scenario") -> Handled:
         """Act on one disturbance now (its ``at_s`` is the caller's business); logged as ``origin:kind``."""

@@ -309,6 +309,7 @@ class ExecutiveDriver:
         # The Workbench's own lock (``Workbench.lock``), only ever try-acquired here (see _with_world).
         self._world_lock = wb.lock
         self._events: list[DriverEvent] = []
+        self._events_lock = threading.Lock()  # the events alone: the UI worker takes them without the sim lock
         self._seen_goals = 0
         self._seen_esc = 0
         self._seq = 0
@@ -323,6 +324,7 @@ class ExecutiveDriver:
         self._inbox: OrderedDict = OrderedDict()  # box name -> its newest UpdateReport, not yet seen by the executive
         self._to_mirror: set[str] = set()  # boxes the plant has not caught up with (mirrored at the next step)
         self._busy = False
+        self._retry_posted = False  # a retry of the stopped executive waits for (or is in) the replanner
         self._stop = False
         self._thread: threading.Thread | None = None
         self._plan_s = 0.08  # running estimate of an off-lock plan's seconds (before any was timed)
@@ -353,6 +355,7 @@ class ExecutiveDriver:
     # ------------------------------------------------------------------ lifecycle of the replanner
     def start_replanner(self) -> None:
         self._desk.fallback_s = INTERACTIVE_FALLBACK_S
+        self.session.defer_retries = True  # a stopped executive's retries are planned on the replanner thread
         with self._cv:
             if self._thread is None:
                 self._stop = False
@@ -362,6 +365,11 @@ class ExecutiveDriver:
 
     def stop_replanner(self) -> None:
         self.realtime = False
+        with self._lock:
+            self.session.defer_retries = False
+            self.session.retry_due = False
+            self.session.retry_settled()
+            self._retry_posted = False
         with self._cv:
             self._stop = True
             self._inbox.clear()
@@ -383,8 +391,13 @@ class ExecutiveDriver:
 
     @property
     def planning(self) -> bool:
-        """An obstacle change is waiting for the executive, or a deferred replan is computed or waits for its swap."""
-        return bool(self._pending) or bool(self._inbox) or self._busy
+        """An obstacle change is waiting for the executive, or a deferred replan is computed or waits for its swap.
+
+        Read under the replanner's condition: the replanner takes a change out of the inbox and marks itself busy
+        in one step under it, and a read between the two saw nothing planned (the page then said the plan was
+        current while the replan had just begun)."""
+        with self._cv:
+            return bool(self._pending) or bool(self._inbox) or self._busy
 
     @property
     def plan_world(self) -> int:
@@ -508,8 +521,27 @@ class ExecutiveDriver:
                     if sw is not None and self.plant.t >= sw.t_at - 0.5 * dt:
                         self._try_serve(sw)
                     self.session.step()
+                if self.session.retry_due:
+                    self._post_retry()
                 self._collect()
             return self.plant.q.copy()
+
+    def _post_retry(self) -> None:
+        """The stopped executive's periodic retry, for the replanner (under the sim lock, from ``step``)."""
+        self.session.retry_due = False
+        if self._retry_posted or not self.realtime:
+            self.session.retry_settled()
+            return
+        self._retry_posted = True
+        ex = self.ex
+
+        def act() -> None:
+            if self.ex is ex:
+                self.session.retry()
+
+        with self._cv:
+            self._pending.append(_Request("retry", act, shift_windows=True))
+            self._cv.notify_all()
 
     def _try_serve(self, sw: _Swap) -> None:
         """Swap now if the Workbench is free; else try again next cycle, up to START_S_TOL late, then give the
@@ -535,9 +567,15 @@ class ExecutiveDriver:
             return DriverEvent(t, "disturbance" if done.acted else "info", done.message)
 
     def poll_events(self) -> list[DriverEvent]:
-        with self._lock:
+        """The events since the last call. Never waits for the sim lock (an in-step plan may hold it for a while
+        and the UI worker, which every click needs, calls this after each obstacle event)."""
+        with self._events_lock:
             out, self._events = self._events, []
             return out
+
+    def _emit(self, ev: DriverEvent) -> None:
+        with self._events_lock:
+            self._events.append(ev)
 
     def state(self) -> DriverState:
         with self._lock:
@@ -613,6 +651,10 @@ class ExecutiveDriver:
                 if self.on_error is not None:
                     self.on_error(err)
             finally:
+                if req is not None and req.kind == "retry":
+                    with self._lock:
+                        self._retry_posted = False
+                        self.session.retry_settled()
                 with self._cv:
                     self._busy = False
                 if req is not None:
@@ -808,25 +850,25 @@ class ExecutiveDriver:
             self._err = float(np.max(np.abs(np.asarray(log.trace_q[-1]) - np.asarray(log.trace_ref[-1]))))
         while self._seen_esc < len(log.escalations):
             e = log.escalations[self._seen_esc]
-            self._events.append(DriverEvent(e.t_s, "escalation", f"{e.level}: {e.reason}"))
+            self._emit(DriverEvent(e.t_s, "escalation", f"{e.level}: {e.reason}"))
             self._seen_esc += 1
         while self._seen_events < len(log.events):  # what the ladder gave up on the way (timing, windows)
             e = log.events[self._seen_events]
             self._seen_events += 1
             if e["event"] == "windows_dropped":
-                self._events.append(DriverEvent(e["t_s"], "escalation", f"{e['reason']}; flying the route untimed"))
+                self._emit(DriverEvent(e["t_s"], "escalation", f"{e['reason']}; flying the route untimed"))
             elif e["event"] in ("window_missed", "deadline_missed"):
-                self._events.append(DriverEvent(e["t_s"], "escalation", e["reason"]))
+                self._emit(DriverEvent(e["t_s"], "escalation", e["reason"]))
         for i in range(self._seen_goals, len(log.goals)):
             g = log.goals[i]
             if not g.reached:
                 break
             last = i == len(log.goals) - 1
-            self._events.append(DriverEvent(self.plant.t, "goal", f"reached goal {i} ({g.name})", -1,
+            self._emit(DriverEvent(self.plant.t, "goal", f"reached goal {i} ({g.name})", -1,
                                             None, g.arrival_s, i, self._seq))
             self._seen_goals = i + 1
             if last:
-                self._events.append(DriverEvent(self.plant.t, "done", "task complete", -1, None, g.arrival_s, -1,
+                self._emit(DriverEvent(self.plant.t, "done", "task complete", -1, None, g.arrival_s, -1,
                                                 self._seq))
         if len(log.trace_q) > 1000:  # the UI only needs the latest sample; keep the log from growing for hours
             del log.trace_t[:-10], log.trace_q[:-10], log.trace_ref[:-10]

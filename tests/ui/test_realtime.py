@@ -166,3 +166,77 @@ def test_an_obstacle_event_sends_only_the_changed_roadmap_chunks(wb):
                                                                 rm.edge_pair[wb.blocked_edges()]))
     finally:
         app.stop()
+
+
+# ------------------------------------------------------------------------------------------ the races of the load
+# Found by the load test (issue 16), each provoked here by holding a lock on purpose.
+
+def test_planning_is_read_in_one_piece_with_the_replanners_hand_over():
+    """The replanner takes an obstacle change out of its inbox and marks itself busy in one step under its
+    condition; ``planning`` read without it could fall between the two and tell the page that the plan was current
+    while the replan had just begun (the code before: False here)."""
+    from chekhov_app.ui.executive_driver import ExecutiveDriver as Driver
+
+    drv = Driver.__new__(Driver)  # only the replanner's hand-over state: no plant is needed to provoke the race
+    drv._cv, drv._pending, drv._busy = threading.Condition(), [], False
+    drv._inbox = {"crate": object()}
+    halfway = threading.Event()
+    seen: list[bool] = []
+
+    def hand_over():  # what ``_replanner`` does under the condition, slowed down between its two steps
+        with drv._cv:
+            drv._inbox.clear()
+            halfway.set()
+            time.sleep(0.3)
+            drv._busy = True
+
+    t = threading.Thread(target=hand_over)
+    t.start()
+    assert halfway.wait(5)
+    seen.append(drv.planning)
+    t.join(5)
+    assert seen == [True], "planning was read between the inbox hand-over and the busy mark"
+
+
+def test_the_worker_takes_driver_events_without_waiting_for_the_sim_lock(wb):
+    """The UI worker polls the driver's events after every obstacle event; it waited for the sim lock, which the
+    executive's in-step plans held for up to a second under load (the code before: blocked the whole hold)."""
+    drv = ExecutiveDriver(wb)
+    held, release = threading.Event(), threading.Event()
+
+    def hold():
+        with drv._lock:
+            held.set()
+            release.wait(10)
+
+    holder = threading.Thread(target=hold)
+    holder.start()
+    assert held.wait(5)
+    got: list = []
+    poller = threading.Thread(target=lambda: got.append(drv.poll_events()), daemon=True)
+    poller.start()
+    poller.join(2.0)
+    blocked = poller.is_alive()
+    release.set()
+    holder.join(5)
+    poller.join(5)
+    assert not blocked, "poll_events waited for the sim lock"
+    assert got == [[]]
+
+
+def test_retries_while_stopped_are_planned_on_the_replanner_not_in_the_sim_step(rt, wb):
+    """A stopped executive retries planning every 0.25-2 s; inside ``step`` each retry's plans (the whole fallback
+    ladder, 0.1-1 s under load) held the sim lock (the code before: every retry counted as an in-step plan)."""
+    from chekhov_app.executive.modes import Mode
+
+    plan0 = fly_to(rt)
+    goal_q = wb.nodes[plan0.nodes[-1]]
+    wb.move_obstacle("crate", wb.robot.fk(goal_q)[:3, 3])  # onto the goal: no plan reaches it any more
+    rt.driver.obstacle_event(wb.last_report)
+    wait_for(lambda: rt.driver.mode is Mode.STOPPED, "the executive to stop (no plan to its goal)", 90)
+    ex = rt.driver.ex
+    in_step0 = rt.driver.replan_stats()["in_step_plans"]
+    tries = {ex._last_retry_s}
+    wait_for(lambda: (tries.add(ex._last_retry_s), len(tries) >= 3)[1], "two retries while stopped", 90)
+    assert rt.driver.mode is Mode.STOPPED
+    assert rt.driver.replan_stats()["in_step_plans"] == in_step0, rt.driver.replan_stats()
