@@ -8,8 +8,9 @@ kind               acts on     meaning
 =================  ==========  ===================================================================
 push               plant       wrench on link ``link`` (1..7) for ``duration_s`` (<= 2 s): ``force_n``
                                (world frame, at the link COM; |force| <= 1000 N) and ``torque_nm``
-                               (world frame; |torque| <= twice joint ``link``'s motor torque:
-                               300, 250, 80, 120, 10, 10, 4 N m for links 1..7)
+                               (world frame; |torque| <= twice joint ``link``'s motor torque of the
+                               scene's robot, e.g. the WAM's 300, 250, 80, 120, 10, 10, 4 N m and
+                               the Panda's 174 x4, 24 x3 N m for links 1..7)
 delay              executive   the next dispatch (segment start) is withheld for ``duration_s``:
                                a temporal disturbance, the clock keeps running
 freeze             plant       the arm is held in place (joints locked) for ``duration_s``
@@ -35,14 +36,17 @@ import numpy as np
 from . import _check as c
 from .obstacle import Box
 
-# Push bounds, from the WAM's motor torques (assets/wam/wam.xml ctrlrange = robot.limits torque defaults, N m):
-# a torque on link k may be up to twice what joint k's own motor can oppose (more only spins the light links: 500
-# N m on the wrist spun it at ~2000 rad/s until the controller's torque went non-finite; 150 N m for 2 s threw J7
-# past its stop); a force up to 1000 N (8x what the shoulder motor, J2's 125 N m, holds at the WAM's 1 m reach),
-# for up to 2 s (a shove; a longer hold is a freeze). Measured at those bounds on every link: the run ends at rest
-# inside the joint limits (docs/reliability.md).
-MOTOR_TORQUE_NM = (150.0, 125.0, 40.0, 60.0, 5.0, 5.0, 2.0)  # J1..J7
+# Push bounds, from the scene's robot's motor torques (its torque limits: the MJCF ctrlrange, a URDF's effort, the
+# Panda's datasheet): a torque on link k may be up to twice what joint k's own motor can oppose (more only spins the
+# light links: on the WAM, 500 N m on the wrist spun it at ~2000 rad/s until the controller's torque went
+# non-finite; 150 N m for 2 s threw J7 past its stop); a force up to 1000 N (8x what the WAM's shoulder motor, J2's
+# 125 N m, holds at its 1 m reach), for up to 2 s (a shove; a longer hold is a freeze). Measured at those bounds on
+# every link of the WAM: the run ends at rest inside the joint limits (docs/reliability.md). A Push alone (no scene:
+# the UI, the benches) knows no robot, so it is held to MAX_TORQUE_NM; the scene checks it against its robot
+# (``check_push``, called for every scenario's push by ``Scene``).
+MOTOR_TORQUE_NM = (150.0, 125.0, 40.0, 60.0, 5.0, 5.0, 2.0)  # the WAM's J1..J7 (its default torque limits)
 TORQUE_MOTOR_FACTOR = 2.0
+MAX_TORQUE_NM = 1000.0
 MAX_FORCE_N = 1000.0
 MAX_PUSH_S = 2.0
 MAX_HOLD_S = 60.0
@@ -74,16 +78,25 @@ class Push:
         _set(self, "link", c.integer(self.link, "link", lo=1, hi=NUM_LINKS))
         _set(self, "force_n", c.vector(self.force_n, "force_n", 3, lo=-MAX_FORCE_N, hi=MAX_FORCE_N))
         _set(self, "duration_s", c.number(self.duration_s, "duration_s", lo=0.0, hi=MAX_PUSH_S, lo_open=True))
-        motor = MOTOR_TORQUE_NM[self.link - 1]
-        bound = TORQUE_MOTOR_FACTOR * motor
-        _set(self, "torque_nm", c.vector(self.torque_nm, "torque_nm", 3, lo=-bound, hi=bound))
-        force, torque = float(np.linalg.norm(self.force_n)), float(np.linalg.norm(self.torque_nm))
+        _set(self, "torque_nm", c.vector(self.torque_nm, "torque_nm", 3, lo=-MAX_TORQUE_NM, hi=MAX_TORQUE_NM))
+        force = float(np.linalg.norm(self.force_n))
         if force > MAX_FORCE_N:
             c.fail("force_n", f"|force| {force:.6g} N exceeds {MAX_FORCE_N:g} N (8x what the WAM's shoulder motor "
                               f"holds at its 1 m reach) ({c.show(self.force_n)})")
-        if torque > bound:
-            c.fail("torque_nm", f"|torque| {torque:.6g} N m on link {self.link} exceeds {bound:g} N m (twice the "
-                                f"J{self.link} motor's {motor:g} N m) ({c.show(self.torque_nm)})")
+        check_push(self, (MAX_TORQUE_NM / TORQUE_MOTOR_FACTOR,) * NUM_LINKS, None)  # the format's ceiling
+
+
+def check_push(push: "Push", motor_torque_nm, field: str | None) -> None:
+    """Refuse a push whose torque exceeds twice the motor torque of its link's joint (``motor_torque_nm``: the
+    robot's 7 torque limits [N m]); errors name ``field``.torque_nm (one line, the value shown)."""
+    motor = float(motor_torque_nm[push.link - 1])
+    bound = TORQUE_MOTOR_FACTOR * motor
+    at = c.join_field(field, "torque_nm")
+    c.vector(push.torque_nm, at, 3, lo=-bound, hi=bound)
+    torque = float(np.linalg.norm(push.torque_nm))
+    if torque > bound:
+        c.fail(at, f"|torque| {torque:.6g} N m on link {push.link} exceeds {bound:g} N m (twice the "
+                   f"J{push.link} motor's {motor:g} N m) ({c.show(push.torque_nm)})")
 
 
 @dataclass(frozen=True)

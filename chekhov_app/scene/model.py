@@ -30,6 +30,8 @@ from .disturbance import (
     ObstacleAdd,
     ObstacleMove,
     ObstacleRemove,
+    Push,
+    check_push,
 )
 from .obstacle import Box, Obstacle, OBSTACLE_TYPES
 
@@ -544,7 +546,9 @@ class Scene:
             present = {b.name for b in self.movable}
             for j, d in enumerate(s.disturbances):
                 dat = f"{at}.disturbance[{j}]"
-                if isinstance(d, GoalChange):
+                if isinstance(d, Push):  # bounds from this scene's robot (its torque limits)
+                    check_push(d, self.robot.limits.torque, dat)
+                elif isinstance(d, GoalChange):
                     if d.goal >= len(task.goals):
                         c.fail(f"{dat}.goal", f"{d.goal} is not a goal index of task \"{task.name}\" (0..{len(task.goals) - 1})")
                     need_pose(d.pose, f"{dat}.pose")

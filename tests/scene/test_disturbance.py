@@ -83,3 +83,43 @@ def test_the_shipped_and_tested_shoves_stay_inside():
     """The largest shoves the headless tests script (600 N on links 2-4, 200 N on the wrist, 0.3 s) are valid."""
     for link, f in ((2, 600.0), (4, 600.0), (6, 200.0)):
         assert Push(at_s=0.0, link=link, force_n=(0.0, -f, 0.0), duration_s=0.3).force_n[1] == -f
+
+
+def _has_robots_extra() -> bool:
+    import importlib.metadata as md
+
+    try:
+        md.distribution("example-robot-data")
+    except md.PackageNotFoundError:
+        return False
+    return True
+
+
+PANDA = DOC.replace('name = "bounds"\n', 'name = "bounds"\n\n[robot]\nmodel = "panda"\n').replace(
+    "q = [0.0, 0.4, 0.0, 2.2, 0.0, 0.5, 0.0]", "q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]")
+
+
+@pytest.mark.skipif(not _has_robots_extra(), reason="needs the optional 'robots' extra (example-robot-data)")
+def test_push_bounds_come_from_the_scenes_robot():
+    """A Panda scene's pushes are bounded by the Panda's motors (87 x4, 12 x3 N m), not the WAM's (5 N m on J5)."""
+    push = "link = 5\nforce_n = [0.0, 0.0, 0.0]\ntorque_nm = [0.0, 0.0, 20.0]\n"
+    with pytest.raises(SceneError, match=r"torque_nm\[2\]: 20.0 is outside \[-10, 10\]"):
+        _load(push)  # the WAM: twice its J5 motor's 5 N m
+    scene = scene_from_toml(PANDA + push, file="p.toml")  # the Panda: twice 12 N m
+    assert scene.robot.model == "panda" and scene.scenarios[0].disturbances[0].torque_nm == (0.0, 0.0, 20.0)
+    with pytest.raises(SceneError) as info:
+        scene_from_toml(PANDA + "link = 5\nforce_n = [0.0, 0.0, 0.0]\ntorque_nm = [0.0, 17.0, 17.0]\n", file="p.toml")
+    assert str(info.value) == ('p.toml: scenario[0] "shove".disturbance[0].torque_nm: |torque| 24.0416 N m on link 5 '
+                               "exceeds 24 N m (twice the J5 motor's 12 N m) ([0.0, 17.0, 17.0])")
+    with pytest.raises(SceneError, match=r"torque_nm\[2\]: 200.0 is outside \[-174, 174\]"):
+        scene_from_toml(PANDA + "link = 2\nforce_n = [0.0, 0.0, 0.0]\ntorque_nm = [0.0, 0.0, 200.0]\n", file="p.toml")
+    # a scene that tightens its robot's torque limits tightens its pushes with them
+    tight = PANDA.replace('model = "panda"\n', 'model = "panda"\n[robot.limits]\ntorque = [87.0, 87.0, 87.0, 87.0, 6.0, 12.0, 12.0]\n')
+    with pytest.raises(SceneError, match=r"torque_nm\[2\]: 20.0 is outside \[-12, 12\]"):
+        scene_from_toml(tight + push, file="p.toml")
+
+
+def test_a_push_outside_a_scene_is_held_to_the_formats_ceiling():
+    assert Push(at_s=0.0, link=5, force_n=(0.0, 0.0, 0.0), torque_nm=(0.0, 0.0, 20.0)).torque_nm[2] == 20.0
+    with pytest.raises(SceneError, match=r"torque_nm\[0\]: 2000.0 is outside \[-1000, 1000\]"):
+        Push(at_s=0.0, link=5, force_n=(0.0, 0.0, 0.0), torque_nm=(2000.0, 0.0, 0.0))
