@@ -316,7 +316,8 @@ class Roadmap:
             # workers, whose pickling of the (S, G, 9) result would cost more than the work
             table = GeomTable.of(robot)
             caps = geom_capsules(robot, samples) if len(samples) else np.zeros((0, len(table.names), 9))
-            index = SweptIndex.build(caps, offsets, table, rp.margin_m)
+            # the index covers what coal tests: never below its MIN_SECURITY_MARGIN_M floor, as blocked_pairs queries
+            index = SweptIndex.build(caps, offsets, table, max(rp.margin_m, MIN_SECURITY_MARGIN_M))
             stats.check_configs = len(samples)
             stats.index_entries = len(index.voxel_segs)
             stats.seconds["index"] = time.perf_counter() - t

@@ -137,3 +137,27 @@ def test_unconnected_poses_are_reported_by_name():
     # reachable one way only is not connected: the roadmap must take the arm there and back
     assert _unconnected(6, np.vstack([both, [[5, 1]]]), ["a", "b", "c"]) == [("a", "b")]
     assert _unconnected(6, np.vstack([both, [[5, 1], [2, 0]]]), ["a", "b", "c"]) == []
+
+
+def test_a_zero_margin_roadmap_answers_obstacle_queries_as_coal_does(robot, make_scene):
+    """margin_m = 0 is a valid scene value; coal then tests at its 1e-5 m floor (collision.checker), and so must the
+    swept-volume index: blocked pairs equal coal's verdict on every check configuration."""
+    from dataclasses import replace
+
+    from chekhov_app.scene import Box
+
+    sc = make_scene(samples=12)
+    sc = replace(sc, roadmap=replace(sc.roadmap, margin_m=0.0))
+    rm = Roadmap.compile(sc, robot, executor="serial").attach_robot(robot)
+    assert rm.margin_m == 0.0
+    rng = np.random.default_rng(7)
+    hits = 0
+    for k in range(6):
+        q = rm.sample_q[rng.integers(len(rm.sample_q))]
+        box = Box(f"b{k}", (0.12, 0.12, 0.12), tuple(robot.fk(q, "tool")[:3, 3] + rng.normal(scale=0.08, size=3)))
+        checker = CollisionChecker(robot, (box,), (), margin_m=0.0, floor=False, self_collision=False)
+        bad = ~checker.is_valid_batch(rm.sample_q)
+        expect = np.unique(np.searchsorted(rm.sample_offsets, np.flatnonzero(bad), side="right") - 1)
+        np.testing.assert_array_equal(rm.blocked_pairs(box), expect)
+        hits += len(expect)
+    assert hits > 0  # some boxes block: the comparison can fail
