@@ -3,9 +3,9 @@
 The dynamic APSP (Demetrescu-Italiano) is fast for the small batches of a box sliding through free space, but an
 obstacle that appears near the arm changes thousands of the roadmap's edges at once, and on those batches a plain
 recompute was 1.3-10x faster (docs/benchmarks/table1.md). Past a batch size the reactive graph therefore keeps
-this table instead: only the rows whose shortest-path tree used a blocked edge, or that a freed edge can shorten,
-are recomputed (one Dijkstra per row, rows in parallel, the GIL released), so it is never slower than recomputing
-every row, and usually much faster.
+this table instead. Each row is repaired in place (``apsp.rows``: only the vertices below a blocked tree edge, or
+that a freed edge can shorten, are settled again; rows in parallel, the GIL released), and a batch past a measured
+size recomputes every row, so it is never slower than recomputing and usually much faster.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
+from ..apsp.rows import repair
 from .search import _many
 
 
@@ -35,7 +36,7 @@ def _rows(indptr, heads, edge_ids, weights, rows, D, P):
 @nb.njit(cache=True, nogil=True)
 def _affected(D, P, tails, heads, ids, old_w, new_w, out):
     """out[s] = True where row s may change: its tree uses an edge whose weight rose, or an edge whose weight fell
-    now shortens a distance of s."""
+    now shortens a distance of s. The update rule before the row repair; ``bench table1`` times it as the old one."""
     n = D.shape[0]
     for k in range(ids.size):
         e = ids[k]
@@ -65,17 +66,8 @@ class DenseTable:
 
     def update(self, ids: np.ndarray, weights: np.ndarray) -> int:
         """Bring the table to ``weights`` (full vector; only ``ids`` changed since the last call); returns the
-        number of rows recomputed."""
-        ids = np.asarray(ids, np.int64)
-        new = np.asarray(weights, float)
-        hit = np.zeros(self.D.shape[0], np.bool_)
-        _affected(self.D, self.P, self.tails, self.heads, ids, self.w, new, hit)
-        self.w[ids] = new[ids]
-        rows = np.flatnonzero(hit).astype(np.int64)
-        if rows.size:
-            g = self.graph
-            _rows(g.indptr, g.heads, g.edge_ids, self.w, rows, self.D, self.P)
-        self.rows_last = int(rows.size)
+        number of rows that changed. Each row is repaired, not recomputed (``apsp.rows``)."""
+        self.rows_last = repair(self.graph, self.tails, self.heads, self.w, weights, ids, self.D, self.P)
         return self.rows_last
 
     def distance(self, s: int, t: int) -> float:
