@@ -332,7 +332,7 @@ class ExecutiveDriver:
         self.on_error: Callable[[BaseException], None] | None = None
         self.log: deque = deque(maxlen=64)  # (request kind, round, outcome) of the latest rounds, for reports
         self.stats = {"deferred": 0, "served": 0, "rounds": 0, "late": 0, "spliced": 0, "under_lock": 0,
-                      "superseded": 0, "plan_s_max": 0.0}
+                      "superseded": 0, "plan_s_max": 0.0, "retries_yielded": 0}
 
     @contextmanager
     def _with_world(self):
@@ -406,7 +406,10 @@ class ExecutiveDriver:
         return self._desk.plan_world
 
     def replan_stats(self) -> dict:
-        return {**self.stats, **self._desk.stats, "horizon_s": round(self._horizon(), 3)}
+        planner = getattr(self.wb, "planner", None)
+        world = {"off_lock_retries": getattr(planner, "off_lock_retries", 0),
+                 "locked_plans": getattr(planner, "locked_plans", 0)}
+        return {**self.stats, **self._desk.stats, **world, "horizon_s": round(self._horizon(), 3)}
 
     # ------------------------------------------------------------------ task level
     @property
@@ -621,18 +624,33 @@ class ExecutiveDriver:
 
     def _replanner(self) -> None:
         """The replanner thread: task starts and goal changes first, else the newest obstacle change (mirrored,
-        then the executive asked; a plan it wants is computed here, off the lock)."""
+        then the executive asked; a plan it wants is computed here, off the lock). A stopped executive's periodic
+        retry yields to a waiting obstacle change: the executive retries when it hears of one anyway, and a retry
+        round (a plan and its lead) ahead of it only delayed the reaction to what changed."""
         while True:
+            skipped: list[_Request] = []
             with self._cv:
                 while not self._pending and not self._inbox and not self._stop:
                     self._cv.wait()
                 if self._stop:
                     return
-                req = self._pending.pop(0) if self._pending else None
+                req = None
+                while self._pending and req is None:
+                    req = self._pending.pop(0)
+                    if req.kind == "retry" and self._inbox:
+                        skipped.append(req)
+                        req = None
                 changed = [] if req is not None else list(self._inbox.values())
                 if req is None:
                     self._inbox.clear()
                 self._busy = True
+            if skipped:
+                self.stats["retries_yielded"] += len(skipped)
+                with self._lock:
+                    self._retry_posted = False
+                    self.session.retry_settled()
+                for r in skipped:
+                    r.done.set()
             try:
                 if req is None:
                     req = self._obstacle_request(changed[-1])
