@@ -219,9 +219,25 @@ def _fresh_rows(indptr, heads, eids, w, D, P, chunks):
             _fresh(indptr, heads, eids, w, s, D[s], P[s], hd, hv)
 
 
-def _chunks(n: int) -> int:
-    """Chunks of rows: a few per thread, so one slow chunk does not hold the others up."""
-    return max(1, min(n, 4 * nb.get_num_threads()))
+#: Below this many row-edge visits (n * m) a table runs on one thread: a parallel region waits for its workers to be
+#: scheduled, which on a loaded machine took 15-20 ms against 1 ms of work on one thread (87 nodes, 982 edges).
+PARALLEL_WORK = 2_000_000
+
+
+class _Threads:
+    """Run the kernels on one thread for small tables, on numba's threads otherwise (the setting is per thread)."""
+
+    def __init__(self, n: int, m: int):
+        self.k = 1 if n * max(m, 1) < PARALLEL_WORK else nb.get_num_threads()
+        self.chunks = max(1, min(n, 4 * self.k))  # a few chunks per thread, so one slow chunk holds no one up
+
+    def __enter__(self) -> "_Threads":
+        self.prev = nb.get_num_threads()
+        nb.set_num_threads(self.k)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        nb.set_num_threads(self.prev)
 
 
 def _finite(indptr: np.ndarray, nbr: np.ndarray, eids: np.ndarray,
@@ -238,7 +254,8 @@ def fresh(graph, w: np.ndarray, D: np.ndarray, P: np.ndarray) -> None:
     """Dijkstra from every source into ``D`` (n, n) float and ``P`` (n, n) int32 (the edge into each vertex, -1 at
     the source and where unreachable), in parallel. ``graph`` has the CSR fields of ``planner.search.CSRGraph``."""
     ptr, nbr, eids = _finite(graph.indptr, graph.heads, graph.edge_ids, np.asarray(w, float))
-    _fresh_rows(ptr, nbr, eids, np.asarray(w, float), D, P, _chunks(D.shape[0]))
+    with _Threads(D.shape[0], nbr.size) as t:
+        _fresh_rows(ptr, nbr, eids, np.array(w, float), D, P, t.chunks)
 
 
 def repair(graph, tails: np.ndarray, heads: np.ndarray, w: np.ndarray, new: np.ndarray, ids: np.ndarray,
@@ -269,8 +286,9 @@ def repair(graph, tails: np.ndarray, heads: np.ndarray, w: np.ndarray, new: np.n
     inn = _finite(graph.in_indptr, graph.in_tails, graph.in_edge_ids, w_mid)
     cur = _finite(graph.indptr, graph.heads, graph.edge_ids, w)
     out = np.zeros(n, np.int8)
-    _repair_rows(*mid, *inn, *cur, np.array(tails, np.int64), np.array(heads, np.int64), risen, w_mid,
-                 np.array(w, float), down, D, P, float(full_fraction), _chunks(n), out)
+    with _Threads(n, mid[1].size + cur[1].size) as t:
+        _repair_rows(*mid, *inn, *cur, np.array(tails, np.int64), np.array(heads, np.int64), risen, w_mid,
+                     np.array(w, float), down, D, P, float(full_fraction), t.chunks, out)
     return int(np.count_nonzero(out))
 
 

@@ -14,8 +14,10 @@ world) are timed too. Every target is printed with met or missed. Results: docs/
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -83,7 +85,17 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every=1, remove_every
     for size in sizes:
         for k in range(trials):
             c = rng.uniform(lo, hi)
+            graph = wb.world._live.graph
+            before = copy.deepcopy(graph._dense) if graph._dense is not None else None  # the table the event starts from
             add = wb.add_obstacle(Box("cube", (size, size, size), tuple(c)))
+            old_s, old_equal = float("nan"), None
+            if before is not None and graph._dense is not None:
+                w_now = np.array(graph.weights())
+                changed = np.flatnonzero(before.w != w_now)
+                t = time.perf_counter()
+                _old_restore(before, changed, w_now)
+                old_s = time.perf_counter() - t
+                old_equal = bool(np.array_equal(before.D, graph._dense.D))
             base_s = float("nan")
             if baseline_every and k % baseline_every == 0:
                 w = wb.edge_weights()
@@ -101,7 +113,8 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every=1, remove_every
                          "edges_updated": add.edges_changed, "detection_s": add.detection_s,
                          "active_path_s": add.active_path_s, "restore_s": add.restore_s,
                          "event_to_path_s": add.detection_s + add.active_path_s, "update_s": add.total_s,
-                         "remove_update_s": rem_s, "scipy_recompute_s": base_s})
+                         "remove_update_s": rem_s, "scipy_recompute_s": base_s, "old_restore_s": old_s,
+                         "old_equal": old_equal})
             if bar:
                 bar.update()
     if bar:
@@ -116,8 +129,23 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every=1, remove_every
     drags = _drags(wb, rng, lo, hi)
     info = {"nodes": n, "edges": m, "setup_s": setup_s, "roadmap": wb.roadmap_source, "active": list(active),
             "lookup_p50_us": _pct(lookups, 50) * 1e6, "lookup_p99_us": _pct(lookups, 99) * 1e6, "named_nodes": names,
-            "drag_moves": len(drags), "drag_p50_ms": _pct(drags, 50) * 1e3, "drag_p99_ms": _pct(drags, 99) * 1e3}
+            "load_avg": " / ".join(f"{x:.1f}" for x in os.getloadavg()), "drag_moves": len(drags), "drag_p50_ms": _pct(drags, 50) * 1e3, "drag_p99_ms": _pct(drags, 99) * 1e3}
     return rows, info
+
+
+def _old_restore(table, ids: np.ndarray, w: np.ndarray) -> None:
+    """The dense table's update before the row repair (commit 1d30d9a): find every row whose tree uses a blocked edge
+    or that a freed edge shortens, and run a full Dijkstra for each. Timed on a copy of the same table and batch as
+    the real restore, so the table reports old and new side by side."""
+    from ..planner.dense import _affected, _rows
+
+    hit = np.zeros(table.D.shape[0], np.bool_)
+    _affected(table.D, table.P, table.tails, table.heads, ids, table.w, w, hit)
+    table.w[ids] = w[ids]
+    rows = np.flatnonzero(hit).astype(np.int64)
+    if rows.size:
+        g = table.graph
+        _rows(g.indptr, g.heads, g.edge_ids, table.w, rows, table.D, table.P)
 
 
 def _drags(wb, rng, lo, hi, drags: int = 30, steps: int = 20, step_m: float = 0.01, size_m: float = 0.3):
@@ -157,12 +185,18 @@ def summarize(rows, sizes):
         base = col["scipy_recompute_s"][np.isfinite(col["scipy_recompute_s"])]
         rem = np.array([x["remove_update_s"] for x in r], float)
         rem = rem[np.isfinite(rem)]
+        old = np.array([x["old_restore_s"] for x in r], float)
+        old = old[np.isfinite(old)]
         out.append({"size_m": size, "trials": len(r), "edges_mean": e.mean(), "edges_min": int(e.min()), "edges_max": int(e.max()),
                     **{f"{k}_{s}": f(v) for k, v in col.items() if k != "scipy_recompute_s"
                        for s, f in (("mean", np.mean), ("min", np.min), ("max", np.max),
                                     ("p50", lambda a: _pct(a, 50)), ("p99", lambda a: _pct(a, 99)))},
                     "scipy_p50_s": _pct(base, 50), "remove_p50_s": _pct(rem, 50), "remove_max_s": float(rem.max()) if rem.size else float("nan"),
-                    "restore_speedup_p50": _pct(base, 50) / max(_pct(col["restore_s"], 50), 1e-12)})
+                    "restore_speedup_p50": _pct(base, 50) / max(_pct(col["restore_s"], 50), 1e-12),
+                    "old_restore_p50_s": _pct(old, 50),
+                    "old_speedup_p50": _pct(base, 50) / max(_pct(old, 50), 1e-12) if old.size else float("nan"),
+                    "old_equal": sum(1 for x in r if x["old_equal"] is True),
+                    "old_compared": sum(1 for x in r if x["old_equal"] is not None)})
     return out
 
 
@@ -206,8 +240,9 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
              "point of the roadmap workspace box per trial, added then removed. Times in ms, wall clock, this machine.",
              f"Active goal {info['active'][0]} -> {info['active'][1]}.", "",
              "| cube m | edges mean | min | max | detection p50 / p99 / max | active path p50 / p99 | restore mean / p50 / max | "
-             "event->path p50 / p99 | scipy APSP p50 | restore speed-up | removal p50 / max | paper edges avg/min/max | paper time avg/min/max s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "event->path p50 / p99 | scipy APSP p50 | restore speed-up | old restore p50 | old speed-up | removal p50 / max | "
+             "paper edges avg/min/max | paper time avg/min/max s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         p = PAPER.get(round(s["size_m"], 2)) if isinstance(s["size_m"], float) else None
         paper = (f"{p[0]} / {p[1]} / {p[2]} | {p[3]} / {p[4]} / {p[5]}" if p else "- | -")
@@ -217,7 +252,8 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
             f"{s['active_path_s_p50'] * 1e3:.3f} / {s['active_path_s_p99'] * 1e3:.3f} | "
             f"{s['restore_s_mean'] * 1e3:.1f} / {s['restore_s_p50'] * 1e3:.1f} / {s['restore_s_max'] * 1e3:.0f} | "
             f"{s['event_to_path_s_p50'] * 1e3:.2f} / {s['event_to_path_s_p99'] * 1e3:.2f} | {s['scipy_p50_s'] * 1e3:.0f} | "
-            f"{s['restore_speedup_p50']:.1f}x | {s['remove_p50_s'] * 1e3:.0f} / {s['remove_max_s'] * 1e3:.0f} | {paper} |")
+            f"{s['restore_speedup_p50']:.2f}x | {s['old_restore_p50_s'] * 1e3:.0f} | {s['old_speedup_p50']:.2f}x | "
+            f"{s['remove_p50_s'] * 1e3:.0f} / {s['remove_max_s'] * 1e3:.0f} | {paper} |")
     lines += ["", f"All sizes (trials with an edge left free), obstacle event to the active goal's exact path: p50 "
                   f"{_pct(allp, 50) * 1e3:.2f} ms, p99 {_pct(allp, 99) * 1e3:.2f} ms.",
               f"Lookup query (no change in the world, APSP path of a random pair): p50 {info['lookup_p50_us']:.1f} us, "
@@ -226,6 +262,12 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
               f"moves): event to the active goal's path "
               f"p50 {info['drag_p50_ms']:.2f} ms, p99 {info['drag_p99_ms']:.2f} ms.",
               "The paper's roadmap size is not published; its times are for the whole update on a 2015 laptop.",
+              "Restore = the all-pairs table brought to the blocked weights inside the add call (the dense table once a "
+              "batch passes 2 % of the edges: every pair's distance and predecessor edge, so every pair is queryable "
+              "at once); scipy = `dijkstra` over all sources on the same weights, distances only, CSR build included. "
+              "Old = the previous dense update (every affected row recomputed) on a copy of the same table and batch, "
+              f"same trial; its distances equal the new restore's in {sum(s['old_equal'] for s in summary)} of "
+              f"{sum(s['old_compared'] for s in summary)} compared trials. Load average at the end: {info['load_avg']}.",
               "", "## Targets", "", "| target | measured | bound | verdict |", "|---|---|---|---|"]
     lines += [f"| {label} | {got:.2f} | {op} {bound:g} | **{'met' if ok else 'missed'}** |"
               for label, got, bound, op, ok in verdicts(rows, info, summary)]
