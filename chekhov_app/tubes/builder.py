@@ -28,7 +28,8 @@ so the result never depends on the path.
 from __future__ import annotations
 
 import math
-import sys
+import os
+import struct
 import threading
 from typing import NoReturn, Sequence, TypedDict
 
@@ -41,11 +42,13 @@ from chekhov_app.tubes import kernels
 from chekhov_app.tubes.build import (InverseDynamics, _build_reference, _configuration, _settings,
                                      duration_bounds, follower_for, motion_energy)
 from chekhov_app.tubes.kernels import LINE_RECORD, PHASES, RANDOM_CHECKS, SWEEP_CHECKS
-from chekhov_app.tubes.regions import STATE_DIM, Region
+from chekhov_app.tubes.regions import STATE_DIM
 from chekhov_app.tubes.spec import TubeSpec
-from chekhov_app.tubes.tube import REASON_CHARS, Certificate, FlowTube, Weights, failure_bound
+from chekhov_app.tubes.tube import REASON_CHARS, Certificate, FlowTube, Weights, failure_bound, trusted_region
 
 MEMO_SIZE = 8
+CORNER_MEMO_SIZE = 4096
+"""Joints' corner residuals a builder keeps (``TubeBuilder._corners_of``); when full it starts afresh."""
 
 
 class _Fixed(TypedDict):
@@ -62,9 +65,7 @@ class _Fixed(TypedDict):
     residual_jerk: np.ndarray
 """Builders kept per thread by ``builder_for`` (a process rarely uses more than one set of limits and spec)."""
 _ZERO14 = [0.0] * (2 * PHASES)
-_NO_WORDS = np.zeros(0, dtype=np.uint32)
-_NO_JERKS = np.zeros((0, PHASES))
-_LITTLE_ENDIAN = sys.byteorder == "little"
+_NO_RAW = np.zeros(0, dtype=np.uint64)
 _WORKING = Result.Working
 _DEFAULT_SPEC = TubeSpec()
 
@@ -99,7 +100,7 @@ def _solve_residuals(otg: Ruckig, inp: InputParameter, traj: Trajectory, e: list
                      buf: list[float]) -> list[float]:
     """Residuals from (e, v, 0) to rest: appends each DOF's 7 phase lengths to ``buf`` and returns
     Ruckig's per-DOF durations (the certificate kernel checks that the phases sum to them, and
-    derives the jerks; ``_jerks`` reads them where it cannot)."""
+    derives the jerks)."""
     inp.current_position = e
     inp.current_velocity = v
     try:
@@ -111,15 +112,6 @@ def _solve_residuals(otg: Ruckig, inp: InputParameter, traj: Trajectory, e: list
     for prof in traj.profiles[0]:
         buf += prof.t
     return traj.independent_min_durations
-
-
-def _jerks(*trajs: Trajectory) -> np.ndarray:
-    """The jerks of the residual profiles in ``trajs``, (DOFs, 7)."""
-    out: list[float] = []
-    for traj in trajs:
-        for prof in traj.profiles[0]:
-            out += prof.j
-    return np.array(out).reshape(-1, PHASES)
 
 
 class TubeBuilder:
@@ -166,6 +158,16 @@ class TubeBuilder:
         self._p1, self._p2 = Trajectory(1), Trajectory(1)
         self._corners = _residual_input(4, f.limits_residual)
         self._inner = _residual_input(self._n_inner, f.limits_residual)  # n_random >= 1: never empty
+        # corner memo: (joint, offsets lo/hi, speeds lo/hi) -> slot of its 4 residuals in the store
+        self._corner_slot: dict[tuple[int, float, float, float, float], int] = {}
+        self._store_t = np.empty((CORNER_MEMO_SIZE, 4, PHASES))
+        self._store_d = np.empty((CORNER_MEMO_SIZE, 4))
+        self._entropy: tuple[int, np.random.BitGenerator] | None = None
+        # the Ruckig floats of one edge, packed at once (kernels.certify_packed has the layout)
+        n_flt = (cs.n_durations + cs.n_random) * LINE_RECORD + self._n_inner * NDOF * (PHASES + 1) + cs.n_durations
+        self._pack = struct.Struct(f"={n_flt}d").pack_into
+        self._flt = np.empty(n_flt)
+        self._flt_buffer = self._flt.data  # a memoryview on it, what pack_into writes to
 
     # ------------------------------------------------------------------ public
 
@@ -186,7 +188,7 @@ class TubeBuilder:
         which is left as ``build_tube`` would leave it."""
         state = rng.bit_generator.state
         try:  # the caller keeps rng: draw through numpy itself, so its state ends exactly as build_tube's
-            return self._fast(q_a, q_b, rng, False, inverse_dynamics)
+            return self._fast(q_a, q_b, None, rng, inverse_dynamics)
         except _BadInput:
             self._raise_bad_input(q_a, q_b)
         except _Fallback:
@@ -195,15 +197,28 @@ class TubeBuilder:
 
     def build_seeded(self, q_a: np.ndarray, q_b: np.ndarray, seed,
                      inverse_dynamics: InverseDynamics | None = None) -> FlowTube:
-        """``build_checked`` with ``np.random.default_rng(seed)`` (an int, a sequence of ints or None): the
-        generator is fresh (PCG64, nothing buffered), so no state needs saving for a fallback."""
+        """``build_checked`` with ``np.random.default_rng(seed)`` for an int or a sequence of ints: the draws
+        come straight from a fresh ``PCG64(seed)`` (the bit generator ``default_rng`` would wrap), decoded as
+        the Generator decodes them (``kernels.draw_samples``), so the tube is bitwise ``build_tube``'s.
+
+        ``seed=None`` (fresh randomness: an online tube) draws from one entropy-seeded PCG64 per builder
+        (and per process, so forked workers do not share a stream) instead of seeding a new one per
+        tube, which cost a twentieth of a tube; every tube still gets draws of its own.
+        """
+        bitgen = self._entropy_source() if seed is None else np.random.PCG64(seed)
         try:
-            return self._fast(q_a, q_b, np.random.default_rng(seed), _LITTLE_ENDIAN, inverse_dynamics)
+            return self._fast(q_a, q_b, bitgen, None, inverse_dynamics)
         except _BadInput:
             self._raise_bad_input(q_a, q_b)
         except _Fallback:
-            return _build_reference(self.follower, q_a, q_b, self.limits, self.spec, np.random.default_rng(seed),
-                                    inverse_dynamics)
+            rng = np.random.default_rng(seed)  # None: fresh entropy, the reference's own draws
+            return _build_reference(self.follower, q_a, q_b, self.limits, self.spec, rng, inverse_dynamics)
+
+    def _entropy_source(self) -> np.random.BitGenerator:
+        pid = os.getpid()
+        if self._entropy is None or self._entropy[0] != pid:
+            self._entropy = (pid, np.random.PCG64())
+        return self._entropy[1]
 
     def _raise_bad_input(self, q_a, q_b) -> NoReturn:
         _configuration(q_a, "q_a", self.limits)
@@ -227,45 +242,38 @@ class TubeBuilder:
         self._solve(cont, self._p2)
         return switch + self._p2.duration
 
-    def _line(self, switch: float, duration: float, buf: list[float]) -> float:
-        """``SegmentFollower.line`` from rest: appends its record (``kernels.LINE_RECORD``) to ``buf`` and
-        returns its duration."""
-        p1 = self._p1
-        inp = self._rest_inp
-        inp.minimum_duration = duration if duration > 0.0 else None
+    def _lines(self, switches: list[float], durations: list[float], buf: list[float]) -> None:
+        """``SegmentFollower.line`` from rest for each (switch, duration): appends each record
+        (``kernels.LINE_RECORD``) to ``buf``. One loop for all of an edge's lines, with Ruckig's objects
+        in locals: what is left per line is Ruckig's own calls (two solves, their profiles, one state)."""
+        calc, p1, p2 = self._line_otg.calculate, self._p1, self._p2
+        inp, cont = self._rest_inp, self._cont_inp
         try:
-            result = self._line_otg.calculate(inp, p1)
+            for switch, duration in zip(switches, durations):
+                inp.minimum_duration = duration if duration > 0.0 else None
+                if calc(inp, p1) != _WORKING:
+                    raise _Fallback
+                prof = p1.profiles[0][0]
+                d1 = p1.duration
+                if d1 <= switch:
+                    buf += (1.0, switch, d1)
+                    buf += prof.t
+                    buf += prof.j
+                    buf += _ZERO14
+                    continue
+                cont.current_position, cont.current_velocity, cont.current_acceleration = p1.at_time(switch)
+                rest = duration - switch
+                cont.minimum_duration = rest if rest > 0.0 else None
+                if calc(cont, p2) != _WORKING:
+                    raise _Fallback
+                buf += (0.0, switch, switch + p2.duration)
+                buf += prof.t
+                buf += prof.j
+                prof = p2.profiles[0][0]
+                buf += prof.t
+                buf += prof.j
         except Exception:  # RuckigError: the reference path retries from 1 nrad away
             raise _Fallback from None
-        if result != _WORKING:
-            raise _Fallback
-        prof = p1.profiles[0][0]
-        d1 = p1.duration
-        if d1 <= switch:
-            buf += (1.0, switch, d1)
-            buf += prof.t
-            buf += prof.j
-            buf += _ZERO14
-            return d1
-        cont = self._cont_inp
-        cont.current_position, cont.current_velocity, cont.current_acceleration = p1.at_time(switch)
-        rest = duration - switch
-        cont.minimum_duration = rest if rest > 0.0 else None
-        p2 = self._p2
-        try:
-            result = self._line_otg.calculate(cont, p2)
-        except Exception:
-            raise _Fallback from None
-        if result != _WORKING:
-            raise _Fallback
-        total = switch + p2.duration
-        buf += (0.0, switch, total)
-        buf += prof.t
-        buf += prof.j
-        prof = p2.profiles[0][0]
-        buf += prof.t
-        buf += prof.j
-        return total
 
     def _solve(self, inp: InputParameter, traj: Trajectory) -> None:
         try:
@@ -275,12 +283,51 @@ class TubeBuilder:
         if result != _WORKING:
             raise _Fallback
 
+    # ------------------------------------------------------------------ corners
+
+    def _corners_of(self, c0: list[float], c1: list[float]) -> np.ndarray:
+        """Memo slots (7,) of the edge's corner residuals, solving them if any joint's are new.
+
+        Joint i's 4 corner starts (offsets e_lo, e_hi and speeds ±v of its start box, relative to
+        q_a) are the same for most edges: the box is q_a ± δ, so e is δ rounded at q_a's binade, and
+        only a box clipped at a joint limit is new. ``Synchronization.No`` solves each DOF on its own,
+        so a joint's residuals are a function of its own start: a memo hit is bitwise the solve.
+        """
+        memo = self._corner_slot
+        slots = np.empty(NDOF, dtype=np.int64)
+        for i in range(NDOF):
+            slot = memo.get((i, c0[i], c0[14 + i], c1[i], c1[7 + i]))
+            if slot is None:
+                return self._solve_corners(c0, c1)
+            slots[i] = slot
+        return slots
+
+    def _solve_corners(self, c0: list[float], c1: list[float]) -> np.ndarray:
+        phases: list[float] = []
+        dur = _solve_residuals(*self._corners, c0, c1, phases)
+        memo = self._corner_slot
+        if len(memo) + NDOF > CORNER_MEMO_SIZE:
+            memo.clear()
+        t = np.array(phases).reshape(4, NDOF, PHASES)
+        d = np.array(dur).reshape(4, NDOF)
+        slots = np.empty(NDOF, dtype=np.int64)
+        for i in range(NDOF):
+            key = (i, c0[i], c0[14 + i], c1[i], c1[7 + i])
+            slot = memo.get(key)
+            if slot is None:
+                slot = memo[key] = len(memo)
+                self._store_t[slot] = t[:, i]
+                self._store_d[slot] = d[:, i]
+            slots[i] = slot
+        return slots
+
     # ------------------------------------------------------------------ one edge
 
-    def _fast(self, q_a: np.ndarray, q_b: np.ndarray, rng: np.random.Generator, words: bool,
-              inverse_dynamics: InverseDynamics | None) -> FlowTube:
-        """The tube, or _Fallback / _BadInput. ``words``: ``rng`` is a PCG64 with no buffered 32-bit word,
-        so the vertex bits can be read from its raw output (``kernels.draw_samples``)."""
+    def _fast(self, q_a: np.ndarray, q_b: np.ndarray, bitgen: np.random.BitGenerator | None,
+              rng: np.random.Generator | None, inverse_dynamics: InverseDynamics | None) -> FlowTube:
+        """The tube, or _Fallback / _BadInput. The draws come from ``bitgen``'s raw output when it is given
+        (a fresh PCG64, or the builder's entropy stream: ``kernels.draw_samples`` decodes them as a
+        Generator would), else through the caller's Generator ``rng``."""
         spec, cs = self.spec, self.spec.certificate
         boxes = np.empty((4, STATE_DIM))
         corners = np.empty((2, 4 * NDOF))
@@ -297,62 +344,61 @@ class TubeBuilder:
         inp.max_velocity, inp.max_acceleration, inp.max_jerk = [fv], [fa], [fj]
 
         # worst start: the 4 corner residuals (its max is the switch time tau) and the fastest line
-        res: list[float] = []
-        res_dur = _solve_residuals(*self._corners, corners[0].tolist(), corners[1].tolist(), res)
-        tau = max(res_dur)
+        c0, c1 = corners.tolist()
+        corner_t, corner_dur = np.empty((4 * NDOF, PHASES)), np.empty(4 * NDOF)
+        kernels.gather_corners(self._store_t, self._store_d, self._corners_of(c0, c1), corner_t, corner_dur)
+        tau = max(corner_dur.tolist())
         line_time = self._line_time(tau)
         t_lo, t_hi, nominal = duration_bounds(max(line_time, tau), line_time, spec)
         energy = float("nan")
         if inverse_dynamics is not None:
             try:
-                energy = motion_energy(self.follower, q_a, q_b, _region(boxes[0], boxes[1]), tau, nominal,
+                energy = motion_energy(self.follower, q_a, q_b, trusted_region(boxes[0], boxes[1]), tau, nominal,
                                        inverse_dynamics)
             except PlanningError:
                 raise _Fallback from None
 
-        # vertex sweep lines at the durations np.linspace spreads over D
+        # the vertex sweep's durations, as np.linspace spreads them over D (their lines are solved below)
         nd = cs.n_durations
         step = (t_hi - t_lo) / (nd - 1)
         durations = [t_lo + 0.0 * i for i in range(nd)] if step == 0 else [i * step + t_lo for i in range(nd)]
         durations[-1] = t_hi
-        lines: list[float] = []
-        for t in durations:
-            self._line(tau, t, lines)
 
         # random part: certify's draws (Region.sample_vertices, Region.sample, uniform T), then start-mode plans
         n, nv, ni = cs.n_random, self._n_vert, self._n_inner
-        if words:  # the 32-bit words rng.integers(0, 2) would take: the halves of PCG64's outputs, low first
-            u32 = rng.bit_generator.random_raw(nv * NDOF).view(np.uint32)
+        if bitgen is not None:
+            raw = bitgen.random_raw(nv * NDOF + ni * STATE_DIM + n)
             bits = np.empty((nv, STATE_DIM), dtype=np.int64)
+            u_inner, u_time = np.empty((ni, STATE_DIM)), np.empty(n)
         else:
-            bits, u32 = rng.integers(0, 2, size=(nv, STATE_DIM)), _NO_WORDS
-        u_inner = rng.random((ni, STATE_DIM))
-        u_time = rng.random(n)
+            assert rng is not None
+            raw, bits = _NO_RAW, rng.integers(0, 2, size=(nv, STATE_DIM))
+            u_inner = rng.random((ni, STATE_DIM))
+            u_time = rng.random(n)
         rand_x, inner_start = np.empty((n, STATE_DIM)), np.empty((2, ni * NDOF))
         taus, rand_t = np.empty(n), np.empty(n)
-        if not kernels.draw_samples(u32, u_inner, u_time, boxes[0], boxes[1], q_a, np.array(res_dur), t_lo, t_hi,
-                                    bits, rand_x, inner_start, taus, rand_t):
+        if not kernels.draw_samples(raw, u_inner, u_time, boxes[0], boxes[1], q_a, corner_dur, t_lo, t_hi, bits,
+                                    rand_x, inner_start, taus, rand_t):
             raise _Fallback  # an interior start rounded outside the box: a re-seed, the reference path's case
-        idur = _solve_residuals(*self._inner, inner_start[0].tolist(), inner_start[1].tolist(), res)
+        inner: list[float] = []
+        idur = _solve_residuals(*self._inner, inner_start[0].tolist(), inner_start[1].tolist(), inner)
         taus_l = taus[:nv].tolist() + [max(idur[s:s + NDOF]) for s in range(0, ni * NDOF, NDOF)]
-        for tau_s, t_req in zip(taus_l, rand_t.tolist()):
-            self._line(max(tau, tau_s), t_req, lines)
-        taus = np.fromiter(taus_l, float, n)
+        lines: list[float] = []
+        self._lines([tau] * nd + [max(tau, tau_s) for tau_s in taus_l], durations + rand_t.tolist(), lines)
+        taus = np.array(taus_l)
+        lines += inner
+        lines += idur
+        lines += durations
+        self._pack(self._flt_buffer, 0, *lines)
 
         sweep_flags = np.empty((nd * 4, len(SWEEP_CHECKS)), dtype=np.bool_)
         rand_flags = np.empty((n, len(RANDOM_CHECKS)), dtype=np.bool_)
         corridor, max_dev, stats = np.empty(NDOF), np.empty(NDOF), np.empty(8)
-        args = [q_a, q_b, d, boxes[2:], self._check_limits, np.fromiter(res, float, len(res)).reshape(-1, PHASES),
-                _NO_JERKS, np.fromiter(res_dur + idur, float, len(res_dur) + len(idur)), self._res_jerk, corners,
-                inner_start, np.fromiter(lines, float, len(lines)).reshape(-1, LINE_RECORD),
-                np.fromiter(durations, float, nd), rand_x, bits, rand_t, taus, tau, self._params, self._n_times,
-                sweep_flags, rand_flags, corridor, max_dev, stats]
-        kernels.certify_edge(*args)
-        if stats[7]:  # a residual whose jerks the kernel could not tell: read Ruckig's
-            args[6] = _jerks(self._corners[2], self._inner[2])
-            kernels.certify_edge(*args)
-        end_s, dur_s, end_r, dur_r, bad_sweep, bad_rand, brake, _ = stats.tolist()
-        if brake:
+        kernels.certify_packed(self._flt, nd, n, ni, q_a, q_b, d, boxes[2:], self._check_limits, corner_t, corner_dur,
+                               self._res_jerk, corners, inner_start, rand_x, bits, rand_t, taus, tau, self._params,
+                               self._n_times, sweep_flags, rand_flags, corridor, max_dev, stats)
+        end_s, dur_s, end_r, dur_r, bad_sweep, bad_rand, brake, underived = stats.tolist()
+        if brake or underived:  # a brake segment, or residual jerks the kernel could not tell
             raise _Fallback
         failures: dict[str, int] = {}
         notes: list[str] = []
@@ -375,20 +421,12 @@ class TubeBuilder:
         cert = Certificate(n_kin=n, fail_kin=fail_kin, n_vertex_dur=nd, fail_vertex=fail_vertex,
                            failure_bound=failure_bound(n, fail_kin), max_end_error=max(end_s, end_r),
                            max_duration_error_s=max(dur_s, dur_r), max_deviation_rad=max_dev)
-        return FlowTube(q_a=q_a, q_b=q_b, start_region=_region(boxes[0], boxes[1]),
-                        goal_region=_region(boxes[2], boxes[3]), duration_bounds=(t_lo, t_hi),
+        return FlowTube(q_a=q_a, q_b=q_b, start_region=trusted_region(boxes[0], boxes[1]),
+                        goal_region=trusted_region(boxes[2], boxes[3]), duration_bounds=(t_lo, t_hi),
                         nominal_duration_s=nominal, t_min_centre_s=line_time, residual_time_s=tau,
                         corridor_radius=corridor, certificate=cert,
                         weights=Weights(nominal, math.sqrt(d.dot(d)), energy), valid=not failures, reason=reason,
                         **self._fixed)
-
-
-def _region(lo: np.ndarray, hi: np.ndarray) -> Region:
-    """A Region from read-only boxes valid by construction (lo <= hi, finite), without re-validating."""
-    region = object.__new__(Region)
-    object.__setattr__(region, "lo", lo)
-    object.__setattr__(region, "hi", hi)
-    return region
 
 
 def _tally(flags: np.ndarray, names: tuple[str, ...], label: str, requested: np.ndarray,

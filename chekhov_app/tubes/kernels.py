@@ -103,23 +103,45 @@ def edge_setup(q_a, q_b, lower, upper, start_hw, goal_hw, shared, full, boxes, c
 
 
 @numba.njit(cache=True)
-def draw_samples(u32, u_inner, u_time, lo, hi, q_a, corner_dur, t_lo, t_hi, bits, rand_x, inner_start, taus,
+def gather_corners(store_t, store_d, slots, corner_t, corner_dur):
+    """The 4 corner residuals of each joint from the builder's corner memo (``TubeBuilder._corners_of``):
+    joint i's are ``store_t[slots[i]]`` (4, 7) and ``store_d[slots[i]]`` (4,); row k·7 + i of
+    ``corner_t`` (28, 7) and ``corner_dur`` (28,) is corner k, joint i, as one 28-DOF solve lays them out."""
+    for i in range(NDOF):
+        for k in range(4):
+            corner_dur[k * NDOF + i] = store_d[slots[i], k]
+            for c in range(PHASES):
+                corner_t[k * NDOF + i, c] = store_t[slots[i], k, c]
+
+
+@numba.njit(cache=True)
+def draw_samples(raw, u_inner, u_time, lo, hi, q_a, corner_dur, t_lo, t_hi, bits, rand_x, inner_start, taus,
                  rand_t) -> bool:
     """The certificate's random starts and durations from raw draws, as ``certify`` draws them.
 
-    ``u32``: the 32-bit words ``rng.integers(0, 2, ...)`` consumes (empty: ``bits`` already drawn); its
-    Lemire step keeps the top bit for a range of 2. ``u_inner`` (ni, 14) and ``u_time`` (n,):
-    ``rng.random`` doubles, mapped as ``rng.uniform`` maps them, low + (high − low)·u. Fills ``bits``,
-    ``rand_x`` (n, 14: vertices first), ``inner_start`` (2, ni·7: the interior starts' residual
-    offsets and velocities), the vertices' residual times ``taus[:nv]`` (from the corners'
-    ``corner_dur``) and ``rand_t``. False if an interior start rounded outside the box (``plans``
-    would treat it as a re-seed).
+    ``raw``: the 64-bit outputs of a fresh PCG64 (empty: ``bits``, ``u_inner`` and ``u_time`` were drawn
+    through numpy). From them, as a ``Generator`` on that bit generator would draw: the vertex bits
+    ``rng.integers(0, 2, (nv, 14))`` (one 32-bit word each, the low half of an output first; Lemire's
+    step keeps the top bit for a range of 2), then ``rng.random`` doubles (the top 53 bits of an output
+    times 2^-53) for ``u_inner`` (ni, 14) and ``u_time`` (n,). The doubles are mapped as ``rng.uniform``
+    maps them, low + (high − low)·u. Fills ``bits``, ``rand_x`` (n, 14: vertices first), ``inner_start``
+    (2, ni·7: the interior starts' residual offsets and velocities), the vertices' residual times
+    ``taus[:nv]`` (from the corners' ``corner_dur``) and ``rand_t``. False if an interior start rounded
+    outside the box (``plans`` would treat it as a re-seed).
     """
     nv = bits.shape[0]
-    if u32.shape[0]:
-        for s in range(nv):
+    if raw.shape[0]:
+        for w in range(nv * NDOF):
+            bits[(2 * w) // (2 * NDOF), (2 * w) % (2 * NDOF)] = (raw[w] >> np.uint64(31)) & np.uint64(1)
+            bits[(2 * w + 1) // (2 * NDOF), (2 * w + 1) % (2 * NDOF)] = raw[w] >> np.uint64(63)
+        w = nv * NDOF
+        for s in range(u_inner.shape[0]):
             for c in range(2 * NDOF):
-                bits[s, c] = 1 if u32[s * 2 * NDOF + c] >= 2147483648 else 0
+                u_inner[s, c] = (raw[w] >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+                w += 1
+        for s in range(u_time.shape[0]):
+            u_time[s] = (raw[w] >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+            w += 1
     inside = True
     for s in range(nv):
         tau = 0.0
@@ -390,9 +412,10 @@ def _line_excess(line_dt, line_j, excess):
 
 
 @numba.njit(cache=True)
-def _inside_corridor(t0, p, v, a, j, duration, n_times, q_a, q_b, r, inside):
+def _inside_corridor(t0, p, v, a, j, duration, n_times, q_a, q_b, r, decided, inside):
     """``profiles._ratio(...) <= 1`` per trajectory (inside C(r) at ``n_times`` even instants), same instants
-    and positions, without the O(n²) exact ratio where it cannot matter.
+    and positions, without the O(n²) exact ratio where it cannot matter. A trajectory already
+    ``decided`` inside (``_clear_of_corridor``) is not sampled.
 
     λ <= 1 iff every term of ``_ratio_at`` is <= 1. An instant whose s-intervals
     [c_i − b_i, c_i + b_i] overlap each other and [0, 1] by more than 1e-11 of their scale has every
@@ -414,6 +437,8 @@ def _inside_corridor(t0, p, v, a, j, duration, n_times, q_a, q_b, r, inside):
     last = t0.shape[1] - 1
     for k in range(duration.shape[0]):
         inside[k] = True
+        if decided[k]:
+            continue
         for i in range(NDOF):
             seg[i] = 0
         for m in range(n_times):
@@ -444,6 +469,47 @@ def _inside_corridor(t0, p, v, a, j, duration, n_times, q_a, q_b, r, inside):
             if not _ratio_at(q, q_a, d, r, NDOF, c_s, b_s) <= 1.0:
                 inside[k] = False
                 break
+
+
+@numba.njit(cache=True)
+def _clear_of_corridor(res_dt, res_jk, res_start, plan_dur, excess, d, r, clear):
+    """Per start-mode reference: True if it is inside C(r) at every instant by a margin no rounding reaches,
+    so ``_inside_corridor`` would pass every one of its instants.
+
+    Its position is q_a + s(t)·d + r(t) with s(t) within ``excess`` of [0, 1] (``_line_excess``) and r the
+    residual (rows ``res_dt``/``res_jk`` from ``res_start``), so with s* = s(t) clipped to [0, 1] every
+    term of ``_ratio_at`` is at most max_i (|r_i(t)| + excess·|d_i|) / r_i. |r_i| is bounded by the
+    residual's exact position range (``_extremes``) plus the drift of what Ruckig leaves of its end
+    velocity and acceleration (≈1e-15) until ``plan_dur``. The bound must clear r_i by 1e-10 of r_i
+    plus 1e-11 rad: the composed positions ``_inside_corridor`` samples differ from the exact ones by
+    ≈1e-13 rad (a few ulps per segment), so such a reference passes there too; any other is sampled.
+    """
+    rows = res_dt.shape[0]
+    width = res_dt.shape[1]
+    p = np.zeros((rows, width))
+    v = np.zeros((rows, width))
+    a = np.zeros((rows, width))
+    t0 = np.empty((rows, width))
+    for row in range(rows):
+        p[row, 0] = res_start[row, 0]
+        v[row, 0] = res_start[row, 1]
+        a[row, 0] = res_start[row, 2]
+    _integrate(res_dt, res_jk, p, v, a, t0)
+    ext = np.empty((rows, 5))
+    _extremes(res_dt, p, v, a, res_jk, ext)
+    last = width - 1
+    for k in range(plan_dur.shape[0]):
+        ok = excess[k] >= 0.0
+        for i in range(NDOF):
+            row = k * NDOF + i
+            h = res_dt[row, last]
+            js = res_jk[row, last]
+            v_end = v[row, last] + h * (a[row, last] + h * js / 2)
+            a_end = a[row, last] + h * js
+            rest = max(plan_dur[k] - (t0[row, last] + h), 0.0)
+            peak = max(abs(ext[row, 3]), abs(ext[row, 4])) + abs(v_end) * rest + abs(a_end) * rest * rest / 2
+            ok = ok and peak + excess[k] * abs(d[i]) <= r[i] * (1.0 - 1e-10) - 1e-11
+        clear[k] = ok
 
 
 @numba.njit(cache=True)
@@ -503,48 +569,48 @@ def _pattern_jerk(udud, phase) -> float:
 
 
 @numba.njit(cache=True)
-def certify_edge(q_a, q_b, d, goal, limits, res_t, res_j, res_dur, res_jerk, corners, inner_start, lines, durations,
-                 rand_x, bits, rand_t, taus, tau, params, n_times, sweep_flags, rand_flags, corridor, max_dev, stats):
+def certify_edge(q_a, q_b, d, goal, limits, corner_t, inner_t, corner_dur, inner_dur, res_jerk, corners, inner_start,
+                 lines, durations, rand_x, bits, rand_t, taus, tau, params, n_times, sweep_flags, rand_flags, corridor,
+                 max_dev, stats):
     """The whole of ``certify`` after its Ruckig solves, for one edge.
 
-    ``res_t`` (28 + ni·7, 7): phase lengths of the Ruckig residuals, the 4 corners (row k·7 + i =
-    corner k, joint i, starts in ``corners`` (2, 28)) then the interior random starts (starts in
-    ``inner_start``); ``res_j`` their jerks, or empty to derive them (``_derive_jerks``, with the
-    per-joint jerk limits ``res_jerk``); ``res_dur``: Ruckig's per-DOF durations. ``lines`` (nd + n,
+    ``corner_t`` (28, 7): phase lengths of the 4 corner residuals (row k·7 + i = corner k, joint i,
+    starts in ``corners`` (2, 28)); ``inner_t`` (ni·7, 7) those of the interior random starts (starts
+    in ``inner_start``); their jerks are derived (``_derive_jerks``, with the per-joint jerk limits
+    ``res_jerk``); ``corner_dur``/``inner_dur``: Ruckig's per-DOF durations. ``lines`` (nd + n,
     ``LINE_RECORD``): the sweep lines at ``durations``, then the random lines. ``rand_x`` (n, 14),
-    vertices first (``bits`` as drawn: their residuals are corner rows); ``rand_t`` the requested durations and ``taus`` their residual times; ``tau`` the tube's.
+    vertices first (``bits`` as drawn: their residuals are corner rows); ``rand_t`` the requested
+    durations and ``taus`` their residual times; ``tau`` the tube's.
     ``params``: end_tol, duration_tol, corridor_safety. Fills flags per sweep reference (nd·4,
     ``SWEEP_CHECKS``) and per random one (n, ``RANDOM_CHECKS``), the corridor and max deviation (7,),
     and ``stats``: sweep max end error, sweep max duration error, random max end error, random max
     duration error, failed sweep flags, failed random flags, 1 if a residual's phases do not sum to
-    Ruckig's duration (a brake segment: the caller must take the reference path), and 1 if the jerks
-    could not be derived (nothing else is filled then: call again with Ruckig's jerks).
+    Ruckig's duration (a brake segment), and 1 if the jerks could not be derived (nothing else is
+    filled then). Either of the last two sends the edge to the reference path.
     """
     end_tol, dur_tol, safety = params[0], params[1], params[2]
     stats[6] = 0.0
     stats[7] = 0.0
-    n_res = res_t.shape[0]
+    n_c = corner_t.shape[0]
+    n_res = n_c + inner_t.shape[0]
     res = np.empty((n_res, 2 * PHASES))
-    res[:, :PHASES] = res_t
-    if res_j.shape[0]:
-        res[:, PHASES:] = res_j
-    else:
-        e = np.empty(n_res)
-        v = np.empty(n_res)
-        jmax = np.empty(n_res)
-        n_c = corners.shape[1]
-        for r in range(n_res):
-            e[r] = corners[0, r] if r < n_c else inner_start[0, r - n_c]
-            v[r] = corners[1, r] if r < n_c else inner_start[1, r - n_c]
-            jmax[r] = res_jerk[r % NDOF]
-        if not _derive_jerks(res, e, v, jmax):
-            stats[7] = 1.0
-            return
+    res[:n_c, :PHASES] = corner_t
+    res[n_c:, :PHASES] = inner_t
+    e = np.empty(n_res)
+    v = np.empty(n_res)
+    jmax = np.empty(n_res)
+    for r in range(n_res):
+        e[r] = corners[0, r] if r < n_c else inner_start[0, r - n_c]
+        v[r] = corners[1, r] if r < n_c else inner_start[1, r - n_c]
+        jmax[r] = res_jerk[r % NDOF]
+    if not _derive_jerks(res, e, v, jmax):
+        stats[7] = 1.0
+        return
     for r in range(n_res):
         res_sum = 0.0
         for c in range(PHASES):
             res_sum += res[r, c]
-        if res_sum != res_dur[r]:
+        if res_sum != (corner_dur[r] if r < n_c else inner_dur[r - n_c]):
             stats[6] = 1.0
     n_corner = 4 * NDOF
     corner_dt, corner_jk = _residual_rows(res, np.arange(n_corner))
@@ -638,8 +704,10 @@ def certify_edge(q_a, q_b, d, goal, limits, res_t, res_j, res_dur, res_jerk, cor
                                         goal, limits, end_tol, dur_tol, rand_flags, end_err, dur_err)
     excess = np.empty(n)
     _line_excess(rand_ld, rand_lj, excess)
+    clear = np.empty(n, dtype=np.bool_)
+    _clear_of_corridor(res_dt, res_jk, res_start, plan_dur, excess, d, corridor, clear)
     inside = np.empty(n, dtype=np.bool_)
-    _inside_corridor(t0, p, v, a, jk, plan_dur, n_times, q_a, q_b, corridor, inside)
+    _inside_corridor(t0, p, v, a, jk, plan_dur, n_times, q_a, q_b, corridor, clear, inside)
     stats[2] = end_err[0]
     stats[3] = dur_err[0]
     for s in range(n):
@@ -660,6 +728,25 @@ def certify_edge(q_a, q_b, d, goal, limits, res_t, res_j, res_dur, res_jerk, cor
     stats[5] = bad
 
 
+@numba.njit(cache=True)
+def certify_packed(flt, nd, n, ni, q_a, q_b, d, goal, limits, corner_t, corner_dur, res_jerk, corners, inner_start,
+                   rand_x, bits, rand_t, taus, tau, params, n_times, sweep_flags, rand_flags, corridor, max_dev, stats):
+    """``certify_edge`` with the Ruckig numbers the builder read as Python floats in one buffer ``flt``
+    (one ``struct`` pack is cheaper than an array per kind): the nd + n line records
+    (``LINE_RECORD`` each), the interior residuals' phase lengths (ni·7 rows of 7), their per-DOF
+    durations (ni·7) and the sweep durations (nd)."""
+    o = (nd + n) * LINE_RECORD
+    lines = flt[:o].copy().reshape(nd + n, LINE_RECORD)
+    inner_t = flt[o:o + ni * NDOF * PHASES].copy().reshape(ni * NDOF, PHASES)
+    o += ni * NDOF * PHASES
+    inner_dur = flt[o:o + ni * NDOF].copy()
+    o += ni * NDOF
+    durations = flt[o:o + nd].copy()
+    certify_edge(q_a, q_b, d, goal, limits, corner_t, inner_t, corner_dur, inner_dur, res_jerk, corners, inner_start,
+                 lines, durations, rand_x, bits, rand_t, taus, tau, params, n_times, sweep_flags, rand_flags, corridor,
+                 max_dev, stats)
+
+
 def warm() -> None:
     """Run every kernel once on a tiny edge so that the first real call loads nothing."""
     z = np.zeros(NDOF)
@@ -671,11 +758,14 @@ def warm() -> None:
     nd, n, nv = 2, 2, 1
     bits = np.zeros((nv, 2 * NDOF), dtype=np.int64)
     rand_x, inner_start, taus, rand_t = np.empty((n, 2 * NDOF)), np.empty((2, NDOF)), np.empty(n), np.empty(n)
-    draw_samples(np.zeros(2 * NDOF, dtype=np.uint32), np.zeros((n - nv, 2 * NDOF)), np.zeros(n), boxes[0].copy(),
-                 boxes[1].copy(), z, np.zeros(4 * NDOF), 1.0, 2.0, bits, rand_x, inner_start, taus, rand_t)
+    for raw in (np.zeros(0, dtype=np.uint64), np.arange(nv * NDOF + (n - nv) * 2 * NDOF + n, dtype=np.uint64)):
+        draw_samples(raw, np.zeros((n - nv, 2 * NDOF)), np.zeros(n), boxes[0].copy(), boxes[1].copy(), z,
+                     np.zeros(4 * NDOF), 1.0, 2.0, bits, rand_x, inner_start, taus, rand_t)
+    gather_corners(np.zeros((1, 4, PHASES)), np.zeros((1, 4)), np.zeros(NDOF, dtype=np.int64),
+                   np.empty((4 * NDOF, PHASES)), np.empty(4 * NDOF))
     limits = np.vstack((lim, -9 * one[None], 9 * one[None]))
-    for res_j in (np.zeros((0, PHASES)), np.zeros((5 * NDOF, PHASES))):
-        certify_edge(z, one, d, boxes[2:].copy(), limits, np.zeros((5 * NDOF, PHASES)), res_j, np.zeros(5 * NDOF),
-                     one, corners, inner_start, np.zeros((nd + n, LINE_RECORD)), np.ones(nd), rand_x, bits, rand_t,
-                     taus, 1.0, np.array([1e-6, 1e-6, 1.0]), 4, np.empty((nd * 4, len(SWEEP_CHECKS)), dtype=np.bool_),
-                     np.empty((n, len(RANDOM_CHECKS)), dtype=np.bool_), np.empty(NDOF), np.empty(NDOF), np.empty(8))
+    flt = np.zeros((nd + n) * LINE_RECORD + (n - nv) * NDOF * (PHASES + 1) + nd)
+    certify_packed(flt, nd, n, n - nv, z, one, d, boxes[2:].copy(), limits, np.zeros((4 * NDOF, PHASES)),
+                   np.zeros(4 * NDOF), one, corners, inner_start, rand_x, bits, rand_t, taus, 1.0,
+                   np.array([1e-6, 1e-6, 1.0]), 4, np.empty((nd * 4, len(SWEEP_CHECKS)), dtype=np.bool_),
+                   np.empty((n, len(RANDOM_CHECKS)), dtype=np.bool_), np.empty(NDOF), np.empty(NDOF), np.empty(8))
