@@ -31,7 +31,12 @@ from .limits import NDOF, Limits
 
 WAM = "wam"
 PANDA = "panda"
-KNOWN = (WAM, PANDA)
+PANDA_MBM = "panda_mbm"
+"""The Panda with its fingers held at 0.065 m each, the finger state MotionBenchMaker's Panda problems record (their
+grasps were made with it); past the hardware's 0.04 m stroke, so for ``chekhov bench mbm``, not for a real arm."""
+KNOWN = (WAM, PANDA, PANDA_MBM)
+PANDA_FINGER_M = 0.04
+MBM_FINGER_M = 0.065
 ROBOTS_EXTRA_HINT = "install the optional extra: pip install 'chekhov[robots]' (example-robot-data)"
 _ERD = "example-robot-data"
 _PANDA_URDF = "cmeel.prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf"
@@ -186,6 +191,8 @@ def describe(model: str = WAM, tool_frame: str | None = None, *, base_dir: Path 
         return _wam(tool_frame)
     if model == PANDA:
         return _panda(tool_frame)
+    if model == PANDA_MBM:
+        return _panda(tool_frame, MBM_FINGER_M, PANDA_MBM)
     path = Path(model)
     if path.suffix.lower() != ".urdf":
         raise RobotModelError(f"robot.model: expected a known robot ({', '.join(KNOWN)}) or a .urdf file, got {model!r}")
@@ -216,14 +223,14 @@ def _wam(tool_frame: str | None) -> RobotDescription:
         reach=("link1", "link3", "link5"))
 
 
-def _panda(tool_frame: str | None) -> RobotDescription:
+def _panda(tool_frame: str | None, finger_m: float = PANDA_FINGER_M, name: str = PANDA) -> RobotDescription:
     generic = from_urdf(panda_urdf_path(), tool_frame=tool_frame or "panda_hand_tcp", flange_frame="panda_link8",
-                        locked={"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04})
+                        locked={"panda_finger_joint1": finger_m, "panda_finger_joint2": finger_m})
     pos = generic.limits
     limits = Limits(position_lower=pos.position_lower, position_upper=pos.position_upper, velocity=np.array(_PANDA_VEL),
                     acceleration=np.array(_PANDA_ACC), jerk=np.array(_PANDA_JERK), torque=np.array(_PANDA_TORQUE))
     return RobotDescription(
-        name=PANDA, model_path=generic.model_path, format="urdf", joint_names=generic.joint_names, limits=limits,
+        name=name, model_path=generic.model_path, format="urdf", joint_names=generic.joint_names, limits=limits,
         home_q=_PANDA_HOME, neutral_q=_PANDA_HOME, link_bodies=generic.link_bodies, hand_bodies=generic.hand_bodies,
         mount_body=generic.mount_body, tool_frame=generic.tool_frame, flange_frame=generic.flange_frame,
         locked=generic.locked,

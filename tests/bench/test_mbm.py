@@ -213,6 +213,8 @@ def test_two_problem_smoke_run(tmp_path, monkeypatch):
     doc = json.loads((out / "mbm.json").read_text())
     (s,) = doc["summary"]
     assert (s["scene"], s["problems"], s["valid"]) == ("table_pick", 2, 2)
+    # judged on the Panda's own collision meshes too: free there as well, and never free for the capsules only
+    assert (s["valid_mesh"], s["invalid_capsules_only"], s["invalid_mesh_only"]) == (2, 0, 0)
     assert s["boxed_obstacles"] == 4  # a cylinder and a sphere in each problem went in as their bounding boxes
     rows = doc["rows"]
     assert {(r["problem"], r["planner"]) for r in rows} == {(i, p) for i in (1, 2) for p in ("chekhov", "rrtconnect")}
@@ -221,5 +223,5 @@ def test_two_problem_smoke_run(tmp_path, monkeypatch):
     assert all(math.isfinite(r["time_s"]) and r["time_s"] > 0 for r in rows)
     md_text = (out / "mbm.md").read_text()
     assert "## Targets" in md_text and md_text.count("**met**") + md_text.count("**missed**") == 2
-    assert "VAMP" in md_text
+    assert "VAMP" in md_text and "valid (meshes)" in md_text and "panda_mbm" in md_text
     assert (out / "mbm.csv").read_text().count("\n") == 5 and (out / "mbm.png").stat().st_size > 1000

@@ -20,7 +20,9 @@ from chekhov_app.robot.capsules import CONTAINMENT_TOLERANCE_M, MAX_PIECES, mesh
 from chekhov_app.robot.description import describe, panda_urdf_path
 from chekhov_app.scene.obstacle import Box
 
-from .conftest import requires_robots
+from chekhov_app.robot import load_robot
+
+from .conftest import requires_robots, scene_with
 
 pytestmark = requires_robots
 
@@ -228,3 +230,22 @@ def test_clone_and_hash(panda):
     twin = panda.clone()
     assert twin.model_hash == panda.model_hash and twin.description is panda.description
     assert panda.name == "panda" and panda.joint_names[0] == "panda_joint1"
+
+
+@requires_robots
+def test_panda_mbm_holds_the_fingers_at_mbms_state(capsule_cache, rng):
+    """``panda_mbm``: the same Panda, fingers at the 0.065 m MotionBenchMaker's problems record; rebuilt from its
+    own MJCF text (as a worker process does) it is the same arm."""
+    from chekhov_app.robot import Robot
+    from chekhov_app.robot.description import MBM_FINGER_M, PANDA_MBM
+
+    desc = describe(PANDA_MBM)
+    assert desc.name == PANDA_MBM and set(desc.locked.values()) == {MBM_FINGER_M}
+    panda = load_robot(scene_with(model=PANDA_MBM), capsule_cache=capsule_cache)
+    q = _q(panda, rng, 1)[0]
+    hand = np.linalg.inv(panda.fk(q, "panda_hand"))
+    for finger, side in (("panda_leftfinger", 1.0), ("panda_rightfinger", -1.0)):
+        np.testing.assert_allclose((hand @ panda.fk(q, finger))[:3, 3], [0.0, side * MBM_FINGER_M, 0.0584], atol=1e-12)
+    again = Robot(panda.mjcf_xml, panda.limits)
+    assert again.description.name == PANDA_MBM
+    np.testing.assert_allclose(again.fk(q, "panda_leftfinger"), panda.fk(q, "panda_leftfinger"), atol=1e-12)
