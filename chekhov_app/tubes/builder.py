@@ -136,7 +136,9 @@ class TubeBuilder:
         self._goal_hw = np.stack([reg.goal_q_rad, reg.goal_v_rad_s]).astype(float)
         self._check_limits = np.stack([limits.velocity, limits.acceleration, limits.jerk, limits.position_lower,
                                        limits.position_upper]).astype(float)
-        self._params = np.array([cs.end_tol, cs.duration_tol_s, cs.corridor_safety], dtype=float)
+        # the last entry turns on the corridor bound (kernels._clear_of_corridor); see set_shortcuts
+        self._params = np.array([cs.end_tol, cs.duration_tol_s, cs.corridor_safety, 1.0], dtype=float)
+        self._memoise = True
         self._n_times = int(cs.random_time_samples)
         self._res_jerk = np.array(f.limits_residual[2])
         self._n_vert = cs.n_random // 2
@@ -220,6 +222,16 @@ class TubeBuilder:
             self._entropy = (pid, np.random.PCG64())
         return self._entropy[1]
 
+    def set_shortcuts(self, on: bool) -> None:
+        """Turn the corner memo and the corridor bound off (False) or on (the default).
+
+        Both are exact, so the tubes are the same either way; off, every corner residual is solved
+        afresh and every random reference's corridor is sampled at every instant, as the builder did
+        before them. tests/tubes/test_online_tubes.py compares the two on 10k edges.
+        """
+        self._memoise = bool(on)
+        self._params[3] = 1.0 if on else 0.0
+
     def _raise_bad_input(self, q_a, q_b) -> NoReturn:
         _configuration(q_a, "q_a", self.limits)
         _configuration(q_b, "q_b", self.limits)
@@ -294,6 +306,8 @@ class TubeBuilder:
         so a joint's residuals are a function of its own start: a memo hit is bitwise the solve.
         """
         memo = self._corner_slot
+        if not self._memoise:
+            memo.clear()
         slots = np.empty(NDOF, dtype=np.int64)
         for i in range(NDOF):
             slot = memo.get((i, c0[i], c0[14 + i], c1[i], c1[7 + i]))
@@ -393,11 +407,11 @@ class TubeBuilder:
 
         sweep_flags = np.empty((nd * 4, len(SWEEP_CHECKS)), dtype=np.bool_)
         rand_flags = np.empty((n, len(RANDOM_CHECKS)), dtype=np.bool_)
-        corridor, max_dev, stats = np.empty(NDOF), np.empty(NDOF), np.empty(8)
+        corridor, max_dev, stats = np.empty(NDOF), np.empty(NDOF), np.empty(9)
         kernels.certify_packed(self._flt, nd, n, ni, q_a, q_b, d, boxes[2:], self._check_limits, corner_t, corner_dur,
                                self._res_jerk, corners, inner_start, rand_x, bits, rand_t, taus, tau, self._params,
                                self._n_times, sweep_flags, rand_flags, corridor, max_dev, stats)
-        end_s, dur_s, end_r, dur_r, bad_sweep, bad_rand, brake, underived = stats.tolist()
+        end_s, dur_s, end_r, dur_r, bad_sweep, bad_rand, brake, underived, _ = stats.tolist()
         if brake or underived:  # a brake segment, or residual jerks the kernel could not tell
             raise _Fallback
         failures: dict[str, int] = {}

@@ -581,12 +581,14 @@ def certify_edge(q_a, q_b, d, goal, limits, corner_t, inner_t, corner_dur, inner
     ``LINE_RECORD``): the sweep lines at ``durations``, then the random lines. ``rand_x`` (n, 14),
     vertices first (``bits`` as drawn: their residuals are corner rows); ``rand_t`` the requested
     durations and ``taus`` their residual times; ``tau`` the tube's.
-    ``params``: end_tol, duration_tol, corridor_safety. Fills flags per sweep reference (nd·4,
+    ``params``: end_tol, duration_tol, corridor_safety, and 1 to let ``_clear_of_corridor`` pass the references
+    it can (0: sample every one, the same flags more slowly). Fills flags per sweep reference (nd·4,
     ``SWEEP_CHECKS``) and per random one (n, ``RANDOM_CHECKS``), the corridor and max deviation (7,),
     and ``stats``: sweep max end error, sweep max duration error, random max end error, random max
     duration error, failed sweep flags, failed random flags, 1 if a residual's phases do not sum to
-    Ruckig's duration (a brake segment), and 1 if the jerks could not be derived (nothing else is
-    filled then). Either of the last two sends the edge to the reference path.
+    Ruckig's duration (a brake segment), 1 if the jerks could not be derived (nothing else is
+    filled then; either sends the edge to the reference path), and how many random references the
+    corridor bound passed without sampling.
     """
     end_tol, dur_tol, safety = params[0], params[1], params[2]
     stats[6] = 0.0
@@ -704,10 +706,12 @@ def certify_edge(q_a, q_b, d, goal, limits, corner_t, inner_t, corner_dur, inner
                                         goal, limits, end_tol, dur_tol, rand_flags, end_err, dur_err)
     excess = np.empty(n)
     _line_excess(rand_ld, rand_lj, excess)
-    clear = np.empty(n, dtype=np.bool_)
-    _clear_of_corridor(res_dt, res_jk, res_start, plan_dur, excess, d, corridor, clear)
+    clear = np.zeros(n, dtype=np.bool_)
+    if params[3] != 0.0:
+        _clear_of_corridor(res_dt, res_jk, res_start, plan_dur, excess, d, corridor, clear)
     inside = np.empty(n, dtype=np.bool_)
     _inside_corridor(t0, p, v, a, jk, plan_dur, n_times, q_a, q_b, corridor, clear, inside)
+    stats[8] = np.sum(clear)
     stats[2] = end_err[0]
     stats[3] = dur_err[0]
     for s in range(n):
@@ -767,5 +771,5 @@ def warm() -> None:
     flt = np.zeros((nd + n) * LINE_RECORD + (n - nv) * NDOF * (PHASES + 1) + nd)
     certify_packed(flt, nd, n, n - nv, z, one, d, boxes[2:].copy(), limits, np.zeros((4 * NDOF, PHASES)),
                    np.zeros(4 * NDOF), one, corners, inner_start, rand_x, bits, rand_t, taus, 1.0,
-                   np.array([1e-6, 1e-6, 1.0]), 4, np.empty((nd * 4, len(SWEEP_CHECKS)), dtype=np.bool_),
-                   np.empty((n, len(RANDOM_CHECKS)), dtype=np.bool_), np.empty(NDOF), np.empty(NDOF), np.empty(8))
+                   np.array([1e-6, 1e-6, 1.0, 1.0]), 4, np.empty((nd * 4, len(SWEEP_CHECKS)), dtype=np.bool_),
+                   np.empty((n, len(RANDOM_CHECKS)), dtype=np.bool_), np.empty(NDOF), np.empty(NDOF), np.empty(9))
