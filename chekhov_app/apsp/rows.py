@@ -31,6 +31,9 @@ FULL_FRACTION = 0.8
 #: graph left is sparse and a fresh row is cheaper than finding what to repair. Measured on the 1007-node table
 #: roadmap, one thread: repair and recompute cost the same at 45-50 % of the edges blocked.
 FRESH_FRACTION = 0.45
+#: The same for a batch of falls (an obstacle removed): a large freed region improves most of every row, and the
+#: repair then costs 10-15 % more than a fresh row from about 30 % of the edges on (same roadmap, one thread).
+FALL_FRESH_FRACTION = 0.3
 
 
 @nb.njit(cache=True, nogil=True)
@@ -260,10 +263,10 @@ def fresh(graph, w: np.ndarray, D: np.ndarray, P: np.ndarray) -> None:
 
 def repair(graph, tails: np.ndarray, heads: np.ndarray, w: np.ndarray, new: np.ndarray, ids: np.ndarray,
            D: np.ndarray, P: np.ndarray, full_fraction: float = FULL_FRACTION,
-           fresh_fraction: float = FRESH_FRACTION) -> int:
+           fresh_fraction: float = FRESH_FRACTION, fall_fresh_fraction: float = FALL_FRESH_FRACTION) -> int:
     """Bring ``D`` / ``P``, exact for the weights ``w``, to ``new`` (full vector; only ``ids`` may differ), and set
     ``w[ids] = new[ids]``. ``tails`` / ``heads`` are per edge id. Returns the rows that changed (all of them when
-    the batch is past ``fresh_fraction``)."""
+    the batch is past ``fresh_fraction`` of the finite edges, or its falls past ``fall_fresh_fraction``)."""
     ids = np.asarray(ids, np.int64)
     new = np.asarray(new, float)
     old = w[ids]
@@ -277,7 +280,7 @@ def repair(graph, tails: np.ndarray, heads: np.ndarray, w: np.ndarray, new: np.n
         return 0
     n = D.shape[0]
     finite = max(int(np.count_nonzero(w_mid < np.inf)) + down.size, 1)  # finite before or after, the larger
-    if up.size + down.size > fresh_fraction * finite:
+    if up.size + down.size > fresh_fraction * finite or down.size > fall_fresh_fraction * finite:
         fresh(graph, w, D, P)
         return n
     risen = np.zeros(w.size, np.bool_)

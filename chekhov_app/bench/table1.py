@@ -103,8 +103,17 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every=1, remove_every
                 t = time.perf_counter()
                 dijkstra(csr_matrix((w[f], (wb.edges[f, 0], wb.edges[f, 1])), shape=(n, n)))
                 base_s = time.perf_counter() - t
+            old_rem_s = float("nan")
             if remove_every and k % remove_every == 0:
-                rem_s = wb.remove_obstacle("cube").total_s  # a real removal (restores the freed edges), timed
+                before = copy.deepcopy(graph._dense) if graph._dense is not None else None
+                rem = wb.remove_obstacle("cube")  # a real removal (restores the freed edges), timed
+                rem_s = rem.total_s
+                if before is not None and graph._dense is not None and rem.restore_s is not None:
+                    w_now = np.array(graph.weights())
+                    t = time.perf_counter()
+                    _old_restore(before, np.flatnonzero(before.w != w_now), w_now)
+                    old_rem_s = rem.total_s - rem.restore_s + time.perf_counter() - t  # the same call, old restore
+                    old_equal = old_equal is not False and bool(np.array_equal(before.D, graph._dense.D))
             else:
                 rem_s = float("nan")
                 wb.rollback(clean)  # untimed reset: a removal's restore is measured on every remove_every-th trial
@@ -114,7 +123,7 @@ def run(scene, *, sizes, trials, seed, cache_dir, baseline_every=1, remove_every
                          "active_path_s": add.active_path_s, "restore_s": add.restore_s,
                          "event_to_path_s": add.detection_s + add.active_path_s, "update_s": add.total_s,
                          "remove_update_s": rem_s, "scipy_recompute_s": base_s, "old_restore_s": old_s,
-                         "old_equal": old_equal})
+                         "old_remove_update_s": old_rem_s, "old_equal": old_equal})
             if bar:
                 bar.update()
     if bar:
@@ -187,6 +196,8 @@ def summarize(rows, sizes):
         rem = rem[np.isfinite(rem)]
         old = np.array([x["old_restore_s"] for x in r], float)
         old = old[np.isfinite(old)]
+        old_rem = np.array([x["old_remove_update_s"] for x in r], float)
+        old_rem = old_rem[np.isfinite(old_rem)]
         out.append({"size_m": size, "trials": len(r), "edges_mean": e.mean(), "edges_min": int(e.min()), "edges_max": int(e.max()),
                     **{f"{k}_{s}": f(v) for k, v in col.items() if k != "scipy_recompute_s"
                        for s, f in (("mean", np.mean), ("min", np.min), ("max", np.max),
@@ -195,6 +206,7 @@ def summarize(rows, sizes):
                     "restore_speedup_p50": _pct(base, 50) / max(_pct(col["restore_s"], 50), 1e-12),
                     "old_restore_p50_s": _pct(old, 50),
                     "old_speedup_p50": _pct(base, 50) / max(_pct(old, 50), 1e-12) if old.size else float("nan"),
+                    "old_remove_p50_s": _pct(old_rem, 50),
                     "old_equal": sum(1 for x in r if x["old_equal"] is True),
                     "old_compared": sum(1 for x in r if x["old_equal"] is not None)})
     return out
@@ -241,8 +253,9 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
              f"Active goal {info['active'][0]} -> {info['active'][1]}.", "",
              "| cube m | edges mean | min | max | detection p50 / p99 / max | active path p50 / p99 | restore mean / p50 / max | "
              "event->path p50 / p99 | scipy APSP p50 | restore speed-up | old restore p50 | old speed-up | removal p50 / max | "
+             "old removal p50 | "
              "paper edges avg/min/max | paper time avg/min/max s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         p = PAPER.get(round(s["size_m"], 2)) if isinstance(s["size_m"], float) else None
         paper = (f"{p[0]} / {p[1]} / {p[2]} | {p[3]} / {p[4]} / {p[5]}" if p else "- | -")
@@ -253,7 +266,7 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
             f"{s['restore_s_mean'] * 1e3:.1f} / {s['restore_s_p50'] * 1e3:.1f} / {s['restore_s_max'] * 1e3:.0f} | "
             f"{s['event_to_path_s_p50'] * 1e3:.2f} / {s['event_to_path_s_p99'] * 1e3:.2f} | {s['scipy_p50_s'] * 1e3:.0f} | "
             f"{s['restore_speedup_p50']:.2f}x | {s['old_restore_p50_s'] * 1e3:.0f} | {s['old_speedup_p50']:.2f}x | "
-            f"{s['remove_p50_s'] * 1e3:.0f} / {s['remove_max_s'] * 1e3:.0f} | {paper} |")
+            f"{s['remove_p50_s'] * 1e3:.0f} / {s['remove_max_s'] * 1e3:.0f} | {s['old_remove_p50_s'] * 1e3:.0f} | {paper} |")
     lines += ["", f"All sizes (trials with an edge left free), obstacle event to the active goal's exact path: p50 "
                   f"{_pct(allp, 50) * 1e3:.2f} ms, p99 {_pct(allp, 99) * 1e3:.2f} ms.",
               f"Lookup query (no change in the world, APSP path of a random pair): p50 {info['lookup_p50_us']:.1f} us, "
@@ -266,7 +279,8 @@ def write(rows, info, summary, out: Path, scene_name: str) -> None:
               "batch passes 2 % of the edges: every pair's distance and predecessor edge, so every pair is queryable "
               "at once); scipy = `dijkstra` over all sources on the same weights, distances only, CSR build included. "
               "Old = the previous dense update (every affected row recomputed) on a copy of the same table and batch, "
-              f"same trial; its distances equal the new restore's in {sum(s['old_equal'] for s in summary)} of "
+              "same trial (old removal = the same removal call with the old restore in place of the new one); its "
+              f"distances equal the new restore's (add and removal) in {sum(s['old_equal'] for s in summary)} of "
               f"{sum(s['old_compared'] for s in summary)} compared trials. Load average at the end: {info['load_avg']}.",
               "", "## Targets", "", "| target | measured | bound | verdict |", "|---|---|---|---|"]
     lines += [f"| {label} | {got:.2f} | {op} {bound:g} | **{'met' if ok else 'missed'}** |"

@@ -50,9 +50,10 @@ def _path_sums(D, P, tails, w):
             assert total == D[s, t]
 
 
-@pytest.mark.parametrize("full_fraction, fresh_fraction", [(np.inf, np.inf), (0.0, np.inf), (R.FULL_FRACTION, 0.0),
-                                                           (R.FULL_FRACTION, R.FRESH_FRACTION)])
-def test_random_batches_equal_a_fresh_build(full_fraction, fresh_fraction):
+@pytest.mark.parametrize("full_fraction, fresh_fraction, fall_fraction", [
+    (np.inf, np.inf, np.inf), (0.0, np.inf, np.inf), (R.FULL_FRACTION, 0.0, 0.0),
+    (R.FULL_FRACTION, R.FRESH_FRACTION, R.FALL_FRESH_FRACTION)])
+def test_random_batches_equal_a_fresh_build(full_fraction, fresh_fraction, fall_fraction):
     """Pure repair, every affected row recomputed, every batch recomputed, and the shipped switch points."""
     rng, n, edges, base = _graph(3)
     tails, heads = edges[:, 0].copy(), edges[:, 1].copy()
@@ -72,7 +73,7 @@ def test_random_batches_equal_a_fresh_build(full_fraction, fresh_fraction):
             new[ids] = base[ids] * rng.uniform(0.3, 3.0, len(ids))  # any change, rises and falls in one batch
         else:
             new[ids] = np.where(rng.random(len(ids)) < 0.5, np.inf, base[ids])
-        changed_rows.append(R.repair(g, tails, heads, w, new, ids, D, P, full_fraction, fresh_fraction))
+        changed_rows.append(R.repair(g, tails, heads, w, new, ids, D, P, full_fraction, fresh_fraction, fall_fraction))
         assert np.array_equal(w, new)
         F, Q = _fresh(g, n, w)
         assert np.array_equal(D, F), step
