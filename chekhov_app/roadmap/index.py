@@ -31,7 +31,7 @@ import numpy as np
 # the pure geometry (states, geom kinds, GeomTable, segment/box/cylinder kernels) lives in the collision package
 from ..collision.geometry import (BOX, CAPSULE, CYLINDER, FREE, HIT, UNDECIDED, GeomTable, _axis_d2,  # noqa: F401
                                   _box_tuple, _capsule_near, _capsule_state, _geom_state, _inexact_state, _rotation,
-                                  _seg_dist2, box_tuple, seg_box_dist2)
+                                  _separated, _seg_dist2, _to_box, box_tuple, seg_box_dist2)
 
 VOXEL_M = 0.10
 CONFIGS_PER_CHUNK = 4
@@ -102,8 +102,25 @@ def _pack_entries(offsets, segs, dist, octs, bits, masks) -> tuple[np.ndarray, n
 
 
 @nb.njit(cache=True)
+def _capsule_far(ax, ay, az, bx, by, bz, B, far):
+    """True when segment [a, b] (world) is provably farther than ``far`` from box B, by two cheap lower bounds on
+    the distance: the box-frame bounding box of the segment against the box (per-axis gaps, summed in squares),
+    then the separating axes. Short segments -- a geom over one chunk or near the base -- get a bound close to
+    the exact distance at a fraction of the cost of ``seg_box_dist2``."""
+    a0, a1, a2 = _to_box(np.float64(ax), np.float64(ay), np.float64(az), B)
+    b0, b1, b2 = _to_box(np.float64(bx), np.float64(by), np.float64(bz), B)
+    h0, h1, h2 = B[12], B[13], B[14]
+    g0 = max(0.0, min(a0, b0) - h0, -h0 - max(a0, b0))
+    g1 = max(0.0, min(a1, b1) - h1, -h1 - max(a1, b1))
+    g2 = max(0.0, min(a2, b2) - h2, -h2 - max(a2, b2))
+    if g0 * g0 + g1 * g1 + g2 * g2 > far * far:
+        return True
+    return _separated(a0, a1, a2, b0, b1, b2, h0, h1, h2, far)
+
+
+@nb.njit(cache=True)
 def _query(B, margin, band, origin, voxel, dims, voxel_offsets, ent_key, ent_bm, chunk_offsets, chunk_caps, seg_chunks,
-           seg_pair, pair_segs, caps, axis2, gp, exact_bits):
+           seg_pair, pair_segs, caps, axis2, gp, exact_bits, tight):
     """(blocked pair ids ascending, undecided configuration ids ascending) for the moving geoms.
 
     Scan: every voxel whose cube touches the box visits its entries. An entry whose exact capsule provably comes
@@ -112,6 +129,12 @@ def _query(B, margin, band, origin, voxel, dims, voxel_offsets, ent_key, ent_bm,
     segment. Then per marked segment of a pair not yet blocked -- capsule geoms over all segments first (cheap,
     and they decide most pairs), then boxes and cylinders -- each masked geom's marked chunks: chunk capsule
     first, then configuration by configuration, until the first hit.
+
+    ``tight``: a chunk capsule is culled by ``_capsule_far`` (its box-frame bounding box, then the separating
+    axes) rather than by the separating axes alone. Near the base a geom barely moves over a whole edge, and its
+    sub-cell marks (conservative by up to a sub-cell) send the chunks of hundreds of pairs to configuration
+    tests that find them free. A cull removes only configurations farther than radius + margin + band, FREE
+    either way: the result is the same (tests/roadmap/test_index.py compares both on random boxes).
     """
     n_seg = seg_pair.shape[0]
     n_pairs = pair_segs.shape[0] - 1
@@ -228,27 +251,34 @@ def _query(B, margin, band, origin, voxel, dims, voxel_offsets, ent_key, ent_bm,
                 bits = sbits[sg]
                 ch = c0
                 while bits != 0:
-                    if bits & np.uint32(1) and _capsule_near(
-                            chunk_caps[g, ch, 0], chunk_caps[g, ch, 1], chunk_caps[g, ch, 2], chunk_caps[g, ch, 3],
-                            chunk_caps[g, ch, 4], chunk_caps[g, ch, 5], B, chunk_caps[g, ch, 6] + margin + band):
-                        for s in range(chunk_offsets[ch], chunk_offsets[ch + 1]):
-                            st = _capsule_state(caps[g, s, 0], caps[g, s, 1], caps[g, s, 2], caps[g, s, 3],
-                                                caps[g, s, 4], caps[g, s, 5], B, reach, exact, band)
-                            if st == UNDECIDED and not exact:
-                                st = _inexact_state(caps[g, s, 0], caps[g, s, 1], caps[g, s, 2], caps[g, s, 3],
-                                                    caps[g, s, 4], caps[g, s, 5], axis2[slot, s, 0], axis2[slot, s, 1],
-                                                    axis2[slot, s, 2], kind, gp[g, 2], gp[g, 3], gp[g, 4], gp[g, 5],
-                                                    gp[g, 6], B, margin, band)
-                            if st == HIT:
-                                blocked[p] = 1
+                    if bits & np.uint32(1):
+                        if tight:
+                            far = _capsule_far(chunk_caps[g, ch, 0], chunk_caps[g, ch, 1], chunk_caps[g, ch, 2],
+                                               chunk_caps[g, ch, 3], chunk_caps[g, ch, 4], chunk_caps[g, ch, 5], B,
+                                               chunk_caps[g, ch, 6] + margin + band)
+                        else:
+                            far = not _capsule_near(chunk_caps[g, ch, 0], chunk_caps[g, ch, 1], chunk_caps[g, ch, 2],
+                                                    chunk_caps[g, ch, 3], chunk_caps[g, ch, 4], chunk_caps[g, ch, 5],
+                                                    B, chunk_caps[g, ch, 6] + margin + band)
+                        if not far:
+                            for s in range(chunk_offsets[ch], chunk_offsets[ch + 1]):
+                                st = _capsule_state(caps[g, s, 0], caps[g, s, 1], caps[g, s, 2], caps[g, s, 3],
+                                                    caps[g, s, 4], caps[g, s, 5], B, reach, exact, band)
+                                if st == UNDECIDED and not exact:
+                                    st = _inexact_state(caps[g, s, 0], caps[g, s, 1], caps[g, s, 2], caps[g, s, 3],
+                                                        caps[g, s, 4], caps[g, s, 5], axis2[slot, s, 0],
+                                                        axis2[slot, s, 1], axis2[slot, s, 2], kind, gp[g, 2], gp[g, 3],
+                                                        gp[g, 4], gp[g, 5], gp[g, 6], B, margin, band)
+                                if st == HIT:
+                                    blocked[p] = 1
+                                    break
+                                if st == UNDECIDED:
+                                    if n_und == und.shape[0]:
+                                        und = np.concatenate((und, np.empty(n_und, np.int64)))
+                                    und[n_und] = s
+                                    n_und += 1
+                            if blocked[p]:
                                 break
-                            if st == UNDECIDED:
-                                if n_und == und.shape[0]:
-                                    und = np.concatenate((und, np.empty(n_und, np.int64)))
-                                und[n_und] = s
-                                n_und += 1
-                        if blocked[p]:
-                            break
                     bits >>= np.uint32(1)
                     ch += 1
                 if blocked[p]:
@@ -334,13 +364,17 @@ def _outer_capsules(inner, groups):
 
 @nb.njit(cache=True, nogil=True)
 def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
-    """Unique (voxel id, chunk id, geom mask, distance) entries: the voxels any capsule of the chunk reaches.
+    """Unique (voxel id, chunk id, geom mask, distance, sub-cells) entries: the voxels any capsule of the chunk reaches.
 
     A voxel is kept when the capsule inflated by ``pad`` (+1e-6 for float32) overlaps the voxel's cube (exact
     segment-box distance). Geom g sets bit min(g, 31) of the mask. The distance (uint8, mm, rounded up, 255 =
-    none) is the least from the voxel centre to the surface of an exact capsule of the chunk there.
+    none) is the least from the voxel centre to the surface of an exact capsule of the chunk there. A chunk's
+    entries come out in ascending voxel id; they are gathered in per-voxel scratch (stamped with the chunk)
+    rather than by sorting every (voxel, geom) hit, and a voxel whose centre is close enough to the segment that
+    every sub-cell's sphere reaches it skips the sub-cell tests (triangle inequality, with a 1 nm cushion).
     """
     C, G = chunk_offsets.shape[0] - 1, caps32.shape[1]
+    n_vox = dims[0] * dims[1] * dims[2]
     cap = C * 64 + 16
     vox = np.empty(cap, np.int64)
     chk = np.empty(cap, np.int32)
@@ -348,11 +382,17 @@ def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
     dst = np.empty(cap, np.uint8)
     oct_ = np.empty(cap, np.uint32)
     n = 0
-    buf = np.empty(4096, np.int64)
+    stamp = np.full(n_vox, -1, np.int64)  # the chunk whose scratch a voxel holds
+    v_msk = np.zeros(n_vox, np.uint32)
+    v_dst = np.zeros(n_vox, np.uint8)
+    v_oct = np.zeros(n_vox, np.uint32)
+    seen = np.empty(1024, np.int64)
     half_diag = 0.5 * voxel * np.sqrt(3.0) * (1.0 + 1e-9)
     hv = 0.5 * voxel
     sub = voxel / SUB
     half_sub = 0.5 * (SUB - 1)
+    corner = half_diag * (SUB - 1) / SUB  # the farthest sub-cell centre from the voxel centre
+    all_cells = (1 << SUB3) - 1
     for ch in range(C):
         m = 0
         for s in range(chunk_offsets[ch], chunk_offsets[ch + 1]):
@@ -365,6 +405,15 @@ def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
                 lim2 = lim * lim
                 olim = reach + half_diag / SUB
                 olim2 = olim * olim
+                full = olim - corner - 1e-9
+                full2 = full * full if full > 0.0 else -1.0
+                bit = np.uint32(1) << np.uint32(min(g, 31))
+                inside2 = reach2 * (1.0 - 1e-12)  # a centre this close lies in the inflated capsule: the cube meets it
+                ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
+                den = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
+                inv_den = 1.0 / den if den > 0.0 else 0.0
+                # a sub-cell centre's projection onto the segment moves by these per lattice step along x, y, z
+                tx, ty, tz = sub * ab0 * inv_den, sub * ab1 * inv_den, sub * ab2 * inv_den
                 i0 = max(0, int(np.floor((min(a0, b0) - reach - origin[0]) / voxel)))
                 j0 = max(0, int(np.floor((min(a1, b1) - reach - origin[1]) / voxel)))
                 k0 = max(0, int(np.floor((min(a2, b2) - reach - origin[2]) / voxel)))
@@ -377,35 +426,55 @@ def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
                         py = origin[1] + (j + 0.5) * voxel
                         for k in range(k0, k1 + 1):
                             pz = origin[2] + (k + 0.5) * voxel
-                            if _seg_dist2(px, py, pz, a0, a1, a2, b0, b1, b2) > lim2:
+                            d2 = _seg_dist2(px, py, pz, a0, a1, a2, b0, b1, b2)
+                            if d2 > lim2:
                                 continue  # cheap necessary condition first, then the exact capsule-cube test
-                            if seg_box_dist2(a0 - px, a1 - py, a2 - pz, b0 - a0, b1 - a1, b2 - a2, hv, hv, hv) > reach2:
+                            if d2 > inside2 and seg_box_dist2(a0 - px, a1 - py, a2 - pz, ab0, ab1, ab2, hv, hv, hv) > reach2:
                                 continue
-                            if m >= buf.shape[0]:
-                                nbuf = np.empty(buf.shape[0] * 2, np.int64)
-                                nbuf[:m] = buf[:m]
-                                buf = nbuf
                             dmm = 255
                             if exact[g]:  # capsule surface distance from the centre, in mm rounded up
-                                dc = np.sqrt(_seg_dist2(px, py, pz, a0, a1, a2, b0, b1, b2)) - radius[g]
+                                dc = np.sqrt(d2) - radius[g]
                                 dmm = min(255, max(0, int(np.ceil(dc * 1000.0))))
-                            cells = 0  # sub-cells the inflated capsule may reach (sphere around each sub-cell)
-                            o = 0
-                            for si in range(SUB):
-                                ox = px + (si - half_sub) * sub
-                                for sj in range(SUB):
-                                    oy = py + (sj - half_sub) * sub
-                                    for sk in range(SUB):
-                                        oz = pz + (sk - half_sub) * sub
-                                        if _seg_dist2(ox, oy, oz, a0, a1, a2, b0, b1, b2) <= olim2:
-                                            cells |= 1 << o
-                                        o += 1
-                            vid = (i * dims[1] + j) * dims[2] + k  # key: voxel, geom, distance, sub-cells
-                            buf[m] = ((vid * 32 + min(g, 31)) * 256 + dmm) * 2 ** SUB3 + cells
-                            m += 1
-        u = np.unique(buf[:m])
-        if n + u.shape[0] > cap:
-            cap = max(cap * 2, n + u.shape[0])
+                            vid = (i * dims[1] + j) * dims[2] + k
+                            fresh = stamp[vid] != ch
+                            prior = 0 if fresh else np.int64(v_oct[vid])  # the chunk's sub-cells so far: OR'd anyway
+                            if d2 < full2 or prior == all_cells:
+                                cells = all_cells  # every sub-cell centre is within olim of the segment
+                            else:
+                                # sub-cells the inflated capsule may reach (sphere around each sub-cell): the
+                                # point-segment distance of each lattice centre, its projection stepped along
+                                cells = 0
+                                o = 0
+                                tc = ((px - a0) * ab0 + (py - a1) * ab1 + (pz - a2) * ab2) * inv_den
+                                for si in range(SUB):
+                                    ox = px + (si - half_sub) * sub - a0
+                                    for sj in range(SUB):
+                                        oy = py + (sj - half_sub) * sub - a1
+                                        for sk in range(SUB):
+                                            oz = pz + (sk - half_sub) * sub - a2
+                                            t = tc + (si - half_sub) * tx + (sj - half_sub) * ty + (sk - half_sub) * tz
+                                            t = min(1.0, max(0.0, t))
+                                            e0, e1, e2 = ox - t * ab0, oy - t * ab1, oz - t * ab2
+                                            if e0 * e0 + e1 * e1 + e2 * e2 <= olim2:
+                                                cells |= 1 << o
+                                            o += 1
+                            if fresh:
+                                stamp[vid] = ch
+                                if m >= seen.shape[0]:
+                                    grown = np.empty(seen.shape[0] * 2, np.int64)
+                                    grown[:m] = seen[:m]
+                                    seen = grown
+                                seen[m] = vid
+                                m += 1
+                                v_msk[vid] = bit
+                                v_dst[vid] = dmm
+                                v_oct[vid] = cells
+                            else:
+                                v_msk[vid] |= bit
+                                v_dst[vid] = min(v_dst[vid], dmm)
+                                v_oct[vid] |= cells
+        if n + m > cap:
+            cap = max(cap * 2, n + m)
             nv = np.empty(cap, np.int64)
             nc = np.empty(cap, np.int32)
             nm = np.empty(cap, np.uint32)
@@ -417,20 +486,13 @@ def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
             nd[:n] = dst[:n]
             no[:n] = oct_[:n]
             vox, chk, msk, dst, oct_ = nv, nc, nm, nd, no
-        for t in range(u.shape[0]):
-            rest, octs = u[t] // 2 ** SUB3, u[t] % 2 ** SUB3
-            vid, bit, dmm = rest // 8192, (rest // 256) % 32, rest % 256
-            if n > 0 and chk[n - 1] == ch and vox[n - 1] == vid:
-                msk[n - 1] |= np.uint32(1) << np.uint32(bit)
-                dst[n - 1] = min(dst[n - 1], dmm)
-                oct_[n - 1] |= octs
-            else:
-                vox[n] = vid
-                chk[n] = ch
-                msk[n] = np.uint32(1) << np.uint32(bit)
-                dst[n] = dmm
-                oct_[n] = octs
-                n += 1
+        for vid in np.sort(seen[:m]):
+            vox[n] = vid
+            chk[n] = ch
+            msk[n] = v_msk[vid]
+            dst[n] = v_dst[vid]
+            oct_[n] = v_oct[vid]
+            n += 1
     return vox[:n], chk[:n], msk[:n], dst[:n], oct_[:n]
 
 
@@ -469,13 +531,31 @@ def _segment_table(chunk_pair: np.ndarray, n_pairs: int) -> tuple[np.ndarray, np
     return seg_chunks, seg_pair, pair_segs
 
 
+@nb.njit(cache=True)
+def _by_voxel(vox, n_vox):
+    """The stable order of ``vox`` (a counting sort: O(entries + voxels) where a comparison sort costs a log)."""
+    count = np.zeros(n_vox + 1, np.int64)
+    for v in vox:
+        count[v + 1] += 1
+    for v in range(n_vox):
+        count[v + 1] += count[v]
+    order = np.empty(vox.shape[0], np.int64)
+    for e in range(vox.shape[0]):
+        order[count[vox[e]]] = e
+        count[vox[e]] += 1
+    return order
+
+
 def _merge_entries(vox, chk, msk, dst, octs, seg_chunks, n_vox):
-    """(voxel, chunk, mask, distance) entries -> voxel CSR of (segment, chunk bits, OR of masks, least distance)."""
+    """(voxel, chunk, mask, distance) entries -> voxel CSR of (segment, chunk bits, OR of masks, least distance).
+
+    The entries arrive in chunk order (``_voxelize``), and chunks ascend with their segments, so the stable
+    order by voxel alone is the order by (voxel, segment)."""
     n_seg = max(1, len(seg_chunks) - 1)
     seg = np.repeat(np.arange(len(seg_chunks) - 1, dtype=np.int64), np.diff(seg_chunks))[chk]
     bits = np.left_shift(np.uint32(1), (chk - seg_chunks[seg]).astype(np.uint32))
     key = vox.astype(np.int64) * n_seg + seg
-    order = np.argsort(key, kind="stable")
+    order = _by_voxel(np.asarray(vox, np.int64), int(n_vox))
     key = key[order]
     offsets = np.zeros(n_vox + 1, np.int64)
     if not len(key):
@@ -617,10 +697,15 @@ class SweptIndex:
             fixed = int(_fixed_state(B, margin_m, BAND_M, self.f_caps, self.f_axis2, self.f_params))
         if fixed == HIT:
             return QueryResult(np.arange(self.n_pairs, dtype=np.int64), np.zeros(0, np.int64), HIT)
-        blocked, und = _query(B, margin_m, BAND_M, self.origin, self.voxel_m, self.dims, self.voxel_offsets,
-                              self._ent_key, self._ent_bm, self.chunk_offsets, self.chunk_caps, self.seg_chunks, self.seg_pair, self.pair_segs,
-                              self.caps, self.axis2, self.params, self._exact_bits)
+        blocked, und = self._scan(B, margin_m)
         return QueryResult(blocked, und, fixed)
+
+    def _scan(self, B: tuple, margin_m: float, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The moving geoms' (blocked pairs, undecided configurations); ``tight=False`` is the cull by separating
+        axes alone that the exact segment/chunk cull replaced (kept as the reference the tests compare to)."""
+        return _query(B, margin_m, BAND_M, self.origin, self.voxel_m, self.dims, self.voxel_offsets, self._ent_key,
+                      self._ent_bm, self.chunk_offsets, self.chunk_caps, self.seg_chunks, self.seg_pair, self.pair_segs,
+                      self.caps, self.axis2, self.params, self._exact_bits, tight)
 
     def __post_init__(self) -> None:
         # mask bits that stand only for exact capsule geoms (bit 31 is shared by geoms 31 and up)

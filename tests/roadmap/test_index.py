@@ -242,3 +242,86 @@ def test_threaded_voxelization_equals_the_serial_one(roadmap, robot):
         index._workers = old
     for (k, a), b in zip(threaded.arrays().items(), serial.arrays().values()):
         assert np.array_equal(a, b), k
+
+
+def test_tight_chunk_cull_keeps_the_separating_axis_answers(roadmap, robot):
+    """The query culls chunk capsules by their box-frame bounding box before the separating axes; it must answer
+    exactly as the separating-axis-only cull did: same blocked pairs and same configurations left for coal."""
+    rng = np.random.default_rng(21)
+    tip = robot.fk_batch(roadmap.nodes, "tool")[:, :3, 3]
+    lo, hi = tip.min(axis=0) - 0.3, tip.max(axis=0) + 0.3
+    base = np.array([0.0, 0.0, 0.8])
+    ix = roadmap.index
+    differs_from_empty = 0
+    for trial in range(1500):
+        near_base = trial % 3 == 0  # where the chunk cull does most of its work
+        centre = base + rng.uniform(-0.35, 0.35, 3) if near_base else rng.uniform(lo, hi)
+        wxyz = _unit(rng) if trial % 2 else (1.0, 0.0, 0.0, 0.0)
+        B = _box_tuple(np.asarray(centre, float), _rotation(*wxyz), 0.5 * rng.uniform(0.05, 0.6, 3))
+        for margin in (roadmap.margin_m, 0.0):
+            tight, loose = ix._scan(B, margin), ix._scan(B, margin, tight=False)
+            assert np.array_equal(tight[0], loose[0]) and np.array_equal(tight[1], loose[1]), (trial, margin)
+            differs_from_empty += 0 < len(tight[0]) < ix.n_pairs
+    assert differs_from_empty > 1000  # most boxes block some pairs and not others
+
+
+def _voxels_by_definition(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
+    """``_voxelize``'s entries from its definition, without its shortcuts: every voxel of each capsule's range
+    tested exactly, every sub-cell sphere tested, the (chunk, voxel) entries merged in a dict."""
+    from chekhov_app.roadmap.index import SUB, _seg_dist2
+
+    out: dict[tuple[int, int], list[int]] = {}
+    half_diag = 0.5 * voxel * np.sqrt(3.0) * (1.0 + 1e-9)
+    sub, half_sub = voxel / SUB, 0.5 * (SUB - 1)
+    for ch in range(len(chunk_offsets) - 1):
+        for s in range(chunk_offsets[ch], chunk_offsets[ch + 1]):
+            for g in range(caps32.shape[1]):
+                a, b = caps32[s, g, 0:3].astype(float), caps32[s, g, 3:6].astype(float)
+                reach = radius[g] + pad + 1e-6
+                olim2 = (reach + half_diag / SUB) ** 2
+                lo = np.maximum(0, np.floor((np.minimum(a, b) - reach - origin) / voxel).astype(int))
+                hi = np.minimum(dims - 1, np.floor((np.maximum(a, b) + reach - origin) / voxel).astype(int))
+                for i in range(lo[0], hi[0] + 1):
+                    for j in range(lo[1], hi[1] + 1):
+                        for k in range(lo[2], hi[2] + 1):
+                            c = origin + (np.array([i, j, k]) + 0.5) * voxel
+                            if seg_box_dist2(*(a - c), *(b - a), 0.5 * voxel, 0.5 * voxel, 0.5 * voxel) > reach ** 2:
+                                continue
+                            dmm = 255
+                            if exact[g]:
+                                dc = np.sqrt(_seg_dist2(*c, *a, *b)) - radius[g]
+                                dmm = min(255, max(0, int(np.ceil(dc * 1000.0))))
+                            cells, o = 0, 0
+                            for si in range(SUB):
+                                for sj in range(SUB):
+                                    for sk in range(SUB):
+                                        p = c + (np.array([si, sj, sk]) - half_sub) * sub
+                                        cells |= int(_seg_dist2(*p, *a, *b) <= olim2) << o
+                                        o += 1
+                            e = out.setdefault((ch, (i * dims[1] + j) * dims[2] + k), [0, 255, 0])
+                            e[0] |= 1 << min(g, 31)
+                            e[1] = min(e[1], dmm)
+                            e[2] |= cells
+    keys = sorted(out)
+    return (np.array([v for _, v in keys]), np.array([c for c, _ in keys]), np.array([out[k][0] for k in keys]),
+            np.array([out[k][1] for k in keys]), np.array([out[k][2] for k in keys]))
+
+
+def test_voxelization_equals_its_definition(roadmap, robot):
+    """The voxelizer's shortcuts (scratch per voxel instead of a sort, the centre-inside and all-sub-cells tests,
+    stepped projections) leave its entries those of the plain definition."""
+    from chekhov_app.roadmap.index import _voxelize
+
+    table = GeomTable.of(robot)
+    moving = np.flatnonzero(~table.fixed)
+    off = roadmap.sample_offsets[:7]
+    caps = geom_capsules(robot, roadmap.sample_q[: off[-1]])
+    caps32 = np.ascontiguousarray(caps[:, moving, 0:6], dtype=np.float32)
+    radius, exact = table.radius[moving].astype(float), table.kind[moving] == CAPSULE
+    chunks, _ = _chunk_table(off, 4)
+    ix = roadmap.index
+    args = (caps32, radius, exact, chunks, ix.origin, ix.voxel_m, ix.dims, roadmap.margin_m + BAND_M)
+    got, want = _voxelize(*args), _voxels_by_definition(*args)
+    assert len(got[0]) > 500
+    for name, a, b in zip(("voxel", "chunk", "mask", "distance", "sub-cells"), got, want):
+        assert np.array_equal(a, b), name
