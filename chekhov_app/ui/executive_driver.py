@@ -741,7 +741,15 @@ class ExecutiveDriver:
                         self._swap = None
                         sw.outcome, sw.why = "again", "the sim stopped before the swap"
                         sw.served.set()
+                    elif self._swap is sw and req.kind == "retry" and self._inbox:
+                        # an obstacle change came: the executive retries on hearing of it, for the world of now
+                        self._swap = None
+                        self.stats["retries_yielded"] += 1
+                        sw.outcome, sw.why = "yielded", "an obstacle change came before the swap"
+                        sw.served.set()
             self.log.append((req.kind, req.rounds, sw.outcome + (f" ({sw.why})" if sw.why else "")))
+            if sw.outcome == "yielded":
+                return
             if sw.outcome == "again":
                 if sw.stale:
                     # The world moved under the plan (a drag): plan again for the world of now. That round also
