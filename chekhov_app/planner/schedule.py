@@ -62,11 +62,12 @@ def _readonly(values: object, name: str, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name}: expected a 1-D sequence of numbers, got shape {arr.shape}")
     if n is not None and arr.shape != (n,):
         raise ValueError(f"{name}: expected {n} values, got {arr.size}")
-    if np.any(np.isnan(arr)):
-        raise ValueError(f"{name}: values must not be NaN ({brief(arr.tolist())})")
-    if np.any(np.isfinite(arr) & (np.abs(arr) > MAX_TIME_S)):
-        raise ValueError(f"{name}: finite values must be within {MAX_TIME_S:g} s; use inf for no bound "
-                         f"({brief(arr.tolist())})")
+    if not (np.abs(arr) <= MAX_TIME_S).all():  # one pass in the common case; NaN and inf fail it too
+        if np.isnan(arr).any():
+            raise ValueError(f"{name}: values must not be NaN ({brief(arr.tolist())})")
+        if (np.isfinite(arr) & (np.abs(arr) > MAX_TIME_S)).any():
+            raise ValueError(f"{name}: finite values must be within {MAX_TIME_S:g} s; use inf for no bound "
+                             f"({brief(arr.tolist())})")
     arr.setflags(write=False)
     return arr
 
@@ -102,6 +103,8 @@ def _pair(value: object, name: str) -> tuple[float, float]:
 
 
 def _index(value: object, name: str) -> int:
+    if type(value) is int:  # the common case; the SupportsIndex protocol check below costs ~10 us
+        return value
     if isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name}: expected an integer, got {value}")
     if not isinstance(value, SupportsIndex):
@@ -199,9 +202,10 @@ class Windows:
         names = _names(self.names)
         if names and len(names) != lo.size:
             raise ValueError(f"windows.names: expected {lo.size} names, got {len(names)}")
-        for k in range(lo.size):
-            if lo[k] == math.inf or hi[k] == -math.inf or not lo[k] <= hi[k]:
-                raise ValueError(f"windows: event {k} window [{lo[k]}, {hi[k]}] s is empty")
+        bad = (lo == math.inf) | (hi == -math.inf) | ~(lo <= hi)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(f"windows: event {k} window [{lo[k]}, {hi[k]}] s is empty")
         object.__setattr__(self, "lower_s", lo)
         object.__setattr__(self, "upper_s", hi)
         object.__setattr__(self, "names", names)
@@ -249,6 +253,8 @@ class Windows:
 
 
 def _names(value: object) -> tuple[str, ...]:
+    if value == ():
+        return ()
     if isinstance(value, (str, bytes, Mapping)):  # iterable, but of characters or keys ({} would be no names)
         raise ValueError(f"windows.names: expected a sequence of names (Windows.from_mapping takes a mapping), "
                          f"got {brief(value)}")
