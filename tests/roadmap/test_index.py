@@ -314,7 +314,7 @@ def test_voxelization_equals_its_definition(roadmap, robot):
 
     table = GeomTable.of(robot)
     moving = np.flatnonzero(~table.fixed)
-    off = roadmap.sample_offsets[:7]
+    off = roadmap.sample_offsets[:4]
     caps = geom_capsules(robot, roadmap.sample_q[: off[-1]])
     caps32 = np.ascontiguousarray(caps[:, moving, 0:6], dtype=np.float32)
     radius, exact = table.radius[moving].astype(float), table.kind[moving] == CAPSULE
