@@ -258,20 +258,20 @@ class Workbench:
         return self.planner.path(start, goal)
 
     def plan(self, goal: Goal, start: Goal, duration=None, windows: Mapping | None = None, *,
-             start_s: float = 0.0, fallback_s: float | None = None) -> Plan:
+             start_s: float = 0.0, fallback_s: float | None = None, current: bool = True) -> Plan:
         """The QCP from ``start`` to ``goal``; PlanningError(reason=...) if infeasible.
 
         ``goal`` / ``start``: a pose name, a node id, a (7,) configuration, or a 4x4 world tool pose (IK). The start
         is where the arm is: the caller says it (the facade keeps no arm state).
         ``duration``: d_max seconds or (d_min, d_max). ``windows``: {pose name or event index: (lo, hi)} seconds
-        after ``start_s``. ``fallback_s``: as in ``plan_route``.
+        after ``start_s``. ``fallback_s``, ``current``: as in ``plan_route``.
         """
         return self.planner.plan_route([goal], start, duration, windows, start_s=start_s, windows_by="event",
-                                       fallback_s=fallback_s)
+                                       fallback_s=fallback_s, current=current)
 
     def plan_route(self, goals: Sequence[Goal], start: Goal, duration=None, windows: Mapping | None = None, *,
                    start_s: float = 0.0, windows_by: str = "goal", shortcut: int = 0,
-                   fallback_s: float | None = None) -> Plan:
+                   fallback_s: float | None = None, current: bool = True) -> Plan:
         """One QCP from ``start`` visiting ``goals`` in order (a task), scheduled as one chain.
 
         ``windows`` maps a goal's index in ``goals`` (``windows_by="goal"``) or an event index / waypoint name
@@ -280,10 +280,12 @@ class Workbench:
         than the graph's, at ~0.1-1 ms per try; 0 keeps the graph-optimal plan (cost == graph cost).
         ``fallback_s``: seconds the sampling fallback may spend on a leg the graph cannot answer (None: the scene's
         ``roadmap.fallback_budget_s``; 0: no fallback, the graph's refusal is raised). ``Plan.source`` says
-        where the answer came from.
+        where the answer came from. The plan is flyable in the world of its return; ``current=False`` skips that
+        last check (the plan is then for the world of the moment it began: for a caller that checks it again before
+        flying it, as the UI's replanner does at its swap, and would only lose time to a plan computed again).
         """
         return self.planner.plan_route(goals, start, duration, windows, start_s=start_s, windows_by=windows_by,
-                                       shortcut=shortcut, fallback_s=fallback_s)
+                                       shortcut=shortcut, fallback_s=fallback_s, current=current)
 
     # ------------------------------------------------------------------ poses (PoseAuthoring)
 

@@ -58,9 +58,10 @@ class RoutePlanner:
 
     def plan_route(self, goals: Sequence[Goal], start: Goal, duration=None, windows: Mapping | None = None, *,
                    start_s: float = 0.0, windows_by: str = "goal", shortcut: int = 0,
-                   fallback_s: float | None = None) -> Plan:
+                   fallback_s: float | None = None, current: bool = True) -> Plan:
         """One QCP from ``start`` visiting ``goals`` in order (a task), scheduled as one chain
-        (``Workbench.plan_route`` documents the arguments)."""
+        (``Workbench.plan_route`` documents the arguments). ``current`` False: the plan is for the world of the
+        moment it began, not checked again at its return (for a caller that checks it before flying it anyway)."""
         goals = list(goals)
         if not goals:
             raise PlanningError("goals: a route needs at least one goal", reason="bad_input")
@@ -84,7 +85,7 @@ class RoutePlanner:
                 view, graph = world.view(), live.graph
             plan = self._compute(*args, world.checker_for(view))
             with live.lock:
-                if live.graph is graph and (world.seq == view.seq or self._still_clear(plan)):
+                if live.graph is graph and (not current or world.seq == view.seq or self._still_clear(plan)):
                     return self._finish(plan)
             self.off_lock_retries += 1
         with live.lock:  # the world moved under every try (a drag at full rate): plan holding it

@@ -817,6 +817,7 @@ class ExecutiveDriver:
         done = _Call(call.method, call.args, dict(kw), t_at, start_q)
         world = _world_key(self.wb)
         kw.setdefault("fallback_s", INTERACTIVE_FALLBACK_S)
+        kw["current"] = False  # checked again at the swap (``_still_good``): a plan computed again here only costs
         try:
             plan = getattr(self.wb, call.method)(*call.args, **kw)
             return _Answer(done, plan, None, world)
