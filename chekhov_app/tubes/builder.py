@@ -7,22 +7,26 @@ tube, one Ruckig call and one profile read per residual, Python lists and numpy 
 arithmetic, so its output is bitwise the reference's (tests/tubes/test_fast_equals_reference.py):
 
 - Ruckig objects, limit rows, gains and validation are made once per (limits, spec).
-- The 4 corner residuals are one unsynchronised 28-DOF Ruckig solve and the interior random starts'
-  residuals one more: ``Synchronization.No`` solves every DOF on its own, so each joint gets exactly
-  the profile a 7-DOF solve gives it. A random *vertex* start reuses the corner residuals (its joint j
-  is corner k's joint j), as the certificate's vertex sweep already argues.
-- Lines start from rest through two pre-set 1-DOF inputs (shared limits, then full limits).
-- Everything after the solves is one compiled call (``kernels.certify_edge``).
+- The 4 corner residuals of a joint depend on its own start box only (``Synchronization.No`` solves
+  every DOF on its own), and the box's offsets from q_a repeat across edges (q_a ± δ rounded at q_a's
+  binade), so they are kept per joint (``_corners_of``); a miss is one unsynchronised 28-DOF solve.
+  The interior random starts' residuals are one more solve per edge. A random *vertex* start reuses
+  the corner residuals (its joint j is corner k's joint j), as the certificate's vertex sweep argues.
+- Lines start from rest through two pre-set 1-DOF inputs (shared limits, then full limits), all of an
+  edge's in one loop; the floats read from Ruckig go to the kernel in one packed buffer.
+- Everything after the solves is one compiled call (``kernels.certify_packed``).
 
 What is not read from Ruckig: the brake segments, zero for every start solved here (at rest, or a
 residual start with zero acceleration and speed below R; each residual solve checks that its phases
 sum to Ruckig's own per-DOF durations), and the residual jerks, which the kernel derives (a
-time-optimal profile has one of 4 sign patterns of ±J; Ruckig's are read if one is ever in doubt).
-A fresh generator's vertex bits come from its raw output, as ``rng.integers(0, 2)`` takes them; a
-caller's generator is drawn from through numpy itself, so it ends in the same state.
-Anything out of the ordinary (a Ruckig error or retry, a brake, a random start that rounds outside
-the box, energy failing) rebuilds the edge through the reference path from the same random state,
-so the result never depends on the path.
+time-optimal profile has one of 4 sign patterns of ±J).
+Seeded draws come straight from a fresh ``PCG64(seed)``, decoded as a ``Generator`` decodes them;
+a caller's generator is drawn from through numpy itself, so it ends in the same state; unseeded
+tubes draw from one entropy-seeded stream per builder and process.
+Anything out of the ordinary (a Ruckig error or retry, a brake, a jerk pattern in doubt, a random
+start that rounds outside the box, energy failing) rebuilds the edge through the reference path
+from the same random state, so the result never depends on the path. ``set_shortcuts(False)``
+turns the corner memo and the corridor bound off (the same tubes, for tests and benchmarks).
 """
 
 from __future__ import annotations
