@@ -532,42 +532,64 @@ def _segment_table(chunk_pair: np.ndarray, n_pairs: int) -> tuple[np.ndarray, np
 
 
 @nb.njit(cache=True)
-def _by_voxel(vox, n_vox):
-    """The stable order of ``vox`` (a counting sort: O(entries + voxels) where a comparison sort costs a log)."""
-    count = np.zeros(n_vox + 1, np.int64)
-    for v in vox:
-        count[v + 1] += 1
+def _merge_kernel(vox, chk, msk, dst, octs, seg_chunks, n_vox):
+    """One pass per step of ``_merge_entries``: a stable counting sort by voxel, then runs of one segment merged."""
+    n = vox.shape[0]
+    n_seg = seg_chunks.shape[0] - 1
+    seg_of = np.empty(max(1, seg_chunks[n_seg]), np.int64)  # chunk -> segment
+    for sg in range(n_seg):
+        for c in range(seg_chunks[sg], seg_chunks[sg + 1]):
+            seg_of[c] = sg
+    start = np.zeros(n_vox + 1, np.int64)
+    for e in range(n):
+        start[vox[e] + 1] += 1
     for v in range(n_vox):
-        count[v + 1] += count[v]
-    order = np.empty(vox.shape[0], np.int64)
-    for e in range(vox.shape[0]):
-        order[count[vox[e]]] = e
-        count[vox[e]] += 1
-    return order
+        start[v + 1] += start[v]
+    order = np.empty(n, np.int64)
+    for e in range(n):
+        order[start[vox[e]]] = e
+        start[vox[e]] += 1
+    offsets = np.zeros(n_vox + 1, np.int64)
+    o_seg = np.empty(n, np.int32)
+    o_bits = np.empty(n, np.uint32)
+    o_msk = np.empty(n, np.uint32)
+    o_dst = np.empty(n, np.uint8)
+    o_oct = np.empty(n, np.uint32)
+    m = 0
+    prev_v, prev_s = -1, -1
+    for r in range(n):
+        e = order[r]
+        v, c = vox[e], chk[e]
+        sg = seg_of[c]
+        bit = np.uint32(1) << np.uint32(c - seg_chunks[sg])
+        if v == prev_v and sg == prev_s:
+            o_bits[m - 1] |= bit
+            o_msk[m - 1] |= msk[e]
+            o_dst[m - 1] = min(o_dst[m - 1], dst[e])
+            o_oct[m - 1] |= octs[e]
+        else:
+            o_seg[m] = sg
+            o_bits[m] = bit
+            o_msk[m] = msk[e]
+            o_dst[m] = dst[e]
+            o_oct[m] = octs[e]
+            offsets[v + 1] += 1
+            m += 1
+            prev_v, prev_s = v, sg
+    for v in range(n_vox):
+        offsets[v + 1] += offsets[v]
+    return offsets, o_seg[:m].copy(), o_bits[:m].copy(), o_msk[:m].copy(), o_dst[:m].copy(), o_oct[:m].copy()
 
 
 def _merge_entries(vox, chk, msk, dst, octs, seg_chunks, n_vox):
     """(voxel, chunk, mask, distance) entries -> voxel CSR of (segment, chunk bits, OR of masks, least distance).
 
     The entries arrive in chunk order (``_voxelize``), and chunks ascend with their segments, so the stable
-    order by voxel alone is the order by (voxel, segment)."""
-    n_seg = max(1, len(seg_chunks) - 1)
-    seg = np.repeat(np.arange(len(seg_chunks) - 1, dtype=np.int64), np.diff(seg_chunks))[chk]
-    bits = np.left_shift(np.uint32(1), (chk - seg_chunks[seg]).astype(np.uint32))
-    key = vox.astype(np.int64) * n_seg + seg
-    order = _by_voxel(np.asarray(vox, np.int64), int(n_vox))
-    key = key[order]
-    offsets = np.zeros(n_vox + 1, np.int64)
-    if not len(key):
-        return (offsets, np.zeros(0, np.int32), np.zeros(0, np.uint32), np.zeros(0, np.uint32), np.zeros(0, np.uint8),
-                np.zeros(0, np.uint32))
-    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    np.cumsum(np.bincount(key[starts] // n_seg, minlength=n_vox), out=offsets[1:])
-    def union(a):
-        return np.bitwise_or.reduceat(a[order], starts).astype(np.uint32)
-
-    return (offsets, (key[starts] % n_seg).astype(np.int32), union(bits), union(msk),
-            np.minimum.reduceat(dst[order], starts).astype(np.uint8), union(octs))
+    order by voxel alone (a counting sort) is the order by (voxel, segment); each run of one segment in one
+    voxel becomes an entry."""
+    return _merge_kernel(np.asarray(vox, np.int64), np.asarray(chk, np.int64), np.asarray(msk, np.uint32),
+                         np.asarray(dst, np.uint8), np.asarray(octs, np.uint32), np.asarray(seg_chunks, np.int64),
+                         int(n_vox))
 
 
 # ------------------------------------------------------------------------------------------ the index
