@@ -429,8 +429,16 @@ def _voxelize(caps32, radius, exact, chunk_offsets, origin, voxel, dims, pad):
                             d2 = _seg_dist2(px, py, pz, a0, a1, a2, b0, b1, b2)
                             if d2 > lim2:
                                 continue  # cheap necessary condition first, then the exact capsule-cube test
-                            if d2 > inside2 and seg_box_dist2(a0 - px, a1 - py, a2 - pz, ab0, ab1, ab2, hv, hv, hv) > reach2:
-                                continue
+                            if d2 > inside2:
+                                # the segment point nearest the centre bounds the distance from above: within
+                                # reach of the cube, the capsule meets it; else the exact segment-cube distance
+                                t = min(1.0, max(0.0, ((px - a0) * ab0 + (py - a1) * ab1 + (pz - a2) * ab2) * inv_den))
+                                q0 = max(0.0, abs(a0 + t * ab0 - px) - hv)
+                                q1 = max(0.0, abs(a1 + t * ab1 - py) - hv)
+                                q2 = max(0.0, abs(a2 + t * ab2 - pz) - hv)
+                                if q0 * q0 + q1 * q1 + q2 * q2 > inside2 and seg_box_dist2(
+                                        a0 - px, a1 - py, a2 - pz, ab0, ab1, ab2, hv, hv, hv) > reach2:
+                                    continue
                             dmm = 255
                             if exact[g]:  # capsule surface distance from the centre, in mm rounded up
                                 dc = np.sqrt(d2) - radius[g]
