@@ -239,6 +239,8 @@ def summarize(rows: list[Row], infos: dict[str, dict[str, Any]]) -> list[dict[st
         s["chekhov_failed_at_limit"] = sum(not r.success and r.limit_gap_rad < AT_LIMIT_RAD for r in ours)
         s["valid_at_limit"] = sum(r.limit_gap_rad < AT_LIMIT_RAD for r in ours)
         s["chekhov_failed_tube"] = sum(not r.success and "certified" in r.detail for r in ours)
+        s["chekhov_failed_tube_position"] = sum(not r.success and "position_limit" in r.detail for r in ours)
+        s["chekhov_failed_tube_end"] = sum(not r.success and "end_state" in r.detail for r in ours)
         firsts = [r for r in mine if r.planner == "chekhov"]
         s["valid_mesh"] = sum(not r.mesh_why for r in firsts)
         s["invalid_capsules_only"] = sum(not r.valid and not r.mesh_why for r in firsts)
@@ -298,7 +300,9 @@ def markdown(summary: list[dict[str, Any]], meta: dict[str, Any]) -> str:
         for s in summary) + "."]
     failed = sum(s["chekhov_failed"] for s in summary)
     src += ["", f"Our failures: {failed}; {sum(s['chekhov_failed_tube'] for s in summary)} of them are a fallback path "
-            "whose flow tube could not be certified (the certificate's position-limit check), "
+            "whose flow tube could not be certified (its position-limit check failed in "
+            f"{sum(s['chekhov_failed_tube_position'] for s in summary)}, its end-state check in "
+            f"{sum(s['chekhov_failed_tube_end'] for s in summary)}), "
             f"{sum(s['chekhov_failed_at_limit'] for s in summary)} have an end exactly at a joint limit (< "
             f"{AT_LIMIT_RAD:g} rad) and {sum(s['chekhov_failed_near_limit'] for s in summary)} one within "
             f"{NEAR_LIMIT_RAD:g} rad. Per scene, failed at / near a limit of failed (valid problems at / near a "
