@@ -131,7 +131,11 @@ def main(argv: list[str]) -> int:
     a = ap.parse_args(argv)
     scene = load_scene(a.scene)
     sizes = [int(s) for s in a.samples.split(",")] if a.samples else ([60] if a.quick else [scene.roadmap.samples, 1000])
+    import os
+
+    load_before = os.getloadavg()
     rows = [run_one(scene, n, a.workers, 10 if a.quick else a.boxes, seed=1) for n in sizes]
+    load_after = os.getloadavg()
     a.out.mkdir(parents=True, exist_ok=True)
     with open(a.out / "compile.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -139,7 +143,9 @@ def main(argv: list[str]) -> int:
         w.writerows(rows)
     (a.out / "compile.json").write_text(json.dumps({"scene": str(a.scene), "rows": rows}, indent=1))
     lines = [f"# Roadmap compile benchmark ({a.scene.name})", "",
-             "Rerun: `chekhov bench compile` (2 local workers by default). Times are wall-clock on the machine it ran on.", "",
+             "Rerun: `chekhov bench compile` (2 local workers by default). Times are wall-clock on the machine it ran on; "
+             f"1-minute load average {load_before[0]:.1f} before the run and {load_after[0]:.1f} after it "
+             f"({os.cpu_count()} CPUs): other jobs on the machine inflate every time.", "",
              "| sampled | nodes | directed edges | configs | compile s | sampling | edge checks | tubes | index | peak RSS MB | cache MB | cache load s |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
