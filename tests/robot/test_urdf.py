@@ -132,7 +132,7 @@ def test_scene_limits_may_only_tighten_the_urdf(tmp_path):
 
 
 @pytest.mark.parametrize("model, message", [
-    ("kuka", "expected a known robot (wam, panda) or a .urdf file"),
+    ("kuka", "expected a known robot (wam, panda, panda_mbm) or a .urdf file"),
     ("missing.urdf", "cannot read"),
 ])
 def test_unknown_model_is_one_line(tmp_path, model, message):
