@@ -703,6 +703,8 @@ class ExecutiveDriver:
                 t_at, q_at, node = self._when(req, boost, weights)
             t0 = time.perf_counter()
             answers = [self._compute(c, t_at, q_at, node, req.shift_windows) for c in req.calls]
+            if self._retry_yields(req):
+                return
             while len(answers) < MAX_CHAIN and any(a.error is not None for a in answers[-1:]):
                 # The last answer is a failure: find the executive's next call now (DISCOVER), so the whole
                 # ladder is ready at the swap instead of costing a round per rung.
@@ -712,6 +714,8 @@ class ExecutiveDriver:
                     break
                 req.calls.append(more)
                 answers.append(self._compute(more, t_at, q_at, node, req.shift_windows))
+                if self._retry_yields(req):
+                    return
             took = time.perf_counter() - t0
             self._plan_s = 0.7 * self._plan_s + 0.3 * took
             self._plan_times.append(took)
@@ -766,6 +770,14 @@ class ExecutiveDriver:
                 return
             self.stats["served"] += 1
             return
+
+    def _retry_yields(self, req: _Request) -> bool:
+        """A retry being planned gives way to an obstacle change that came meanwhile (between its plan calls): the
+        executive retries on hearing of it, for the world of now."""
+        if req.kind == "retry" and self._inbox:
+            self.stats["retries_yielded"] += 1
+            return True
+        return False
 
     def _when(self, req: _Request, boost: float, weights: np.ndarray) -> tuple[float, np.ndarray, int | None]:
         """(t_at, the arm's configuration then, the node it is at then or None), under the driver lock."""
