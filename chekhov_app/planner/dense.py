@@ -64,6 +64,22 @@ class DenseTable:
         self.rows_last = n
         _rows(graph.indptr, graph.heads, graph.edge_ids, self.w, np.arange(n, dtype=np.int64), self.D, self.P)
 
+    def grow(self, graph, tails: np.ndarray, heads: np.ndarray) -> None:
+        """Take the vertices and edges appended since (``graph`` with the new ``n``, per-edge ``tails`` / ``heads``)
+        as absent: each new vertex reaches only itself and every new edge weighs inf here, so the table stays exact
+        and the new edges come in as falls on the next ``update`` (the planner adds a vertex without a rebuild)."""
+        n0, n = self.D.shape[0], graph.n
+        if n > n0:
+            D = np.full((n, n), np.inf)
+            P = np.full((n, n), -1, np.int32)
+            D[:n0, :n0] = self.D
+            P[:n0, :n0] = self.P
+            new = np.arange(n0, n)
+            D[new, new] = 0.0
+            self.D, self.P = D, P
+        self.w = np.concatenate([self.w, np.full(len(tails) - self.w.size, np.inf)])
+        self.graph, self.tails, self.heads = graph, tails, heads
+
     def update(self, ids: np.ndarray, weights: np.ndarray) -> int:
         """Bring the table to ``weights`` (full vector; only ``ids`` changed since the last call); returns the
         number of rows that changed. Each row is repaired, not recomputed (``apsp.rows``)."""

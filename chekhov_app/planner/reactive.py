@@ -9,6 +9,12 @@ The restore may run on another thread (``begin_restore`` / ``run_restore`` / ``f
 arriving: it works on a snapshot of the changed edges, holding only the APSP's own lock, and afterwards clears
 just the edges that did not change again since the snapshot (a per-edge change stamp). While anything is pending,
 queries take the single-pair answer and never read the APSP, so no query sees a half-applied batch.
+
+Vertex changes never wait: ``add_vertex`` / ``remove_vertex`` only append to the graph and mark the vertex's
+edges pending, and the next restore applies them to whichever table answers (the new vertex first isolated, its
+edges then as an ordinary batch). While the dense table answers, the DI store is left behind and is brought up to
+date lazily, on its own worker thread, once small batches come back (the DI store's case); the next small batch
+after that hands lookups back to it. Nothing public waits for that sync except ``sync_dynamic``.
 """
 
 from __future__ import annotations
@@ -24,9 +30,13 @@ from ..apsp import DynamicAPSP
 from .dense import DenseTable
 from .search import CSRGraph, SinglePair
 
+#: A structural change in the order it happened: ("add", v, first edge, first in-edge, end edge) or
+#: ("remove", v, 0, 0, 0). Tables replay the ones they have not seen (the DI store needs them in order).
+Op = tuple[str, int, int, int, int]
+
 #: A restore batch of at least this fraction of the edges goes to the dense recompute table instead of the dynamic
 #: APSP (measured on the default roadmaps: past ~2 % of the edges the DI batch update is slower than recomputing
-#: the affected rows; docs/planner.md). Once dense, the table stays dense until a vertex is added or removed.
+#: the affected rows; docs/planner.md). The table stays dense until a small batch finds the DI store caught up.
 DENSE_FRACTION = 0.02
 
 
@@ -44,11 +54,15 @@ class Delta:
 
 @dataclass(eq=False)
 class RestoreJob:
-    """A snapshot of the pending edges (ids, every edge's weight at the snapshot, its change generation)."""
+    """A snapshot of the pending edges (ids, every edge's weight at the snapshot, its change generation) and of the
+    graph's shape then (vertex count, edge array, structural changes so far)."""
 
     ids: np.ndarray
     weights: np.ndarray
     gen: int
+    n: int
+    edges: np.ndarray
+    ops: int
     seconds: float = field(default=0.0)
 
 
@@ -62,7 +76,9 @@ class ReactiveGraph:
         self.count = np.zeros(len(self.edges), np.int32)
         self.alive = np.ones(n, bool)
         self._w = self.base.copy()
-        self.apsp = DynamicAPSP(n, self.edges[:, 0], self.edges[:, 1], self.base, seed=seed)
+        self._seed = int(seed)
+        #: the DI store; None only in a copy taken while its sync ran (rebuilt from scratch when next wanted)
+        self.apsp: DynamicAPSP | None = DynamicAPSP(n, self.edges[:, 0], self.edges[:, 1], self.base, seed=seed)
         self._pending = np.zeros(len(self.edges), bool)  # edges changed since the last restore (a mask: an event
         self._n_pending = 0  # blocks thousands of edges, and a set of ints cost 0.1-0.4 ms to update)
         self._tails = np.ascontiguousarray(self.edges[:, 0])
@@ -72,7 +88,11 @@ class ReactiveGraph:
         self._job_open = False  # a begin_restore whose run_restore has not ended
         self._dense: DenseTable | None = None  # answers lookups instead of the APSP after a large batch
         self.dense_fraction = float(dense_fraction)  # inf: always the APSP; 0: the dense table from the first batch
-        self._di_stale = np.zeros(len(self.edges), bool)  # edges whose weight the APSP has not caught up with
+        self._ops: list[Op] = []  # every vertex add / remove, in order
+        self._table_ops = 0  # how many of them the answering table has applied (set last, after the table changed)
+        self._di_ops = 0  # how many the DI store has applied (it lags while the dense table answers)
+        self._di_lock = threading.Lock()  # held by whoever updates the DI store while the dense table answers
+        self.di_synced_on: str | None = None  # the thread the DI store last caught up on (None: never needed to)
         # built now, so checkpoints (deep copies) share the immutable CSR and the per-target heuristics
         self._search = SinglePair(CSRGraph.from_edges(n, self.edges), self.base)
         self._csr_dirty = False
@@ -85,8 +105,8 @@ class ReactiveGraph:
 
     @property
     def pending(self) -> bool:
-        """True while the APSP lags the current weights (a deferred restore)."""
-        return self._n_pending > 0
+        """True while the lookup table lags the current weights or vertices (a deferred restore)."""
+        return self._n_pending > 0 or self._table_ops < len(self._ops)
 
     def weights(self) -> np.ndarray:
         """Current weights: base, or inf where blocked or the edge touches a removed vertex (read-only view)."""
@@ -123,39 +143,121 @@ class ReactiveGraph:
         return Delta(np.sort(newly_blocked), np.sort(newly_freed))
 
     def restore(self) -> float:
-        """Bring the APSP up to the current weights (one batch), waiting for a restore running on another
-        thread first; returns the seconds it took."""
+        """Bring the lookup table up to the current weights and vertices (one batch), waiting for a restore running
+        on another thread first; returns the seconds it took. Never waits for the DI store's sync."""
         with self._apsp_lock:
-            if not self._n_pending:
+            if not self.pending:
                 return 0.0
             t0 = time.perf_counter()
             ids = np.flatnonzero(self._pending)
-            self._apply(ids, self._w.copy())
+            self._apply(ids, self._w.copy(), self.n, self.edges, len(self._ops))
             self._pending[ids] = False
             self._n_pending = 0
             return time.perf_counter() - t0
 
-    def _apply(self, ids: np.ndarray, weights: np.ndarray) -> None:
-        """Bring the lookup table to ``weights`` (only ``ids`` changed): the dynamic APSP for small batches, the
-        dense table (affected rows recomputed) for large ones. Holds the APSP lock."""
-        if self._dense is None and len(ids) < self.dense_fraction * max(len(self.edges), 1):
-            self.apsp.update(ids, weights[ids])
-            return
+    def _apply(self, ids: np.ndarray, weights: np.ndarray, n: int, edges: np.ndarray, n_ops: int) -> None:
+        """Bring the lookup table to the snapshot (``weights`` over ``edges``, only ``ids`` changed, the first
+        ``n_ops`` vertex changes): the dynamic APSP for small batches, the dense table (rows repaired) for large ones.
+        Holds the APSP lock."""
+        m = max(len(edges), 1)
+        small = len(ids) < self.dense_fraction * m
         if self._dense is None:
-            self._dense = DenseTable(self._searcher().graph, self.edges[:, 0].copy(), self.edges[:, 1].copy(), weights)
-        else:
+            if small:
+                assert self.apsp is not None  # only a dense copy lacks it
+                self._di_replay(edges, n_ops)
+                self.apsp.update(ids, weights[ids])
+            else:  # the DI store keeps its state and catches up later (``_di_sync``)
+                self._dense = DenseTable(CSRGraph.from_edges(n, edges), edges[:, 0].copy(), edges[:, 1].copy(), weights)
+        elif not (small and self._hand_back(weights, n, edges, n_ops)):
+            if n_ops > self._table_ops:
+                self._dense.grow(CSRGraph.from_edges(n, edges), edges[:, 0].copy(), edges[:, 1].copy())
             self._dense.update(ids, weights)
-        self._di_stale[ids] = True
+            if small:  # small batches are back: the DI store catches up off this thread, for the next one
+                self._start_di_sync(weights.copy(), n, edges, n_ops)
+        self._table_ops = n_ops
 
-    def _catch_up(self) -> None:
-        """Before a vertex change: the APSP takes every edge it missed while the dense table answered."""
+    # ------------------------------------------------------------------------------ the DI store's sync
+
+    def _hand_back(self, weights: np.ndarray, n: int, edges: np.ndarray, n_ops: int) -> bool:
+        """If the DI store is free and lags the snapshot by a small batch only, bring it there here and let it
+        answer again (drop the dense table). Holds the APSP lock."""
+        if not self._di_lock.acquire(blocking=False):
+            return False
+        try:
+            if self.apsp is None:
+                return False
+            held = self.apsp.weights()
+            lag = int(np.count_nonzero(held != weights[: held.size])) + int(np.count_nonzero(weights[held.size:] < np.inf))
+            if lag >= self.dense_fraction * max(len(edges), 1):
+                return False
+            self._di_sync(weights, n, edges, n_ops)
+            self._dense = None
+            return True
+        finally:
+            self._di_lock.release()
+
+    def _start_di_sync(self, weights: np.ndarray, n: int, edges: np.ndarray, n_ops: int) -> None:
+        """Start the DI store's catch-up to the snapshot on a worker thread (nothing if one is running)."""
+        if not self._di_lock.acquire(blocking=False):
+            return
+
+        def run() -> None:
+            try:
+                self._di_sync(weights, n, edges, n_ops)
+            except Exception:  # a failed sync leaves no half-updated store: the next one rebuilds it
+                self.apsp = None
+            finally:
+                self._di_lock.release()
+
+        threading.Thread(target=run, name="chekhov-di-sync", daemon=True).start()
+
+    def _di_sync(self, weights: np.ndarray, n: int, edges: np.ndarray, n_ops: int) -> None:
+        """Bring the DI store to the snapshot: replay the vertex changes it missed, then one batch of the edges
+        whose weight it holds differently (a rebuild from scratch when there is no store). Holds the DI lock."""
+        if self.apsp is None:
+            apsp = DynamicAPSP(n, edges[:, 0], edges[:, 1], weights, seed=self._seed)
+            for op in self._ops[:n_ops]:
+                if op[0] == "remove":
+                    apsp.remove_vertex(op[1])
+            self.apsp, self._di_ops = apsp, n_ops
+        else:
+            self._di_replay(edges, n_ops)
+            held = self.apsp.weights()
+            ids = np.flatnonzero(held != weights[: held.size])
+            self.apsp.update(ids, weights[ids])
+        self.di_synced_on = threading.current_thread().name
+
+    def _di_replay(self, edges: np.ndarray, n_ops: int) -> None:
+        """Apply to the DI store the vertex changes it has not seen, in order; new edges come in at inf (the weight
+        batch that follows sets them)."""
+        assert self.apsp is not None
+        for kind, v, e0, e1, e2 in self._ops[self._di_ops:n_ops]:
+            if kind == "add":
+                got = self.apsp.add_vertex([(int(u), np.inf) for u in edges[e0:e1, 1]],
+                                           [(int(u), np.inf) for u in edges[e1:e2, 0]])
+                assert got == v, (got, v)
+            else:
+                self.apsp.remove_vertex(v)
+        self._di_ops = max(self._di_ops, n_ops)
+
+    def sync_dynamic(self) -> None:
+        """Wait for the DI store's sync, then bring the DI store up to date here and let it answer (the one call
+        that waits for it; the planner never needs it)."""
         with self._apsp_lock:
             self.restore()
-            if self._dense is not None:
-                ids = np.flatnonzero(self._di_stale)
-                self.apsp.update(ids, self._w[ids])
-                self._di_stale[:] = False
+            if self._dense is None:
+                return
+            with self._di_lock:
+                self._di_sync(self._w.copy(), self.n, self.edges, len(self._ops))
                 self._dense = None
+
+    @property
+    def dynamic_busy(self) -> bool:
+        """True while the DI store's sync runs on its worker."""
+        if self._di_lock.acquire(blocking=False):
+            self._di_lock.release()
+            return False
+        return True
 
     def _table(self):
         """What answers lookups while nothing is pending: the dense table when it is current, else the APSP."""
@@ -166,17 +268,17 @@ class ReactiveGraph:
     def begin_restore(self) -> RestoreJob | None:
         """Snapshot the pending edges and take the APSP for ``run_restore`` (None: nothing pending, or a restore
         already holds the APSP)."""
-        if not self._n_pending or self._job_open or not self._apsp_lock.acquire(blocking=False):
+        if not self.pending or self._job_open or not self._apsp_lock.acquire(blocking=False):
             return None
         self._job_open = True
         ids = np.flatnonzero(self._pending)
-        return RestoreJob(ids, self._w.copy(), self._gen)
+        return RestoreJob(ids, self._w.copy(), self._gen, self.n, self.edges, len(self._ops))
 
     def run_restore(self, job: RestoreJob) -> None:
         """Apply the snapshot to the APSP and release it; same thread as ``begin_restore``."""
         try:
             t0 = time.perf_counter()
-            self._apply(job.ids, job.weights)
+            self._apply(job.ids, job.weights, job.n, job.edges, job.ops)
             job.seconds = time.perf_counter() - t0
         finally:
             self._job_open = False
@@ -189,18 +291,31 @@ class ReactiveGraph:
         self._n_pending = int(np.count_nonzero(self._pending))
 
     def __deepcopy__(self, memo) -> "ReactiveGraph":
-        with self._apsp_lock:  # never copy an APSP in the middle of an update
+        with self._apsp_lock:  # never copy a table in the middle of an update
             other = self.__class__.__new__(self.__class__)
             memo[id(self)] = other
-            for k, v in self.__dict__.items():
-                setattr(other, k, threading.RLock() if k == "_apsp_lock" else copy.deepcopy(v, memo))
+            di_free = self._di_lock.acquire(blocking=False)  # never wait for the DI store's sync either
+            try:
+                for k, v in self.__dict__.items():
+                    if k == "_apsp_lock":
+                        v = threading.RLock()
+                    elif k == "_di_lock":
+                        v = threading.Lock()
+                    elif k == "apsp" and not di_free:  # mid-sync: the copy rebuilds its own when it needs one
+                        v = None
+                    else:
+                        v = copy.deepcopy(v, memo)
+                    setattr(other, k, v)
+            finally:
+                if di_free:
+                    self._di_lock.release()
             return other
 
     # ------------------------------------------------------------------------------------ queries
 
     def shortest(self, source: int, target: int) -> tuple[float, list[int]]:
         """(cost, edge ids) on the current weights: APSP lookup when restored, else single-pair Dijkstra."""
-        if not self._n_pending:
+        if not self.pending:
             table = self._table()
             d = table.distance(source, target)
             if not np.isfinite(d):
@@ -226,7 +341,7 @@ class ReactiveGraph:
     def best_between(self, sources, goals) -> tuple[float, int, int, list[int]]:
         """Cheapest (cost, source, goal, edge ids) from any (vertex, extra cost) in ``sources`` to any in ``goals``,
         on the current weights: APSP lookups when restored, else one multi-source Dijkstra (never waits)."""
-        if not self._n_pending:
+        if not self.pending:
             table = self._table()
             best = (np.inf, -1, -1)
             for a, wa in sources:
@@ -242,9 +357,12 @@ class ReactiveGraph:
 
     def distances(self) -> np.ndarray:
         """The whole (n, n) distance table on the current weights (restores first): what lookups read."""
-        if self._n_pending:
+        if self.pending:
             self.restore()
-        return self._dense.D.copy() if self._dense is not None else self.apsp.distances()
+        if self._dense is not None:
+            return self._dense.D.copy()
+        assert self.apsp is not None
+        return self.apsp.distances()
 
     @property
     def dense(self) -> bool:
@@ -252,7 +370,7 @@ class ReactiveGraph:
         return self._dense is not None
 
     def distance(self, source: int, target: int) -> float:
-        if self._n_pending:
+        if self.pending:
             self.restore()
         return self._table().distance(source, target)
 
@@ -263,31 +381,45 @@ class ReactiveGraph:
     # ---------------------------------------------------------------------------------- structure
 
     def add_vertex(self, out_edges: list[tuple[int, float, int]], in_edges: list[tuple[int, float, int]]) -> tuple[int, np.ndarray]:
-        """Append a vertex; edges as (other vertex, base weight, obstacles blocking it now). Returns (id, edge ids)."""
-        with self._apsp_lock:
-            self._catch_up()
-            cur_out = [(u, np.inf if c else w) for u, w, c in out_edges]
-            cur_in = [(u, np.inf if c else w) for u, w, c in in_edges]
-            v = self.apsp.add_vertex(cur_out, cur_in)
-        m0 = len(self.edges)
+        """Append a vertex; edges as (other vertex, base weight, obstacles blocking it now). Returns (id, edge ids).
+        Waits for nothing: the tables take the vertex at the next restore, queries meanwhile search the graph."""
+        v, m0 = self.n, len(self.edges)
+        # checked here, not when a table replays the vertex later on another thread
+        for side in (out_edges, in_edges):
+            ends = [int(u) for u, _, _ in side]
+            if len(set(ends)) != len(ends):
+                raise ValueError("add_vertex: duplicate vertex (parallel edges)")
+            for u, w, _ in side:
+                if not (0 <= int(u) < v and self.alive[int(u)]):
+                    raise ValueError(f"add_vertex: vertex {u} is not in the graph")
+                if not float(w) >= 0.0:
+                    raise ValueError(f"add_vertex: edge weight must be >= 0, got {w}")
         new = np.array([[v, u] for u, _, _ in out_edges] + [[u, v] for u, _, _ in in_edges], np.int64).reshape(-1, 2)
         base = np.array([w for _, w, _ in out_edges] + [w for _, w, _ in in_edges], float)
         counts = np.array([c for _, _, c in out_edges] + [c for _, _, c in in_edges], np.int32)
-        self.edges = np.vstack([self.edges, new])
+        self._gen += 1
         self.base = np.concatenate([self.base, base])
         self.count = np.concatenate([self.count, counts])
         self._w = np.concatenate([self._w, np.where(counts > 0, np.inf, base)])
+        self._pending = np.concatenate([self._pending, np.ones(len(new), bool)])
+        self._stamp = np.concatenate([self._stamp, np.full(len(new), self._gen, np.int64)])
+        self._n_pending += len(new)
         self.alive = np.append(self.alive, True)
-        self._pending = np.concatenate([self._pending, np.zeros(len(new), bool)])
-        self._stamp = np.concatenate([self._stamp, np.zeros(len(new), np.int64)])
-        self._di_stale = np.concatenate([self._di_stale, np.zeros(len(new), bool)])
+        self.edges = np.vstack([self.edges, new])  # a new array: snapshots keep the one they took
+        self._ops.append(("add", v, m0, m0 + len(out_edges), m0 + len(new)))
         self._csr_dirty = True
         return v, np.arange(m0, m0 + len(new))
 
     def remove_vertex(self, v: int) -> None:
-        with self._apsp_lock:
-            self._catch_up()
-            self.apsp.remove_vertex(v)
+        """Remove vertex ``v``: its edges become inf now (pending for the tables), its id stays reserved."""
+        if not (0 <= int(v) < self.n and self.alive[int(v)]):
+            raise ValueError(f"v: vertex {v} is not in the graph")
+        v = int(v)
+        touch = np.flatnonzero((self.edges[:, 0] == v) | (self.edges[:, 1] == v))
+        self._gen += 1
         self.alive[v] = False
-        touch = (self.edges[:, 0] == v) | (self.edges[:, 1] == v)
         self._w[touch] = np.inf
+        self._stamp[touch] = self._gen
+        self._pending[touch] = True
+        self._n_pending += len(touch)
+        self._ops.append(("remove", v, 0, 0, 0))
