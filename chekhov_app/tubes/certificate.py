@@ -45,6 +45,10 @@ from chekhov_app.tubes.tube import Certificate, failure_bound
 _LIMIT_RTOL = 1e-9
 _SEGMENT_TOL = 1e-9
 _CORRIDOR_SLACK_RAD = 1e-9
+_POSITION_TOL_RAD = 1e-9
+"""How far past a joint limit (and past the goal region, which is clipped at the limits) a reference may end or
+reach: a goal exactly on a limit (MotionBenchMaker's sit there) otherwise fails by float rounding alone (the composed
+jerk profile lands ~1e-16 rad out). 1 nrad is far below any plant's resolution, like the 1e-9 of the other limits."""
 """Added to the exact corridor: the worst vertex attains it, so rounding alone could put a sample outside."""
 
 
@@ -109,12 +113,12 @@ def _checks(seg, requested, q_b, goal_region: Region, limits: Limits, spec: Cert
     ext = segment_extremes(seg)
     checks = {
         "duration": dur_err <= spec.duration_tol_s,
-        "end_state": (end_err <= spec.end_tol) & goal_region.contains(end),
+        "end_state": (end_err <= spec.end_tol) & goal_region.contains(end, tol=_POSITION_TOL_RAD),
         "velocity": np.all(ext["velocity"] <= limits.velocity * (1 + _LIMIT_RTOL), axis=1),
         "acceleration": np.all(ext["acceleration"] <= limits.acceleration * (1 + _LIMIT_RTOL), axis=1),
         "jerk": np.all(ext["jerk"] <= limits.jerk * (1 + _LIMIT_RTOL), axis=1),
-        "position_limit": np.all((ext["position_min"] >= limits.position_lower)
-                                 & (ext["position_max"] <= limits.position_upper), axis=1),
+        "position_limit": np.all((ext["position_min"] >= limits.position_lower - _POSITION_TOL_RAD)
+                                 & (ext["position_max"] <= limits.position_upper + _POSITION_TOL_RAD), axis=1),
     }
     return checks, end_err, dur_err
 

@@ -17,7 +17,7 @@ import numba
 import numpy as np
 
 from chekhov_app.robot.limits import NDOF
-from chekhov_app.tubes.certificate import _CORRIDOR_SLACK_RAD, _LIMIT_RTOL, _SEGMENT_TOL
+from chekhov_app.tubes.certificate import _CORRIDOR_SLACK_RAD, _LIMIT_RTOL, _POSITION_TOL_RAD, _SEGMENT_TOL
 from chekhov_app.tubes.follower import _scalar_limits
 from chekhov_app.tubes.profiles import LINE_WIDTH, N_SEGMENTS, _evaluate, _extremes, _integrate, _ratio_at
 
@@ -377,7 +377,7 @@ def _check_references(ld, lj, res_dt, res_j, res_start, q_a, q_b, d, total, requ
             e = abs(x - q_b[c]) if c < NDOF else abs(x - 0.0)
             if c:
                 err = _np_max(err, e)
-            inside = inside and x >= goal[0, c] - 0.0 and x <= goal[1, c] + 0.0
+            inside = inside and x >= goal[0, c] - _POSITION_TOL_RAD and x <= goal[1, c] + _POSITION_TOL_RAD
         end_err[r] = err
         dur_err[r] = abs(total[r] - requested[r])
         flags[r, 0] = dur_err[r] <= dur_tol
@@ -388,7 +388,8 @@ def _check_references(ld, lj, res_dt, res_j, res_start, q_a, q_b, d, total, requ
             ok_v = ok_v and ext[e_row, 0] <= limits[0, i] * rtol
             ok_a = ok_a and ext[e_row, 1] <= limits[1, i] * rtol
             ok_j = ok_j and ext[e_row, 2] <= limits[2, i] * rtol
-            ok_p = ok_p and ext[e_row, 3] >= limits[3, i] and ext[e_row, 4] <= limits[4, i]
+            ok_p = (ok_p and ext[e_row, 3] >= limits[3, i] - _POSITION_TOL_RAD
+                    and ext[e_row, 4] <= limits[4, i] + _POSITION_TOL_RAD)
         flags[r, 2] = ok_v
         flags[r, 3] = ok_a
         flags[r, 4] = ok_j

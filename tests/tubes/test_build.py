@@ -213,3 +213,19 @@ def test_wam_model_energy_and_torque_headroom():
         q, qd, qdd = sample_reference(fast, np.linspace(0, fast.duration, 400))
         tau = np.array([robot.inverse_dynamics(q[i], qd[i], qdd[i]) for i in range(len(q))])
         assert np.all(np.abs(tau) < 0.6 * lim.torque)
+
+
+def test_a_goal_exactly_on_a_joint_limit_certifies(limits):
+    # MotionBenchMaker's goals sit on joint limits; the composed reference lands ~1e-16 rad past them, and before the
+    # 1 nrad position tolerance every such tube failed its position-limit / goal-region checks (0 of 30 here)
+    rng = np.random.default_rng(0)
+    lo, hi = limits.position_lower, limits.position_upper
+    for k in range(14):
+        j = k % 7
+        q_b = rng.uniform(lo + 0.6, hi - 0.6)
+        q_b[j] = hi[j] if k % 2 else lo[j]
+        q_a = q_b + rng.uniform(-0.2, 0.2, 7) * (np.arange(7) != j)
+        q_a[j] = q_b[j] + (-0.5 if k % 2 else 0.5)
+        tube = build_tube(q_a, q_b, limits, TubeSpec(), rng=k)
+        assert tube.valid, (k, tube.reason)
+        assert tube.goal_region.contains(np.concatenate([q_b, np.zeros(7)]))
