@@ -68,12 +68,16 @@ def test_random_obstacle_sequences_stay_exact(defer, table):
 
 @pytest.mark.parametrize("dense_fraction", [np.inf, 0.0])
 def test_vertex_add_and_remove(dense_fraction):
-    """A vertex change first brings the APSP up to date (from the dense table too) and works on it."""
+    """A vertex change is pending until the next restore takes it into the answering table (APSP or dense)."""
     rng, n, edges, w = _graph(2, 20)
     g = ReactiveGraph(n, edges, w, dense_fraction=dense_fraction)
     g.change(np.array([0, 1]), np.zeros(0, np.int64))
     v, ids = g.add_vertex([(3, 0.5, 0), (4, 0.2, 1)], [(3, 0.5, 0), (4, 0.2, 1)])
-    assert v == n and len(ids) == 4
+    assert v == n and len(ids) == 4 and g.pending
+    with pytest.raises(ValueError, match="parallel edges"):
+        g.add_vertex([(3, 0.5, 0), (3, 0.4, 0)], [])
+    with pytest.raises(ValueError, match="not in the graph"):
+        g.add_vertex([(n + 5, 0.5, 0)], [])
     cur = np.array(g.weights())
     assert np.isinf(cur[ids[1]]) and cur[ids[0]] == 0.5
     np.testing.assert_allclose(g.distances(), _oracle(n + 1, g.edges, cur), atol=1e-5)
