@@ -29,6 +29,7 @@ import argparse
 import csv
 import itertools
 import json
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -182,6 +183,7 @@ def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
 
     if problems < 1:
         raise ValueError(f"problems: the facade timing needs at least 1 problem (got {problems})")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     rng = np.random.default_rng(seed + 1)
     lo = np.asarray(scene.roadmap.workspace_lo, float)
     hi = np.asarray(scene.roadmap.workspace_hi, float)
@@ -221,7 +223,7 @@ def facade(scene, *, problems, seed, cache_dir, time_limit_s, size_m=0.3):
         raise AssertionError("facade: no first call timed")
     f = np.array([r["facade_s"] for r in rows])
     o = np.array([r["rrtc_s"] for r in rows])
-    out: dict[str, Any] = {"problems": len(rows), "nodes": n, "samples": scene.roadmap.samples, "build_s": build_s, "first_ms": first_s * 1e3,
+    out: dict[str, Any] = {"problems": len(rows), "load": load, "nodes": n, "samples": scene.roadmap.samples, "build_s": build_s, "first_ms": first_s * 1e3,
            "p50_ms": float(np.percentile(f, 50)) * 1e3, "p99_ms": float(np.percentile(f, 99)) * 1e3,
            "rrtc_p50_ms": float(np.percentile(o, 50)) * 1e3, "rrtc_p99_ms": float(np.percentile(o, 99)) * 1e3,
            "facade_solved": sum(r["facade_ok"] for r in rows), "rrtc_solved": sum(r["rrtc_ok"] for r in rows),
@@ -486,23 +488,7 @@ def write(rows, pred, info, summary, out: Path, stem: str, fac: dict | None = No
              "| target | measured | verdict |", "|---|---|---|"]
     lines += [f"| {t} | {m} | **{verdict(v)}** |" for t, m, v in goals]
     if fac:
-        lines += [f"| {label} | {got:.3g} | **{verdict(ok)}** (bound {op} {bound:g}) |"
-                  for label, got, bound, op, ok in fac["targets"]]
-        lines += ["", f"Facade ({fac['problems']} problems, README defaults: the scene's own roadmap, "
-                      f"{fac['samples']} samples, {fac['nodes']} nodes; a 0.3 m box moved then "
-                      f"`plan_route(shortcut=30)`): p50 {fac['p50_ms']:.2f} ms, p99 {fac['p99_ms']:.2f} ms, "
-                      f"solved {fac['facade_solved']}/{fac['problems']}; RRTConnect + simplify, same checker and "
-                      f"problems: p50 {fac['rrtc_p50_ms']:.2f} ms, p99 {fac['rrtc_p99_ms']:.2f} ms, solved "
-                      f"{fac['rrtc_solved']}/{fac['problems']}. Sources: "
-                      + ", ".join(f"{k} {v}" for k, v in sorted(fac["sources"].items()))
-                      + f". Workbench construction (cache load + warm-up) {fac['build_s']:.2f} s; first move + plan "
-                        f"after it {fac['first_ms']:.1f} ms."]
-        if "both_solved" in fac:
-            lines += ["", f"Over the {fac['both_solved']} problems both solved (no budget spent on a problem without a "
-                          f"free path): facade p50 {fac['both_p50_ms']:.2f} ms, p99 {fac['both_p99_ms']:.2f} ms; "
-                          f"RRTConnect + simplify p50 {fac['both_rrtc_p50_ms']:.2f} ms, p99 "
-                          f"{fac['both_rrtc_p99_ms']:.2f} ms (ratios {fac['both_p50_ms'] / fac['both_rrtc_p50_ms']:.2f}"
-                          f"x / {fac['both_p99_ms'] / fac['both_rrtc_p99_ms']:.2f}x)."]
+        lines += _facade_lines(fac)
     for kind, title in (("all", "All problems"), ("random", "Random node pairs with a box"),
                         ("pose", "Every ordered pose pair, no obstacles")):
         part = [x for x in summary if x["kind"] == kind]
@@ -533,6 +519,43 @@ def write(rows, pred, info, summary, out: Path, stem: str, fac: dict | None = No
     return out / f"{stem}.md"
 
 
+def _facade_lines(fac: dict) -> list[str]:
+    """The facade's target rows (``| target | measured | verdict |``) and its paragraphs."""
+    lines: list[str] = []
+    lines += [f"| {label} | {got:.3g} | **{verdict(ok)}** (bound {op} {bound:g}) |"
+              for label, got, bound, op, ok in fac["targets"]]
+    lines += ["", f"Facade ({fac['problems']} problems, README defaults: the scene's own roadmap, "
+                  f"{fac['samples']} samples, {fac['nodes']} nodes; a 0.3 m box moved then "
+                  f"`plan_route(shortcut=30)`): p50 {fac['p50_ms']:.2f} ms, p99 {fac['p99_ms']:.2f} ms, "
+                  f"solved {fac['facade_solved']}/{fac['problems']}; RRTConnect + simplify, same checker and "
+                  f"problems: p50 {fac['rrtc_p50_ms']:.2f} ms, p99 {fac['rrtc_p99_ms']:.2f} ms, solved "
+                  f"{fac['rrtc_solved']}/{fac['problems']}. Sources: "
+                  + ", ".join(f"{k} {v}" for k, v in sorted(fac["sources"].items()))
+                  + f". Workbench construction (cache load + warm-up) {fac['build_s']:.2f} s; first move + plan "
+                    f"after it {fac['first_ms']:.1f} ms."]
+    if "both_solved" in fac:
+        lines += ["", f"Over the {fac['both_solved']} problems both solved (no budget spent on a problem without a "
+                      f"free path): facade p50 {fac['both_p50_ms']:.2f} ms, p99 {fac['both_p99_ms']:.2f} ms; "
+                      f"RRTConnect + simplify p50 {fac['both_rrtc_p50_ms']:.2f} ms, p99 "
+                      f"{fac['both_rrtc_p99_ms']:.2f} ms (ratios {fac['both_p50_ms'] / fac['both_rrtc_p50_ms']:.2f}"
+                      f"x / {fac['both_p99_ms'] / fac['both_rrtc_p99_ms']:.2f}x)."]
+    return lines
+
+
+def write_facade(fac: dict, scene_name: str, out: Path) -> Path:
+    """``--facade-only``: the facade timing alone, to ``facade_<scene>.{json,md}`` (minutes, not Table 2's hour)."""
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"facade_{scene_name}"
+    (out / f"{stem}.json").write_text(json.dumps(fac, indent=1, default=float))
+    lines = [f"# Facade move + plan on {scene_name} ({fac['nodes']} nodes, {fac['samples']} samples: the shipped roadmap)",
+             "", f"Rerun: `chekhov bench table2 scenes/{scene_name}.toml --facade-only`. Wall clock on this shared "
+             f"2-core machine, one run (load average {fac.get('load', float('nan')):.1f} at the start); the ratios "
+             "are taken in the same run.", "", "| target | measured | verdict |", "|---|---|---|"]
+    lines += _facade_lines(fac)
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    return out / f"{stem}.md"
+
+
 def main(argv: list[str]) -> int:
     from ..cli import DEFAULT_SCENE
     from ..scene import load_scene
@@ -550,6 +573,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--planners", default=",".join(PLANNERS), help="OMPL planners to compare (comma-separated)")
     ap.add_argument("--pose-pairs", type=int, default=None, help="only the first N ordered pose pairs (default: all)")
     ap.add_argument("--facade", type=int, default=200, help="problems of the facade timing (0: skip it)")
+    ap.add_argument("--facade-only", action="store_true",
+                    help="only the facade timing, to facade_<scene>.{json,md} (skips Table 2's planner rows)")
     ap.add_argument("--facade-samples", type=int, default=None,
                     help="roadmap samples of the facade timing (default: the scene's own, as Workbench.from_scene "
                          "builds it)")
@@ -559,6 +584,14 @@ def main(argv: list[str]) -> int:
     shipped = load_scene(a.scene)
     if a.facade_samples is not None and a.facade_samples < 1:
         ap.error(f"--facade-samples: expected a number of samples >= 1 (got {a.facade_samples})")
+    if a.facade_only:
+        if a.facade < 1:
+            ap.error(f"--facade-only: needs --facade >= 1 problems (got {a.facade})")
+        fac_scene = shipped if a.facade_samples is None else replace(
+            shipped, roadmap=replace(shipped.roadmap, samples=a.facade_samples))
+        fac = facade(fac_scene, problems=a.facade, seed=a.seed, cache_dir=a.cache_dir, time_limit_s=a.time_limit)
+        print(write_facade(fac, shipped.name, a.out).read_text())
+        return 0
     samples, problems, repeats = (80, 8, 3) if a.quick else (a.samples, a.problems, a.repeats)
     scene = replace(shipped, roadmap=replace(shipped.roadmap, samples=samples))
     planners = tuple(p for p in a.planners.split(",") if p)

@@ -42,6 +42,13 @@ def test_table2_smoke(tmp_path, cache):
     assert md.index(table2.FLOWN) < md.index("RRTConnect + simplify") < md.index(table2.GRAPH)  # equal quality first
     with pytest.raises(SystemExit):
         table2.main([SCENE, "--planners", "RRT", "--out", str(tmp_path)])  # RRTConnect is the baseline: required
+    argv = [SCENE, "--facade-only", "--facade", "3", "--facade-samples", "60", "--cache-dir", str(cache), "--out",
+            str(tmp_path / "f")]
+    assert table2.main(argv) == 0
+    fac = json.loads((tmp_path / "f" / "facade_wam_table.json").read_text())
+    assert fac["problems"] == 3 and not (tmp_path / "f" / "table2_wam_table.json").exists()
+    assert "**met**" in (tmp_path / "f" / "facade_wam_table.md").read_text() or "**missed**" in (
+        tmp_path / "f" / "facade_wam_table.md").read_text()
 
 
 def test_table2_refuses_a_negative_facade_count(tmp_path, capsys):
