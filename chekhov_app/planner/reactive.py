@@ -38,6 +38,9 @@ Op = tuple[str, int, int, int, int]
 #: APSP (measured on the default roadmaps: past ~2 % of the edges the DI batch update is slower than recomputing
 #: the affected rows; docs/planner.md). The table stays dense until a small batch finds the DI store caught up.
 DENSE_FRACTION = 0.02
+#: The DI store's catch-up starts once no restore has run for this long [s]: while a box is dragged the dense table
+#: serves, and a 0.5-2.5 s DI update on the same two cores would only slow its repairs down.
+DI_QUIET_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,7 @@ class ReactiveGraph:
     """Directed graph over ``n`` vertices with base weights (inf = never usable, e.g. an invalid tube)."""
 
     def __init__(self, n: int, edges: np.ndarray, base_weights: np.ndarray, *, seed: int = 0,
-                 dense_fraction: float = DENSE_FRACTION):
+                 dense_fraction: float = DENSE_FRACTION, di_quiet_s: float = DI_QUIET_S):
         self.edges = np.asarray(edges, np.int64).reshape(-1, 2)
         self.base = np.asarray(base_weights, float).copy()
         self.count = np.zeros(len(self.edges), np.int32)
@@ -92,6 +95,9 @@ class ReactiveGraph:
         self._table_ops = 0  # how many of them the answering table has applied (set last, after the table changed)
         self._di_ops = 0  # how many the DI store has applied (it lags while the dense table answers)
         self._di_lock = threading.Lock()  # held by whoever updates the DI store while the dense table answers
+        self._di_worker: threading.Thread | None = None  # the DI store's sync, from its start to its very end
+        self._last_apply_t = 0.0  # perf_counter at the end of the last restore
+        self.di_quiet_s = float(di_quiet_s)
         self.di_synced_on: str | None = None  # the thread the DI store last caught up on (None: never needed to)
         # built now, so checkpoints (deep copies) share the immutable CSR and the per-target heuristics
         self._search = SinglePair(CSRGraph.from_edges(n, self.edges), self.base)
@@ -175,13 +181,14 @@ class ReactiveGraph:
             if small:  # small batches are back: the DI store catches up off this thread, for the next one
                 self._start_di_sync(weights.copy(), n, edges, n_ops)
         self._table_ops = n_ops
+        self._last_apply_t = time.perf_counter()
 
     # ------------------------------------------------------------------------------ the DI store's sync
 
     def _hand_back(self, weights: np.ndarray, n: int, edges: np.ndarray, n_ops: int) -> bool:
         """If the DI store is free and lags the snapshot by a small batch only, bring it there here and let it
         answer again (drop the dense table). Holds the APSP lock."""
-        if not self._di_lock.acquire(blocking=False):
+        if self.dynamic_busy or not self._di_lock.acquire(blocking=False):
             return False
         try:
             if self.apsp is None:
@@ -197,19 +204,26 @@ class ReactiveGraph:
             self._di_lock.release()
 
     def _start_di_sync(self, weights: np.ndarray, n: int, edges: np.ndarray, n_ops: int) -> None:
-        """Start the DI store's catch-up to the snapshot on a worker thread (nothing if one is running)."""
-        if not self._di_lock.acquire(blocking=False):
+        """Start the DI store's catch-up to the snapshot on a worker thread, to run once restores have been quiet
+        for ``di_quiet_s`` (nothing if one is scheduled). Holds the APSP lock, as every start and hand-back does, so
+        a hand-back never races a scheduled sync to an older snapshot."""
+        if self.dynamic_busy:
             return
 
         def run() -> None:
             try:
-                self._di_sync(weights, n, edges, n_ops)
-            except Exception:  # a failed sync leaves no half-updated store: the next one rebuilds it
-                self.apsp = None
+                while (wait := self._last_apply_t + self.di_quiet_s - time.perf_counter()) > 0:
+                    time.sleep(wait)
+                with self._di_lock:
+                    try:
+                        self._di_sync(weights, n, edges, n_ops)
+                    except Exception:  # a failed sync leaves no half-updated store: the next one rebuilds it
+                        self.apsp = None
             finally:
-                self._di_lock.release()
+                self._di_worker = None
 
-        threading.Thread(target=run, name="chekhov-di-sync", daemon=True).start()
+        self._di_worker = threading.Thread(target=run, name="chekhov-di-sync", daemon=True)
+        self._di_worker.start()
 
     def _di_sync(self, weights: np.ndarray, n: int, edges: np.ndarray, n_ops: int) -> None:
         """Bring the DI store to the snapshot: replay the vertex changes it missed, then one batch of the edges
@@ -245,6 +259,9 @@ class ReactiveGraph:
         that waits for it; the planner never needs it)."""
         with self._apsp_lock:
             self.restore()
+            worker = self._di_worker
+            if worker is not None:
+                worker.join()
             if self._dense is None:
                 return
             with self._di_lock:
@@ -253,11 +270,8 @@ class ReactiveGraph:
 
     @property
     def dynamic_busy(self) -> bool:
-        """True while the DI store's sync runs on its worker."""
-        if self._di_lock.acquire(blocking=False):
-            self._di_lock.release()
-            return False
-        return True
+        """True from the start of the DI store's sync on its worker (its quiet wait included) to its end."""
+        return self._di_worker is not None
 
     def _table(self):
         """What answers lookups while nothing is pending: the dense table when it is current, else the APSP."""
@@ -301,6 +315,8 @@ class ReactiveGraph:
                         v = threading.RLock()
                     elif k == "_di_lock":
                         v = threading.Lock()
+                    elif k == "_di_worker":  # a copy has no thread of its own until it starts one
+                        v = None
                     elif k == "apsp" and not di_free:  # mid-sync: the copy rebuilds its own when it needs one
                         v = None
                     else:

@@ -76,8 +76,9 @@ def test_vertex_changes_after_a_large_batch_never_wait_for_the_dynamic_store():
             done, (c, _) = _returns(g.shortest, s, t)
             assert done and c == pytest.approx(ref[s, t], abs=1e-9)
         done, _ = _returns(g.restore)  # the vertex goes into the dense table; the sync cannot start (lock held)
-        assert done and g.dense and not g.pending
+        assert done and g.dense and not g.pending and g.dynamic_busy  # the sync is scheduled, to this snapshot
         assert np.array_equal(g.distances(), ref)  # the dense table is exact: equal to scipy, not just close
+        ref_sync = ref
         assert g.apsp.n == di_n
         done, cp = _returns(copy.deepcopy, g)  # a checkpoint does not wait for the sync either
         assert done and cp.apsp is None and np.array_equal(cp.distances(), ref)
@@ -86,19 +87,19 @@ def test_vertex_changes_after_a_large_batch_never_wait_for_the_dynamic_store():
     finally:
         g._di_lock.release()
 
-    g.restore()  # a small batch (vertex 4's edges): repaired in the dense table, the sync starts on its worker
+    g.restore()  # a small batch (vertex 4's edges): repaired in the dense table (the sync is already scheduled)
     cur = np.asarray(g.weights())
     ref = _oracle(g.n, g.edges, cur)
     alive = np.flatnonzero(g.alive)
     assert g.dense and np.array_equal(g.distances()[np.ix_(alive, alive)], ref[np.ix_(alive, alive)])
     _wait_dynamic(g)
     assert g.di_synced_on == "chekhov-di-sync"  # caught up on the worker, not on this thread
-    assert g.apsp.n == n + 1 and not g.apsp.alive[4]
-    np.testing.assert_allclose(g.apsp.distances()[np.ix_(alive, alive)], ref[np.ix_(alive, alive)], atol=1e-5)
+    assert g.apsp.n == n + 1 and g.apsp.alive[4]  # at the snapshot it was given, before the removal
+    np.testing.assert_allclose(g.apsp.distances(), ref_sync, atol=1e-5)
     e = int(np.flatnonzero(np.isfinite(cur))[0])
     g.change(np.array([e]), np.zeros(0, np.int64))
-    g.restore()  # small, and the DI store is only this batch behind: it answers again
-    assert not g.dense
+    g.restore()  # small, and the DI store is only 9 edges behind (the removal, this one): it takes them and answers
+    assert not g.dense and not g.apsp.alive[4]
     cur = np.asarray(g.weights())
     ref = _oracle(g.n, g.edges, cur)
     np.testing.assert_allclose(g.distances()[np.ix_(alive, alive)], ref[np.ix_(alive, alive)], atol=1e-5)
@@ -115,7 +116,7 @@ def test_random_interleavings_from_two_threads_stay_exact(seed):
     end both tables equal it on the final weights."""
     rng, pts, edges, w = _graph(10 + seed)
     n0 = len(pts)
-    g = ReactiveGraph(n0, edges, w, dense_fraction=0.05)
+    g = ReactiveGraph(n0, edges, w, dense_fraction=0.05, di_quiet_s=0.0 if seed == 0 else 0.002)
     lock = threading.Lock()
     stop = threading.Event()
     errors: list[BaseException] = []
