@@ -158,14 +158,17 @@ class World:
         """The validity checker with the current obstacles (updated lazily: an obstacle event does not wait for it).
         Call under the lock."""
         if self._dirty:
-            have = set(self._checker.movable)
+            have = self._checker.movable
             for name in sorted(self._dirty):
                 box = self._obstacles.get(name)
                 if box is None:
                     if name in have:
                         self._checker.remove_obstacle(name)
-                elif name in have:
+                elif name in have and tuple(have[name].size) == tuple(box.size):
                     self._checker.move_obstacle(name, box.position, box.wxyz)
+                elif name in have:  # resized (a moving box's sweep): the checker's shape must change with it
+                    self._checker.remove_obstacle(name)
+                    self._checker.add_obstacle(box)
                 else:
                     self._checker.add_obstacle(box)
             self._dirty.clear()

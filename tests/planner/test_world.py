@@ -187,3 +187,14 @@ def test_a_plan_the_world_invalidated_while_it_was_computed_is_planned_again(wb)
         else:
             S = segment_samples(plan.waypoints[k], plan.waypoints[k + 1], wb.resolution_rad)
             assert wb.segment_clear(S, from_start=k == 0), f"local segment {k} is not clear"
+
+
+def test_a_resized_box_is_checked_at_its_new_size(wb):
+    """``move_obstacle(size=)`` (a moving box planned around as its sweep) must resize the validity checker's box
+    too (the code before moved it and kept the old size: a configuration inside the sweep counted as valid)."""
+    q = wb.home_q
+    tool = wb.robot.fk(q)[:3, 3]
+    wb.add_obstacle(Box("g", (0.04, 0.04, 0.04), tuple(tool + np.array([0.0, 0.0, 0.45]))))
+    assert wb.is_valid(q)
+    wb.move_obstacle("g", tuple(tool + np.array([0.0, 0.0, 0.45])), size=(1.2, 1.2, 1.2))  # now it holds the tool
+    assert not wb.is_valid(q)
