@@ -12,6 +12,7 @@ process pools and dask can ship it.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -155,8 +156,36 @@ def build_tube(q_a, q_b, limits: Limits, spec: TubeSpec | None = None, *,
     An edge whose certificate fails is returned with ``valid=False`` and a ``reason``; bad input
     (shape, non-finite, outside the joint limits, q_a == q_b) raises ValueError naming the argument.
     ``energy`` is NaN unless ``inverse_dynamics`` is given.
+
+    Near a joint limit (an end within ``NEAR_LIMIT_RAD``), a failed certificate is tried again with D's lower end
+    raised by ``SLOWER_S`` in turn (``DurationPolicy.margin_s``): at the shortest durations the line reaches the limit
+    while the residual from R_i's corners has not settled yet, and a slower tube is certified for its own, later D.
     """
-    return _builder.builder_for(limits, spec).build(q_a, q_b, rng=rng, inverse_dynamics=inverse_dynamics)
+    builder = _builder.builder_for(limits, spec)
+    tube = builder.build(q_a, q_b, rng=rng, inverse_dynamics=inverse_dynamics)
+    if tube.valid or _limit_gap(tube, limits) > NEAR_LIMIT_RAD:
+        return tube
+    spec = builder.spec
+    for extra in SLOWER_S:
+        slower = replace(spec, durations=replace(spec.durations, margin_s=spec.durations.margin_s + extra))
+        retry = _builder.builder_for(limits, slower).build(q_a, q_b, rng=rng, inverse_dynamics=inverse_dynamics)
+        if retry.valid:
+            return retry
+    return tube
+
+
+#: How close to a joint limit an edge's end must be for ``build_tube`` to retry a failed certificate slower.
+NEAR_LIMIT_RAD = 0.15
+#: The extra seconds on D's lower end it tries, in turn. On the Panda's limits, the last 0.1 rad into a goal on a
+#: limit: 7 of 40 MotionBenchMaker goals certify at once, 21 / 24 / 27 / 29 with these (docs/robots.md); the rest
+#: start from R_i corners moving outward faster than the residual can stop inside the limit, at any duration.
+SLOWER_S = (0.25, 0.5, 1.0, 2.0)
+
+
+def _limit_gap(tube: FlowTube, limits: Limits) -> float:
+    """The smallest distance of the tube's ends from a joint limit."""
+    ends = np.stack([tube.q_a, tube.q_b])
+    return float(np.min(np.minimum(ends - limits.position_lower, limits.position_upper - ends)))
 
 
 def build_tube_chunk(payload: dict) -> dict[str, np.ndarray]:

@@ -229,3 +229,37 @@ def test_a_goal_exactly_on_a_joint_limit_certifies(limits):
         tube = build_tube(q_a, q_b, limits, TubeSpec(), rng=k)
         assert tube.valid, (k, tube.reason)
         assert tube.goal_region.contains(np.concatenate([q_b, np.zeros(7)]))
+
+
+def test_near_a_limit_a_failed_tube_is_certified_slower():
+    # the Panda's low jerk limits: the last 0.1 rad into a goal on a limit fails at its shortest durations (the line
+    # reaches the limit before the residual from R_i's corners settles); build_tube retries with D raised
+    import importlib.metadata as md
+
+    try:
+        md.distribution("example-robot-data")
+    except md.PackageNotFoundError:
+        pytest.skip("needs the optional 'robots' extra (example-robot-data)")
+    from chekhov_app.robot.description import describe
+    from chekhov_app.tubes import builder as tube_builder
+
+    lim = describe("panda").limits
+    rng = np.random.default_rng(2)
+    lo, hi = lim.position_lower, lim.position_upper
+    once = slower = 0
+    for k in range(40):
+        q_b = rng.uniform(lo + 0.3, hi - 0.3)
+        j = k % 7
+        q_b[j] = hi[j] if k % 2 else lo[j]
+        d = rng.normal(size=7)
+        d[j] = -abs(d[j]) if k % 2 else abs(d[j])
+        q_a = np.clip(q_b + 0.1 * d / np.linalg.norm(d), lo, hi)
+        first = tube_builder.builder_for(lim).build(q_a, q_b, rng=k)
+        tube = build_tube(q_a, q_b, lim, rng=k)
+        once += first.valid
+        if first.valid:
+            assert tube.duration_bounds == first.duration_bounds  # a valid tube is never rebuilt
+        elif tube.valid:
+            slower += 1
+            assert tube.duration_bounds[0] >= first.duration_bounds[0] + 0.25 - 1e-9
+    assert slower >= 3 and once <= 2, (once, slower)  # measured: 1 at once, 4 more slower

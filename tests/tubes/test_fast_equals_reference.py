@@ -90,7 +90,8 @@ def check_equal(n_default: int, n_variant: int, seed: int, fallbacks) -> None:
         q_a, q_b = segments(limits, n, rng)
         follower = follower_for(limits, _settings(limits, spec))
         for i in range(n):
-            fast = build_tube(q_a[i], q_b[i], limits, spec, rng=[seed, v, i])
+            # the builder itself: build_tube may also retry a failed tube near a limit slower (test_build.py)
+            fast = builder_module.builder_for(limits, spec).build(q_a[i], q_b[i], rng=[seed, v, i])
             ref = _build_reference(follower, q_a[i].copy(), q_b[i].copy(), limits, spec,
                                    np.random.default_rng([seed, v, i]), None)
             total += 1
@@ -120,7 +121,7 @@ def test_caller_generator_ends_in_the_reference_state():
         if i % 2:  # leave a buffered 32-bit word in the generator
             g_fast.integers(0, 2, size=3)
             g_ref.integers(0, 2, size=3)
-        fast = build_tube(q_a[i], q_b[i], BASE, rng=g_fast)
+        fast = builder_module.builder_for(BASE).build(q_a[i], q_b[i], rng=g_fast)
         ref = _build_reference(follower, q_a[i].copy(), q_b[i].copy(), BASE, TubeSpec(), g_ref, None)
         assert not differing_fields(fast, ref)
         assert g_fast.bit_generator.state == g_ref.bit_generator.state
@@ -137,7 +138,7 @@ def test_a_fallback_is_the_reference_tube(fallbacks):
     follower = follower_for(BASE, TubeSpec())
     for i in range(3):
         g_fast, g_ref = np.random.default_rng(i), np.random.default_rng(i)
-        fast = build_tube(q_a[i], q_b[i], BASE, rng=g_fast, inverse_dynamics=failing_dynamics)
+        fast = builder_module.builder_for(BASE).build(q_a[i], q_b[i], rng=g_fast, inverse_dynamics=failing_dynamics)
         ref = _build_reference(follower, q_a[i].copy(), q_b[i].copy(), BASE, TubeSpec(), g_ref, failing_dynamics)
         assert not fast.valid and fast.reason.startswith("no reference")
         assert not differing_fields(fast, ref)
