@@ -60,6 +60,7 @@ CONTROL_DT_S = 0.001
 SHORTCUT_TRIES = 30  # per plan: ~3 ms on the default scene, motions 1.5-3.5x faster than rest at every node
 MONITOR_HOLDOFF_S = 0.05  # hysteresis: at most one escalation per 50 ms
 RETRY_S = 0.25  # retry period while stopped without a plan (first, and the least between two tries)
+_RETRYING = (Mode.STOPPED, Mode.RETREATING)  # the modes whose ``step`` retries planning at its retry time
 THRASH_COUNT = 10  # this many escalations within THRASH_WINDOW_S: the arm is held, stop instead of fighting
 THRASH_WINDOW_S = 1.0
 HELD_SATURATED_CYCLES = 300  # 0.3 s of unbroken torque saturation: held or pinned as well
@@ -819,6 +820,28 @@ class Executive:
         self._ref = self._brake_gen.brake(est.q, est.qd, acceleration=BRAKE_TORQUE_SHARE * self._tau_max / inertia)
         self._ref_t0 = now
         self._sample_ref()
+
+    # ------------------------------------------------------------------------------- retries taken by the caller
+    # A front that plans on another thread (the UI's replanner) takes the stopped executive's retries out of
+    # ``step``, which runs on the sim thread under its lock (``Session.defer_retries``).
+
+    def retry_due(self, now: float) -> bool:
+        """Stopped or retreating, with a retry due at ``now``: ``step`` would plan here."""
+        return self._mode in _RETRYING and self._retry_at <= now
+
+    def take_retry(self) -> None:
+        """The caller plans this retry itself (``retry``): ``step`` will not, until ``retry_settled``."""
+        self._retry_at = math.inf
+
+    def retry(self, now: float, est: Estimate) -> None:
+        """The retry ``step`` would have made: plan from ``est``; a plan resumes the task, none backs the period off."""
+        if self._mode in _RETRYING:
+            self._try_resume(now, est)
+
+    def retry_settled(self, now: float) -> None:
+        """A taken retry ended without deciding (dropped, superseded): ``step`` retries again, RETRY_S from now."""
+        if self._mode in _RETRYING and self._retry_at == math.inf:
+            self._retry_at = now + RETRY_S
 
     def _try_resume(self, now: float, est: Estimate) -> None:
         """Retry while stopped: every RETRY_S at first, backing off to RETRY_MAX_S while nothing changes

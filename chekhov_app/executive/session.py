@@ -20,7 +20,6 @@ plan call names its start.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +27,7 @@ import numpy as np
 
 from ..scene.disturbance import (Delay, Disturbance, Freeze, GoalChange, ModelError, Noise, ObstacleAdd,
                                  ObstacleMove, ObstacleRemove, Push)
-from .executive import RETRY_S, Dynamics, Executive, ExecutiveWorld, RunLog
+from .executive import Dynamics, Executive, ExecutiveWorld, RunLog
 from .modes import Mode
 
 if TYPE_CHECKING:
@@ -47,7 +46,6 @@ OBSTACLE_EVERY = 20  # control cycles between obstacle pose reports to the plann
 #: goes next (the shipped obstacle_cross carries a parcel into the arm's retreat that way). About the time a stop
 #: and a replan take at the WAM's limits.
 PREDICT_S = 0.5
-_RETRYING = (Mode.STOPPED, Mode.RETREATING)  # the modes whose ``step`` retries planning at ``_retry_at``
 
 
 @dataclass(frozen=True)
@@ -140,8 +138,8 @@ class Session:
         for _ in range(n):
             if self._moving and log.cycles % OBSTACLE_EVERY == 0:
                 self._sync_moving()
-            if defer and ex._retry_at <= plant.t and ex._mode in _RETRYING:
-                ex._retry_at = math.inf  # the executive's own retry in ``step`` would plan here: the caller's now
+            if defer and ex.retry_due(plant.t):
+                ex.take_retry()  # the executive's own retry in ``step`` would plan here: the caller's now
                 self.retry_due = True
             step()
 
@@ -150,14 +148,14 @@ class Session:
         is now, as its own step would have (a plan resumes the task; none backs the period off)."""
         self.retry_due = False
         ex = self.ex
-        if ex is not None and ex._mode in _RETRYING:
-            ex._try_resume(self.plant.t, ex.estimator.estimate)
+        if ex is not None:
+            ex.retry(self.plant.t, ex.estimator.estimate)
 
     def retry_settled(self) -> None:
         """A deferred retry ended without the executive deciding (dropped, superseded): it retries again as usual."""
         ex = self.ex
-        if ex is not None and ex._mode in _RETRYING and ex._retry_at == math.inf:
-            ex._retry_at = self.plant.t + RETRY_S
+        if ex is not None:
+            ex.retry_settled(self.plant.t)
 
     def handle(self, event: Disturbance, *, origin: str = "scenario") -> Handled:
         """Act on one disturbance now (its ``at_s`` is the caller's business); logged as ``origin:kind``."""
