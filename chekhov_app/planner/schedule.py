@@ -253,7 +253,7 @@ class Windows:
 
 
 def _names(value: object) -> tuple[str, ...]:
-    if value == ():
+    if type(value) is tuple and not value:  # the common case (no names); an array must not be compared to ()
         return ()
     if isinstance(value, (str, bytes, Mapping)):  # iterable, but of characters or keys ({} would be no names)
         raise ValueError(f"windows.names: expected a sequence of names (Windows.from_mapping takes a mapping), "

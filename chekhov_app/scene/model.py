@@ -546,8 +546,10 @@ class Scene:
             present = {b.name for b in self.movable}
             for j, d in enumerate(s.disturbances):
                 dat = f"{at}.disturbance[{j}]"
-                if isinstance(d, Push):  # bounds from this scene's robot (its torque limits)
-                    check_push(d, self.robot.limits.torque, dat)
+                if isinstance(d, Push):  # bounds from this scene's robot: its motors, not a tightened setting
+                    robot = self.robot
+                    motors = robot.limits if "torque" in robot.unknown_limits else robot.hardware_limits
+                    check_push(d, motors.torque, dat)
                 elif isinstance(d, GoalChange):
                     if d.goal >= len(task.goals):
                         c.fail(f"{dat}.goal", f"{d.goal} is not a goal index of task \"{task.name}\" (0..{len(task.goals) - 1})")

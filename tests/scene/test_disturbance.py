@@ -113,10 +113,12 @@ def test_push_bounds_come_from_the_scenes_robot():
                                "exceeds 24 N m (twice the J5 motor's 12 N m) ([0.0, 17.0, 17.0])")
     with pytest.raises(SceneError, match=r"torque_nm\[2\]: 200.0 is outside \[-174, 174\]"):
         scene_from_toml(PANDA + "link = 2\nforce_n = [0.0, 0.0, 0.0]\ntorque_nm = [0.0, 0.0, 200.0]\n", file="p.toml")
-    # a scene that tightens its robot's torque limits tightens its pushes with them
+    # tightening the robot's torque limits (a controller setting) does not change how hard the world may shove it:
+    # the bound is the motors' hardware torque (the hardening fuzz holds valid scenes to this)
     tight = PANDA.replace('model = "panda"\n', 'model = "panda"\n[robot.limits]\ntorque = [87.0, 87.0, 87.0, 87.0, 6.0, 12.0, 12.0]\n')
-    with pytest.raises(SceneError, match=r"torque_nm\[2\]: 20.0 is outside \[-12, 12\]"):
-        scene_from_toml(tight + push, file="p.toml")
+    assert scene_from_toml(tight + push, file="p.toml").scenarios[0].disturbances[0].torque_nm == (0.0, 0.0, 20.0)
+    with pytest.raises(SceneError, match=r"torque_nm\[2\]: 30.0 is outside \[-24, 24\]"):
+        scene_from_toml(tight + push.replace("20.0]", "30.0]"), file="p.toml")
 
 
 def test_a_push_outside_a_scene_is_held_to_the_formats_ceiling():
