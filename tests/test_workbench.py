@@ -308,3 +308,19 @@ def test_background_restore_under_events_and_plans_from_two_threads(compiled):
     n = len(wb.nodes)
     np.testing.assert_allclose(D, dijkstra(csr_matrix((w[f], (wb.edges[f, 0], wb.edges[f, 1])), shape=(n, n))),
                                atol=1e-4)
+
+
+def test_a_pose_added_or_removed_is_taken_into_the_all_pairs_table_without_an_obstacle_event(compiled, tmp_path):
+    # a vertex change only marks its edges pending; before World.schedule_restore nothing started the background
+    # restore after it, so lookups stayed on the single-pair search until the next obstacle event
+    import time
+
+    scene, _, rm = compiled
+    wb = Workbench(replace(scene, path=tmp_path / "s.toml"), roadmap=rm)  # the default: background restore
+    q = wb.nodes[wb.node_names["ready"]] + np.array([0.05, -0.05, 0.05, 0.0, 0.05, 0.0, 0.05])
+    for change in (lambda: wb.add_pose("new_pose", q), lambda: wb.remove_pose("new_pose")):
+        change()
+        deadline = time.monotonic() + 30.0  # a generous smoke bound: the restore of one vertex takes milliseconds
+        while wb.graph.pending and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not wb.graph.pending

@@ -401,6 +401,7 @@ class RoutePlanner:
         self.learned.remove(v)
         for e in np.flatnonzero((live.graph.edges[:, 0] == v) | (live.graph.edges[:, 1] == v)):
             live.extra.drop(int(e))
+        self._world.forget_node(v)  # not an end of the active pair any more; the all-pairs table takes it in
 
     def _nearest_links(self, q: np.ndarray, k: int, *, skip: set) -> dict[int, tuple]:
         """Links to up to ``k`` nearest live nodes whose straight motion is free in the static scene and whose

@@ -265,6 +265,7 @@ class World:
             hit = [int(e) for e in ids if self.collides(box, samples_of(int(e))).any()]
             if hit:
                 self.blocked_by[name] = np.union1d(self.blocked_by[name], hit)
+        self.schedule_restore()  # the new vertex's edges are pending
 
     # ------------------------------------------------------------------ changes
 
@@ -363,13 +364,8 @@ class World:
             cost, edges = graph.shortest(*self.active)
             path = self._live.path_nodes(self.active[0], edges) if math.isfinite(cost) else []
         t2 = time.perf_counter()
-        restore = None
         self._last_event_t = time.perf_counter()
-        if self.restore_mode == RestoreMode.INLINE:
-            restore = graph.restore()
-        elif self.restore_mode == RestoreMode.BACKGROUND and graph.pending and not self._restoring:
-            self._restoring = True
-            threading.Thread(target=self._restore_loop, name="chekhov-restore", daemon=True).start()
+        restore = self.schedule_restore()
         self._seq += 1
         self.last_report = UpdateReport(self._seq, str(event), name, delta.blocked, delta.freed, t1 - t0, t2 - t1,
                                         restore, path, cost, candidates)
@@ -384,9 +380,23 @@ class World:
             self.active = (self._live.node_id(start, "start"), self._live.node_id(goal, "goal"))
 
     def forget_node(self, v: int) -> None:
-        """A removed vertex is no longer the active pair's end."""
+        """A removed vertex is no longer the active pair's end; the all-pairs table takes its removal in."""
         if self.active is not None and v in self.active:
             self.active = None
+        self.schedule_restore()
+
+    def schedule_restore(self) -> float | None:
+        """After a change of the graph (an obstacle event, a vertex added or removed): the all-pairs restore, in the
+        call (``RestoreMode.INLINE``, its seconds) or on the background worker. A vertex change only marks its edges
+        pending, so without this the lookups would stay on the single-pair search until the next obstacle event.
+        Call under the lock."""
+        graph = self._live.graph
+        if self.restore_mode == RestoreMode.INLINE:
+            return graph.restore()
+        if self.restore_mode == RestoreMode.BACKGROUND and graph.pending and not self._restoring:
+            self._restoring = True
+            threading.Thread(target=self._restore_loop, name="chekhov-restore", daemon=True).start()
+        return None
 
     def restore_all_pairs(self) -> float:
         """Bring the all-pairs table up to date now (waiting for a background restore first); returns the seconds of
