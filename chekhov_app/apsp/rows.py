@@ -24,6 +24,8 @@ import numba as nb
 import numpy as np
 from numba import prange
 
+from .heap import pop, push
+
 #: A row whose weight rises affect more than this fraction of its vertices is recomputed from scratch: the repair
 #: then scans the in-edges of almost every vertex and runs a Dijkstra over them anyway.
 FULL_FRACTION = 0.8
@@ -37,50 +39,11 @@ FALL_FRESH_FRACTION = 0.3
 
 
 @nb.njit(cache=True, nogil=True)
-def _push(hd, hv, size, d, v):
-    i = size
-    while i > 0:
-        par = (i - 1) >> 1
-        if hd[par] <= d:
-            break
-        hd[i] = hd[par]
-        hv[i] = hv[par]
-        i = par
-    hd[i] = d
-    hv[i] = v
-
-
-@nb.njit(cache=True, nogil=True)
-def _pop(hd, hv, size):
-    """Remove the root of a heap of ``size`` entries; returns it (the heap then has size - 1)."""
-    d0 = hd[0]
-    v0 = hv[0]
-    size -= 1
-    ld = hd[size]
-    lv = hv[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and hd[c + 1] < hd[c]:
-            c += 1
-        if hd[c] >= ld:
-            break
-        hd[i] = hd[c]
-        hv[i] = hv[c]
-        i = c
-    hd[i] = ld
-    hv[i] = lv
-    return d0, v0
-
-
-@nb.njit(cache=True, nogil=True)
 def _settle(indptr, heads, eids, w, D, P, hd, hv, size):
     """Dijkstra from the entries already in the heap over the row ``D`` / ``P`` (strict improvements only), on a
     CSR that holds the finite edges of ``w`` only."""
     while size > 0:
-        d, u = _pop(hd, hv, size)
+        d, u = pop(hd, hv, size)
         size -= 1
         if d > D[u]:
             continue
@@ -91,7 +54,7 @@ def _settle(indptr, heads, eids, w, D, P, hd, hv, size):
             if nd < D[v]:
                 D[v] = nd
                 P[v] = e
-                _push(hd, hv, size, nd, v)
+                push(hd, hv, size, nd, v)
                 size += 1
 
 
@@ -162,7 +125,7 @@ def _repair_row(mid_ptr, mid_heads, mid_eids, in_ptr, in_tails, in_eids, new_ptr
             if pe >= 0:
                 D[v] = best
                 P[v] = pe
-                _push(hd, hv, size, best, v)
+                push(hd, hv, size, best, v)
                 size += 1
         _settle(mid_ptr, mid_heads, mid_eids, w_mid, D, P, hd, hv, size)
         done = 1
@@ -186,7 +149,7 @@ def _repair_row(mid_ptr, mid_heads, mid_eids, in_ptr, in_tails, in_eids, new_ptr
         if nd < D[b]:
             D[b] = nd
             P[b] = e
-            _push(hd, hv, size, nd, b)
+            push(hd, hv, size, nd, b)
             size += 1
     if size:
         _settle(new_ptr, new_heads, new_eids, w_new, D, P, hd, hv, size)

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from ..apsp.heap import push, sift_down
+
 HEURISTIC_SLACK = 1e-9
 """Relative shrink of the heuristic; far above float rounding of a path sum (~n * 1e-16), far below any detour."""
 MAX_TARGETS = 32
@@ -67,40 +69,6 @@ class CSRGraph:
 
 
 @nb.njit(cache=True, nogil=True)
-def _sift_down(heap_d, heap_v, size):
-    """Remove the root: move the last element down from it (binary min-heap on heap_d)."""
-    ld, lv = heap_d[size], heap_v[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and heap_d[c + 1] < heap_d[c]:
-            c += 1
-        if heap_d[c] >= ld:
-            break
-        heap_d[i] = heap_d[c]
-        heap_v[i] = heap_v[c]
-        i = c
-    heap_d[i] = ld
-    heap_v[i] = lv
-
-
-@nb.njit(cache=True, nogil=True)
-def _push(heap_d, heap_v, size, key, v):
-    i = size
-    while i > 0:
-        p = (i - 1) // 2
-        if heap_d[p] <= key:
-            break
-        heap_d[i] = heap_d[p]
-        heap_v[i] = heap_v[p]
-        i = p
-    heap_d[i] = key
-    heap_v[i] = v
-
-
-@nb.njit(cache=True, nogil=True)
 def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap_d, heap_v):
     """A* (Dijkstra when h is all zero) with an admissible h; inf h prunes. Returns the cost, +inf if none.
 
@@ -122,7 +90,7 @@ def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap
         u = heap_v[0]
         size -= 1
         if size > 0:
-            _sift_down(heap_d, heap_v, size)
+            sift_down(heap_d, heap_v, size)
         d = dist[u]
         if f > d + h[u]:
             continue  # stale: u was reached more cheaply since
@@ -142,7 +110,7 @@ def _astar(indptr, heads, edge_ids, weights, h, source, target, dist, pred, heap
                 pred[v] = edge_ids[k]
                 if size == heap_d.size:
                     return -1.0
-                _push(heap_d, heap_v, size, nd + hv, v)
+                push(heap_d, heap_v, size, nd + hv, v)
                 size += 1
     return np.inf
 
@@ -162,7 +130,7 @@ def _to_target(in_indptr, in_tails, in_edge_ids, weights, target, slack, out, he
         u = heap_v[0]
         size -= 1
         if size > 0:
-            _sift_down(heap_d, heap_v, size)
+            sift_down(heap_d, heap_v, size)
         if d > out[u]:
             continue
         for k in range(in_indptr[u], in_indptr[u + 1]):
@@ -173,7 +141,7 @@ def _to_target(in_indptr, in_tails, in_edge_ids, weights, target, slack, out, he
             nd = d + w
             if nd < out[v]:
                 out[v] = nd
-                _push(heap_d, heap_v, size, nd, v)
+                push(heap_d, heap_v, size, nd, v)
                 size += 1
     for v in range(n):
         out[v] *= 1.0 - slack
@@ -193,7 +161,7 @@ def _many(indptr, heads, edge_ids, weights, src, src_cost, exit_cost, dist, pred
         v = src[i]
         if src_cost[i] < dist[v]:
             dist[v] = src_cost[i]
-            _push(heap_d, heap_v, size, src_cost[i], v)
+            push(heap_d, heap_v, size, src_cost[i], v)
             size += 1
     best, end = np.inf, -1
     while size > 0:
@@ -201,7 +169,7 @@ def _many(indptr, heads, edge_ids, weights, src, src_cost, exit_cost, dist, pred
         u = heap_v[0]
         size -= 1
         if size > 0:
-            _sift_down(heap_d, heap_v, size)
+            sift_down(heap_d, heap_v, size)
         if d > dist[u]:
             continue
         if d >= best:
@@ -220,7 +188,7 @@ def _many(indptr, heads, edge_ids, weights, src, src_cost, exit_cost, dist, pred
                 pred[v] = edge_ids[k]
                 if size == heap_d.size:
                     return -1.0, -1
-                _push(heap_d, heap_v, size, nd, v)
+                push(heap_d, heap_v, size, nd, v)
                 size += 1
     return best, end
 
