@@ -5,6 +5,7 @@ cache key leaves scenarios out), so each run starts from the cache as a user's s
 """
 
 import argparse
+import copy
 import json
 import shutil
 from dataclasses import replace
@@ -97,12 +98,17 @@ def _injected_wrench():
     push = Push(at_s=0.5, link=7, force_n=(0.0, 0.0, 0.0))
     for name, value in (("force_n", (2000.0,) * 3), ("torque_nm", (500.0,) * 3), ("duration_s", 10.0)):
         object.__setattr__(push, name, value)
-    scene = load_scene(SCENE)
-    return replace(scene, scenarios=(*scene.scenarios, Scenario("wrench", "pick_and_place", "", (push,))))
+    scene = copy.copy(load_scene(SCENE))  # not ``replace``: the scene's own check refuses the push too (its motors)
+    object.__setattr__(scene, "scenarios", (*scene.scenarios, Scenario("wrench", "pick_and_place", "", (push,))))
+    return scene
 
 
-def test_a_failure_inside_a_run_still_writes_the_report_and_exits_non_zero():
-    """Through the CLI's run path (``execute``, given the scene: no scene file can hold this push any more)."""
+def test_a_failure_inside_a_run_still_writes_the_report_and_exits_non_zero(monkeypatch):
+    """Through the CLI's run path (``execute``, given the scene: no scene file can hold this push any more, and the
+    scene's own check of a push against the robot's motors is switched off so the run meets it)."""
+    import chekhov_app.scene.model as scene_model
+
+    monkeypatch.setattr(scene_model, "check_push", lambda *args: None)
     args = argparse.Namespace(scene=SCENE, scenario="wrench", headless=True, trace=False, plot=None, report=None)
     r, _, code = execute(args, scene=_injected_wrench())
     assert code == RunExit.ERROR
