@@ -18,6 +18,7 @@ import numpy as np
 
 from chekhov_app.robot.limits import NDOF
 from chekhov_app.tubes.certificate import _CORRIDOR_SLACK_RAD, _LIMIT_RTOL, _POSITION_TOL_RAD, _SEGMENT_TOL
+from chekhov_app.tubes.regions import NEAR_LIMIT_RAD
 from chekhov_app.tubes.follower import _scalar_limits
 from chekhov_app.tubes.profiles import LINE_WIDTH, N_SEGMENTS, _evaluate, _extremes, _integrate, _ratio_at
 
@@ -89,12 +90,15 @@ def edge_setup(q_a, q_b, lower, upper, start_hw, goal_hw, shared, full, boxes, c
     for i in range(NDOF):
         boxes[0, i] = _np_max(q_a[i] - start_hw[0, i], lower[i])
         boxes[1, i] = _np_min(q_a[i] + start_hw[0, i], upper[i])
-        boxes[0, NDOF + i] = -start_hw[1, i]
-        boxes[1, NDOF + i] = start_hw[1, i]
+        # no velocity toward a limit the node's start box comes near (RegionSpec.node_boxes)
+        boxes[0, NDOF + i] = 0.0 if boxes[0, i] - lower[i] < NEAR_LIMIT_RAD else -start_hw[1, i]
+        boxes[1, NDOF + i] = 0.0 if upper[i] - boxes[1, i] < NEAR_LIMIT_RAD else start_hw[1, i]
         boxes[2, i] = _np_max(q_b[i] - goal_hw[0, i], lower[i])
         boxes[3, i] = _np_min(q_b[i] + goal_hw[0, i], upper[i])
-        boxes[2, NDOF + i] = -goal_hw[1, i]
-        boxes[3, NDOF + i] = goal_hw[1, i]
+        b_lo = _np_max(q_b[i] - start_hw[0, i], lower[i])  # q_b's own start box decides its regions' velocities
+        b_hi = _np_min(q_b[i] + start_hw[0, i], upper[i])
+        boxes[2, NDOF + i] = 0.0 if b_lo - lower[i] < NEAR_LIMIT_RAD else -goal_hw[1, i]
+        boxes[3, NDOF + i] = 0.0 if upper[i] - b_hi < NEAR_LIMIT_RAD else goal_hw[1, i]
         d[i] = q_b[i] - q_a[i]
         for k in range(4):
             corners[0, k * NDOF + i] = boxes[k // 2, i] - q_a[i]

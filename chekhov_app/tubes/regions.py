@@ -109,6 +109,15 @@ class Region:
         return cls(d["lo"], d["hi"])
 
 
+#: A node whose start box comes within this of a joint limit has no velocity toward the limit in R_i or R_g. From a
+#: start corner moving outward the residual needs its stopping distance (±0.15 rad/s: ≈ 0.019 rad under the WAM's
+#: residual limits, more under the Panda's) plus the line's own way to the limit, and no duration helps: on the
+#: Panda's limits the last 0.1 rad into a MotionBenchMaker goal on a limit certified 7 of 40, 37 with this rule.
+#: The compiled roadmaps keep their samples 0.12 rad inside the limits (0.09 rad for the start box's edge), so
+#: their regions do not change; learned and bridge nodes, off-graph ends and fallback pieces near a limit do.
+NEAR_LIMIT_RAD = 0.05
+
+
 def _half_widths(value, name: str) -> np.ndarray:
     arr = np.array(np.broadcast_to(np.asarray(value, dtype=float), (NDOF,)))
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
@@ -176,15 +185,19 @@ class RegionSpec:
         """Vectorised regions of nodes ``Q`` (n, 7): ``(goal_lo, goal_hi, start_lo, start_hi)``, each (n, 14).
 
         Positions are clipped to the joint limits: the clipped box is still a box, states outside
-        the limits cannot occur, and clipping both boxes the same way keeps R_g ⊂ R_i.
+        the limits cannot occur, and clipping both boxes the same way keeps R_g ⊂ R_i. Where the start box
+        reaches within ``NEAR_LIMIT_RAD`` of a limit, neither box holds velocities toward that limit: from such a
+        corner the residual cannot stop inside the limit (``kernels.edge_setup`` applies the same rule).
         """
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         if Q.shape[1:] != (NDOF,):
             raise ValueError(f"nodes: expected shape (n, {NDOF}), got {Q.shape}")
+        up = limits.position_upper - np.minimum(Q + self.start_q_rad, limits.position_upper) < NEAR_LIMIT_RAD
+        down = np.maximum(Q - self.start_q_rad, limits.position_lower) - limits.position_lower < NEAR_LIMIT_RAD
         out = []
         for dq, dv in ((self.goal_q_rad, self.goal_v_rad_s), (self.start_q_rad, self.start_v_rad_s)):
-            lo = np.concatenate([np.maximum(Q - dq, limits.position_lower), np.broadcast_to(-dv, Q.shape)], 1)
-            hi = np.concatenate([np.minimum(Q + dq, limits.position_upper), np.broadcast_to(dv, Q.shape)], 1)
+            lo = np.concatenate([np.maximum(Q - dq, limits.position_lower), np.where(down, 0.0, -dv)], 1)
+            hi = np.concatenate([np.minimum(Q + dq, limits.position_upper), np.where(up, 0.0, dv)], 1)
             out += [lo, hi]
         return out[0], out[1], out[2], out[3]
 

@@ -262,4 +262,6 @@ def test_near_a_limit_a_failed_tube_is_certified_slower():
         elif tube.valid:
             slower += 1
             assert tube.duration_bounds[0] >= first.duration_bounds[0] + 0.25 - 1e-9
-    assert slower >= 3 and once <= 2, (once, slower)  # measured: 1 at once, 4 more slower
+    # measured: 15 at once (R_i holds no velocity toward the limit, regions.NEAR_LIMIT_RAD), 1 more slower; before
+    # that rule 1 at once and 4 slower
+    assert once >= 10 and slower >= 1, (once, slower)

@@ -124,15 +124,18 @@ def test_detects_t_lo_below_worst_case(limits, short_and_long):
         assert res.certificate.fail_vertex == 1  # only the shortest duration
 
 
-def test_node_at_joint_limit_fails_on_position(limits):
+def test_node_at_joint_limit_fails_on_position_unless_its_start_box_holds_no_velocity_toward_it(limits):
     q_a = np.zeros(7)
-    q_a[3] = limits.position_upper[3] - 0.001  # box clipped at the limit, velocity still ±0.15 rad/s
+    q_a[3] = limits.position_upper[3] - 0.001  # box clipped at the limit
     q_b = q_a.copy()
     q_b[0] += 0.8
-    tube = build_tube(q_a, q_b, limits, rng=0)
-    assert not tube.valid
-    assert "position_limit" in tube.reason
-    assert tube.weight("duration") == np.inf
+    tube = build_tube(q_a, q_b, limits, rng=0)  # R_i without velocity toward the limit (regions.NEAR_LIMIT_RAD)
+    assert tube.valid and tube.start_region.hi[7 + 3] == 0.0 and tube.start_region.lo[7 + 3] == -0.15
+    lo, hi = tube.start_region.lo.copy(), tube.start_region.hi.copy()
+    hi[7 + 3] = 0.15  # velocity still +0.15 rad/s toward the limit: the residual cannot stop inside it
+    res = certify(tube.q_a, tube.q_b, Region(lo, hi), tube.goal_region, tube.duration_bounds, limits,
+                  CertificateSpec(), np.random.default_rng(0), follower=_follower(limits))
+    assert res.failures.get("vertex_position_limit", 0) > 0
 
 
 def test_corridor_cap_fails_wide_corridors(limits, edges):

@@ -104,7 +104,7 @@ def test_from_the_start_region_on_time_within_limits_and_inside_the_corridor(tub
         assert ref.duration == pytest.approx(T, abs=1e-9)
         times, q, qd, qdd = dense(ref)
         assert np.allclose(q[0], x0[:7], atol=1e-12) and np.allclose(qd[0], x0[7:], atol=1e-12)
-        assert tube.goal_region.contains(np.concatenate([q[-1], qd[-1]]))
+        assert tube.goal_region.contains(np.concatenate([q[-1], qd[-1]]), tol=1e-9)  # rounding: a bound may be 0
         assert np.abs(q[-1] - tube.q_b).max() < 1e-9 and np.abs(qd[-1]).max() < 1e-9
         assert_within_limits(tube, ref, times, q, qd, qdd)
         assert inside_corridor(q, tube.q_a, tube.q_b, tube.corridor_radius).all()
@@ -145,7 +145,7 @@ def test_reseed_mid_edge_meets_the_remaining_time(tube, gen, frac, push_q, push_
     times, q, qd, qdd = dense(ref)
     assert np.allclose(q[0], x[:7], atol=1e-12) and np.allclose(qd[0], x[7:], atol=1e-12)
     assert np.allclose(qdd[0], a0, atol=1e-9)
-    assert tube.goal_region.contains(np.concatenate([q[-1], qd[-1]]))
+    assert tube.goal_region.contains(np.concatenate([q[-1], qd[-1]]), tol=1e-9)  # rounding: a bound may be 0
     assert_within_limits(tube, ref, times, q, qd, qdd)
     dev = distance_to_segment(q[::10], tube.q_a, tube.q_b)
     if push_q == 0 and push_v == 0:

@@ -8,7 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from chekhov_app.tubes import COLUMNS, FlowTube, TubeTable, build_tube, build_tubes, failure_bound
+from chekhov_app.tubes import (COLUMNS, CertificateSpec, FlowTube, TubeSpec, TubeTable, build_tube, build_tubes,
+                               failure_bound)
 
 from .conftest import Rnea
 
@@ -44,9 +45,8 @@ def test_arrays_round_trip_through_npz_without_pickle(table):
 
 def test_invalid_tube_round_trips_with_reason(limits):
     q_a = np.zeros(7)
-    q_a[3] = limits.position_upper[3] - 0.001
     q_b = q_a + np.eye(7)[0] * 0.5
-    bad = build_tube(q_a, q_b, limits, rng=0)
+    bad = build_tube(q_a, q_b, limits, TubeSpec(certificate=CertificateSpec(corridor_cap_rad=0.01)), rng=0)
     assert not bad.valid
     back = FlowTube.from_dict(json.loads(json.dumps(bad.to_dict())))
     assert not back.valid and back.reason == bad.reason and back.weight("path_length") == np.inf
