@@ -637,8 +637,17 @@ def mutate(draw: Callable, doc: dict, family: str) -> Case:
 
     if family == "goal_index":
         paths = [p for p, v in walk(doc) if p[-1] == "goal" and len(p) == 5 and is_numeric(v)]
-        if not paths:
-            return mutate(draw, doc, "extra_key")
+        if not paths:  # no goal_change to bend: give the first scenario one (else the family could go untested)
+            scenarios, tasks = doc.get("scenario"), doc.get("task")
+            if not (isinstance(scenarios, list) and scenarios and isinstance(tasks, list)):
+                return mutate(draw, doc, "extra_key")
+            task = next((t for t in tasks if t.get("name") == scenarios[0].get("task")), None)
+            if task is None or not task.get("goals"):
+                return mutate(draw, doc, "extra_key")
+            events = scenarios[0].setdefault("disturbance", [])
+            last = max((e["at_s"] for e in events if is_numeric(e.get("at_s"))), default=0.0)  # time order kept
+            events.append({"kind": "goal_change", "at_s": last, "goal": 0, "pose": task["goals"][0]["pose"]})
+            paths = [("scenario", 0, "disturbance", len(events) - 1, "goal")]
         p = pick(draw, paths)
         task = next(t for t in doc["task"] if t["name"] == doc["scenario"][p[1]]["task"])
         put(doc, p, len(task["goals"]) + draw(st.integers(0, 3)))
