@@ -57,6 +57,7 @@ from hypothesis.extra import numpy as hnp
 from chekhov_app import ChekhovError, SceneError
 from chekhov_app.errors import brief
 from chekhov_app.scene import load_scene, save_scene, scene_to_toml
+from chekhov_app.scene.load import MAX_FILE_BYTES
 
 from . import _docs as D
 
@@ -91,9 +92,11 @@ def check_scene_file(case: D.Case, folder: Path) -> str:
         check_message(text)
         assert text.startswith(f"{path}: "), f"{why}: does not name the file: {text}"
         assert len(text) - len(str(path)) <= MAX_MESSAGE, f"{why}: {len(text)}-char message"
-        if case.valid_toml:
+        if case.valid_toml and len(case.data) <= MAX_FILE_BYTES:  # a larger file is refused whole, before parsing
             assert err.field, f"{why}: valid TOML rejected without naming a field: {text}"
-        if case.field is not None:
+        elif case.valid_toml:
+            assert text == f"{path}: is larger than 4 MiB; not a scene file", f"{why}: {text}"
+        if case.field is not None and len(case.data) <= MAX_FILE_BYTES:
             got = D.normalise_field(err.field or "")
             assert got == case.field, f"{why}: expected the error at {case.field!r}, got {text}"
         assert not case.must_pass, f"{why}: a valid scene was rejected: {text}"
