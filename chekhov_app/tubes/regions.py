@@ -112,7 +112,7 @@ class Region:
 #: A node whose start box comes within this of a joint limit has no velocity toward the limit in R_i or R_g. From a
 #: start corner moving outward the residual needs its stopping distance (±0.15 rad/s: ≈ 0.019 rad under the WAM's
 #: residual limits, more under the Panda's) plus the line's own way to the limit, and no duration helps: on the
-#: Panda's limits the last 0.1 rad into a MotionBenchMaker goal on a limit certified 7 of 40, 37 with this rule.
+#: Panda's limits the last 0.1 rad into a MotionBenchMaker goal on a limit certified 7 of 40, 40 with it (docs/robots.md).
 #: The compiled roadmaps keep their samples 0.12 rad inside the limits (0.09 rad for the start box's edge), so
 #: their regions do not change; learned and bridge nodes, off-graph ends and fallback pieces near a limit do.
 NEAR_LIMIT_RAD = 0.05
