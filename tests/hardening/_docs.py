@@ -639,17 +639,22 @@ def mutate(draw: Callable, doc: dict, family: str) -> Case:
         paths = [p for p, v in walk(doc) if p[-1] == "goal" and len(p) == 5 and is_numeric(v)]
         if not paths:  # no goal_change to bend: give the first scenario one (else the family could go untested)
             scenarios, tasks = doc.get("scenario"), doc.get("task")
-            if not (isinstance(scenarios, list) and scenarios and isinstance(tasks, list)):
+            if not (isinstance(scenarios, list) and scenarios and isinstance(scenarios[0], dict)
+                    and isinstance(scenarios[0].get("disturbance", []), list) and isinstance(tasks, list)):
                 return mutate(draw, doc, "extra_key")
-            task = next((t for t in tasks if t.get("name") == scenarios[0].get("task")), None)
-            if task is None or not task.get("goals"):
+            task = next((t for t in tasks if isinstance(t, dict) and t.get("name") == scenarios[0].get("task")), None)
+            if task is None or not isinstance(task.get("goals"), list) or not task["goals"] \
+                    or not isinstance(task["goals"][0], dict) or "pose" not in task["goals"][0]:
                 return mutate(draw, doc, "extra_key")
             events = scenarios[0].setdefault("disturbance", [])
             last = max((e["at_s"] for e in events if is_numeric(e.get("at_s"))), default=0.0)  # time order kept
             events.append({"kind": "goal_change", "at_s": last, "goal": 0, "pose": task["goals"][0]["pose"]})
             paths = [("scenario", 0, "disturbance", len(events) - 1, "goal")]
         p = pick(draw, paths)
-        task = next(t for t in doc["task"] if t["name"] == doc["scenario"][p[1]]["task"])
+        task = next((t for t in doc.get("task", ()) if isinstance(t, dict)
+                     and t.get("name") == doc["scenario"][p[1]].get("task")), None)
+        if task is None or not isinstance(task.get("goals"), list):  # an earlier mutation of a combined case broke it
+            return mutate(draw, doc, "extra_key")
         put(doc, p, len(task["goals"]) + draw(st.integers(0, 3)))
         return Case(_dump(doc), family, f"{render(p)} past the last goal", must_fail=True, field=render(p))
 
